@@ -1,0 +1,1 @@
+"""Evaluation harnesses: COCO mAP, animation success, human review (uses :mod:`amateur_drawings`)."""
