@@ -49,6 +49,20 @@ class SplitConfig(StrictModel):
         return tuple(sorted(set(sizes)))
 
 
+def fit_to(config: SplitConfig, num_images: int) -> SplitConfig:
+    """``config`` shrunk to a dataset of ``num_images`` (same val:pool proportion, sizes above the pool dropped);
+    unchanged when the dataset is big enough. For small runs such as ``quickstart --num 24``."""
+    needed = config.val_size + config.pool_size
+    if num_images >= needed:
+        return config
+    if num_images < 2:
+        raise SplitError(f"{num_images} image(s): at least 2 are needed for a validation and a training set")
+    val_size = max(1, round(num_images * config.val_size / needed))
+    pool_size = num_images - val_size
+    sizes = tuple(s for s in config.train_sizes if s < pool_size) + (pool_size,)
+    return config.model_copy(update={"val_size": val_size, "pool_size": pool_size, "train_sizes": tuple(sorted(set(sizes)))})
+
+
 def ids_fingerprint(image_ids: Sequence[int]) -> str:
     """SHA-256 of the sorted image ids: identifies the dataset a split was drawn from."""
     ids = np.sort(np.asarray(list(image_ids), dtype=np.int64))

@@ -21,10 +21,14 @@ from amateur_drawings.errors import AnnotationError
 _IMAGE_KEYS = {"id", "file_name", "width", "height"}
 _ANNOTATION_KEYS = {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation", "keypoints", "num_keypoints"}
 _KEYPOINT_NUMBERS = NUM_KEYPOINTS * 3
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 
 
 def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) or (isinstance(value, float) and value.is_integer())
+    """An integer (JSON's 3.0 counts, booleans do not) that fits the int64 columns."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return (isinstance(value, int) or value.is_integer()) and _INT64_MIN <= value <= _INT64_MAX
 
 
 def _is_number(value: Any) -> bool:
@@ -37,7 +41,7 @@ def _numbers(values: Any) -> array | None:
         return None
     try:
         numbers = array("d", values)
-    except TypeError:
+    except (TypeError, OverflowError):  # OverflowError: an integer beyond any double
         return None
     return numbers
 
@@ -51,6 +55,8 @@ class DatasetBuilder:
         self.info: dict = {}
         self.licenses: list = []
         self.categories: list[dict] = []
+        #: Top-level keys other than COCO's, kept in ``info["_extra_sections"]`` of the dataset.
+        self.extra_sections: dict[str, Any] = {}
         self._seen_sections: set[str] = set()
         # images
         self._image_ids = array("q")
@@ -59,6 +65,8 @@ class DatasetBuilder:
         self._image_names: list[str] = []
         self._image_extras: list[dict | None] = []
         self._image_index = array("q")
+        #: Ids of the images dropped by the structural checks, so their annotations are reported as skipped.
+        self._rejected_image_ids = array("q")
         # annotations
         self._ids = array("q")
         self._image_of = array("q")
@@ -92,6 +100,8 @@ class DatasetBuilder:
                         self.add_annotation_lazy(index, record)
                         continue
                     record = record.as_dict()
+                elif hasattr(record, "as_list"):  # a lazy simdjson array where a record should be
+                    record = record.as_list()
                 add(index, record)
         elif key == "categories":
             self.set_categories(value)
@@ -100,7 +110,7 @@ class DatasetBuilder:
         elif key == "licenses":
             self.licenses = value if isinstance(value, list) else [value]
         else:
-            self.info.setdefault("_extra_sections", {})[key] = value
+            self.extra_sections[key] = value
 
     def set_categories(self, value: Any) -> None:
         self._seen_sections.add("categories")
@@ -130,6 +140,8 @@ class DatasetBuilder:
             if not _is_int(value) or value <= 0:
                 bad = self._problem("images", index, key, f"expected a positive integer, got {value!r}", record_id)
         if bad:
+            if record_id is not None:
+                self._rejected_image_ids.append(record_id)
             return
         self._image_ids.append(record_id)
         self._image_w.append(int(record["width"]))
@@ -219,6 +231,8 @@ class DatasetBuilder:
             keys = set(record.keys())
             if keys - _ANNOTATION_KEYS or type(ann_id) is not int or type(image_id) is not int or type(category_id) is not int:
                 raise ValueError
+            if min(ann_id, image_id, category_id) < _INT64_MIN or max(ann_id, image_id, category_id) > _INT64_MAX:
+                raise ValueError
             if len(bbox) != 4 or len(bbox_buffer) != 32:
                 raise ValueError
             iscrowd = record.get("iscrowd", 0)
@@ -227,13 +241,17 @@ class DatasetBuilder:
                 raise ValueError
             keypoints_buffer = None
             num_kp = record.get("num_keypoints")
+            if num_kp is not None and (type(num_kp) is not int or not 0 <= num_kp <= NUM_KEYPOINTS):
+                raise ValueError
+            arrays = 1  # bbox
             if "keypoints" in keys:
                 keypoints = record["keypoints"]
                 keypoints_buffer = bytes(keypoints.as_buffer(of_type="d"))
                 if len(keypoints) != _KEYPOINT_NUMBERS or len(keypoints_buffer) != 8 * _KEYPOINT_NUMBERS:
                     raise ValueError
-                if num_kp is None or type(num_kp) is not int:
+                if num_kp is None:
                     raise ValueError
+                arrays += 1
             elif self.require_keypoints:
                 raise ValueError
             polygon_buffers = []
@@ -246,6 +264,11 @@ class DatasetBuilder:
                     if len(buffer) != 8 * len(polygon) or len(polygon) < 6 or len(polygon) % 2:
                         raise ValueError
                     polygon_buffers.append(buffer)
+                arrays += 1 + len(polygon_buffers)
+            # as_buffer flattens nested arrays, so [1, [2], 3, 4] would pass as a box. Every other value of the
+            # record is a number and every key a known name: its text has one "[" per array, or it is nested.
+            if record.mini.count(b"[") != arrays:
+                raise ValueError
         except (ValueError, TypeError, KeyError, AttributeError):
             self.add_annotation(index, record.as_dict() if hasattr(record, "as_dict") else record)
             return
@@ -339,7 +362,8 @@ class DatasetBuilder:
         from amateur_drawings.coco.checks import check_tables
 
         bad_images, bad_annotations, problems = check_tables(
-            images, annotations, self.categories, bbox_tolerance_px=self.bbox_tolerance_px
+            images, annotations, self.categories, bbox_tolerance_px=self.bbox_tolerance_px,
+            rejected_image_ids=np.frombuffer(self._rejected_image_ids, dtype=np.int64),
         )
         problems = self.problems + problems
         if not self.categories and "categories" in self._seen_sections:
@@ -351,9 +375,10 @@ class DatasetBuilder:
             images = images.take(np.flatnonzero(~bad_images))
         if bad_annotations.any():
             annotations = annotations.take(np.flatnonzero(~bad_annotations))
-        return CocoDataset(
-            images, annotations, self.categories, self.info, self.licenses, source=self.source, skipped=problems
-        )
+        info = self.info
+        if self.extra_sections:
+            info = {**info, "_extra_sections": {**info.get("_extra_sections", {}), **self.extra_sections}}
+        return CocoDataset(images, annotations, self.categories, info, self.licenses, source=self.source, skipped=problems)
 
 
 _SECTION_ORDER = {"file": 0, "categories": 1, "images": 2, "annotations": 3}

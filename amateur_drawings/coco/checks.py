@@ -17,9 +17,16 @@ def _later_duplicates(values: np.ndarray) -> np.ndarray:
 
 
 def check_tables(
-    images: ImageTable, annotations: AnnotationTable, categories: list[dict], bbox_tolerance_px: float = 1.0
+    images: ImageTable,
+    annotations: AnnotationTable,
+    categories: list[dict],
+    bbox_tolerance_px: float = 1.0,
+    rejected_image_ids: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[Problem]]:
-    """Return (bad image rows, bad annotation rows, problems)."""
+    """Return (bad image rows, bad annotation rows, problems).
+
+    ``rejected_image_ids`` are images the builder already dropped; annotations of theirs are reported as skipped.
+    """
     problems: list[Problem] = []
     bad_images = np.zeros(len(images), dtype=bool)
     bad = np.zeros(len(annotations), dtype=bool)
@@ -67,8 +74,16 @@ def check_tables(
         known = image_ids_sorted[position] == annotations.image_ids
     else:
         known = np.zeros(len(annotations), dtype=bool)
+    rejected = np.zeros(len(annotations), dtype=bool)
+    if rejected_image_ids is not None and len(rejected_image_ids):
+        rejected = ~known & np.isin(annotations.image_ids, rejected_image_ids)
     annotation_problem(
-        np.flatnonzero(~known), "image_id", lambda r: f"refers to image id {annotations.image_ids[r]}, which does not exist"
+        np.flatnonzero(~known & ~rejected),
+        "image_id",
+        lambda r: f"refers to image id {annotations.image_ids[r]}, which does not exist",
+    )
+    annotation_problem(
+        np.flatnonzero(rejected), "image_id", lambda r: f"refers to image id {annotations.image_ids[r]}, which was skipped"
     )
     if bad_images.any():
         skipped_ids = images.ids[bad_images]

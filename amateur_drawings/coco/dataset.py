@@ -319,10 +319,16 @@ def _json_number(value: float) -> int | float:
 
 
 def _json_numbers(values: np.ndarray) -> list:
-    """Integral arrays are written as ints (as COCO files usually are), others as floats."""
-    if values.size and np.all(np.isfinite(values)) and np.all(values == np.round(values)):
+    """Integral values are written as ints (as COCO files usually are: pixel coordinates, visibility flags), others
+    as floats. Beyond 2**53 every float is integral; those stay floats (and clear of int64 overflow)."""
+    with np.errstate(invalid="ignore"):
+        integral = np.isfinite(values) & (values == np.round(values)) & (np.abs(values) < 2.0**53)
+    if integral.all():
         return values.astype(np.int64).tolist()
-    return values.tolist()
+    numbers = values.tolist()
+    for index in np.flatnonzero(integral).tolist():
+        numbers[index] = int(numbers[index])
+    return numbers
 
 
 def empty_keypoints() -> np.ndarray:

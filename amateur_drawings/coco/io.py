@@ -40,6 +40,7 @@ class _BlockReader:
         self.buffer = ""
         self.position = 0
         self.consumed_chars = 0
+        self.bytes_read = 0
         self.eof = False
 
     def fill(self) -> bool:
@@ -47,17 +48,22 @@ class _BlockReader:
         if self.eof:
             return False
         data = self.handle.read(BLOCK_CHARS)
+        pending = len(self.decoder.getstate()[0])  # bytes of a character cut by the previous read
         try:
             text = self.decoder.decode(data, final=not data)
         except UnicodeDecodeError as error:
-            raise AnnotationError(f"{self.path}: not UTF-8 text ({error.reason} near byte {error.start})") from error
+            byte = self.bytes_read - pending + error.start  # error.start counts from this read's first byte
+            raise AnnotationError(f"{self.path}: not UTF-8 text ({error.reason} near byte {byte})") from error
+        self.bytes_read += len(data)
         if not data:
+            # Leave the window where it is: callers still hold positions in it (for error offsets, for example).
             self.eof = True
+            return False
         # Drop what has been consumed so the window stays small.
         self.consumed_chars += self.position
         self.buffer = self.buffer[self.position:] + text
         self.position = 0
-        return bool(data)
+        return True
 
     def skip_whitespace(self) -> None:
         while True:
@@ -91,8 +97,9 @@ class _BlockReader:
                 if near_end and self.fill():
                     continue
                 raise self.error(error.msg, error.pos) from error
-            # A number at the window's end may continue in the next block.
-            if end == len(self.buffer) and not self.eof and self.fill():
+            # A number at the window's end may continue in the next block; "12." + "5" stops at the "." and
+            # "1.5e" + "-3" at the "e", so a value ending up to 2 characters before the end is retried as well.
+            if end + 2 >= len(self.buffer) and not self.eof and self.fill():
                 continue
             self.position = end
             return value
@@ -138,25 +145,29 @@ _MAX_CANDIDATES = 4
 
 def _iter_array(reader: _BlockReader, decoder: json.JSONDecoder) -> Iterator[object]:
     reader.expect("[")
+    if reader.peek() == "]":
+        reader.position += 1
+        return
     while True:
-        if reader.peek() == "]":
-            reader.position += 1
-            return
-        if reader.peek() != "{":
-            raise reader.error("expected an object")
-        records, slow_until = _parse_block(reader)
+        # Here a record starts. One that is not an object is decoded alone and left to the builder to report.
+        records, slow_until = _parse_block(reader) if reader.peek() == "{" else (None, 0)
         if records is not None:
             yield from records
             records = None
         else:  # simdjson refused the block: decode it record by record, the slow and exact way
-            while reader.consumed_chars + reader.position < slow_until:
+            while True:
                 yield reader.value(decoder)
-                if reader.peek() != ",":
+                if reader.peek() != "," or reader.consumed_chars + reader.position >= slow_until:
                     break
                 reader.position += 1
-            continue
-        if reader.peek() == ",":
+        # After a record: a comma and the next record, or the end of the array.
+        separator = reader.peek()
+        if separator == "]":
             reader.position += 1
+            return
+        if separator != ",":
+            raise reader.error(f"expected ',' or ']' after a record, found {separator!r}")
+        reader.position += 1
 
 
 def _parse_block(reader: _BlockReader) -> tuple[list | None, int]:
@@ -172,7 +183,9 @@ def _parse_block(reader: _BlockReader) -> tuple[list | None, int]:
     for end in reversed(cuts[-_MAX_CANDIDATES:]):
         try:
             document = simdjson.Parser().parse(("[" + buffer[start:end] + "]").encode("utf-8"))
-        except ValueError:  # a cut inside a record or a string, or a value simdjson rejects
+        # A cut inside a record or a string, or a value simdjson rejects (NaN: ValueError; integers beyond 64 bits
+        # and very deep nesting: RuntimeError).
+        except (ValueError, RuntimeError):
             continue
         reader.position = end
         return list(document), 0

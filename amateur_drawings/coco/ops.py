@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import Sequence
 
 import numpy as np
@@ -16,6 +17,11 @@ def subset(dataset: CocoDataset, image_ids: Sequence[int]) -> CocoDataset:
     if missing:
         shown = ", ".join(str(i) for i in missing[:10])
         raise AnnotationError(f"{dataset.source}: {len(missing)} image id(s) not in the dataset: {shown}")
+    # A repeated id would repeat image and annotation ids (and the row-keyed RLE and extras of all but one copy).
+    repeated = [image_id for image_id, count in Counter(int(i) for i in image_ids).items() if count > 1]
+    if repeated:
+        shown = ", ".join(str(i) for i in repeated[:10])
+        raise AnnotationError(f"{dataset.source}: {len(repeated)} image id(s) repeated in the subset: {shown}")
     image_rows = np.array([dataset.image_row(i) for i in image_ids], dtype=np.int64)
     annotation_rows = np.concatenate(
         [dataset.annotation_rows(i) for i in image_ids] or [np.zeros(0, dtype=np.int64)]
@@ -38,11 +44,14 @@ def merge(datasets: Sequence[CocoDataset], renumber: bool = True) -> CocoDataset
     """
     if not datasets:
         raise AnnotationError("merge: no datasets given")
-    names = [sorted(c.get("name", "") for c in d.categories) for d in datasets]
-    for dataset, category_names in zip(datasets[1:], names[1:]):
-        if category_names != names[0]:
+    # Annotations keep their category ids, so the category entries (ids, names, keypoint order) must be equal.
+    reference = _sorted_categories(datasets[0].categories)
+    for dataset in datasets[1:]:
+        if _sorted_categories(dataset.categories) != reference:
+            ours, theirs = _id_names(dataset.categories), _id_names(datasets[0].categories)
+            detail = f"{ours} vs {theirs}" if ours != theirs else f"same ids and names {ours}, other fields differ"
             raise AnnotationError(
-                f"merge: {dataset.source} has categories {category_names}, {datasets[0].source} has {names[0]}"
+                f"merge: the categories of {dataset.source} differ from those of {datasets[0].source} ({detail})"
             )
     image_tables, annotation_tables = [], []
     next_image_id, next_annotation_id = 1, 1
@@ -76,6 +85,14 @@ def merge(datasets: Sequence[CocoDataset], renumber: bool = True) -> CocoDataset
         datasets[0].licenses,
         source="merged(" + ", ".join(d.source for d in datasets) + ")",
     )
+
+
+def _sorted_categories(categories: list[dict]) -> list[dict]:
+    return sorted(categories, key=lambda category: int(category["id"]))
+
+
+def _id_names(categories: list[dict]) -> list[tuple[int, str]]:
+    return [(int(c["id"]), c.get("name", "")) for c in _sorted_categories(categories)]
 
 
 def _concat_images(tables: list[ImageTable]) -> ImageTable:

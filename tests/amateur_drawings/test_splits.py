@@ -78,3 +78,16 @@ def test_load_rejects_other_dataset_and_bad_files(tmp_path):
         load_split(tmp_path / "other.json")
     with pytest.raises(SplitError, match="not found"):
         load_split(tmp_path / "missing.json")
+
+
+def test_fit_to_small_dataset_keeps_proportion_and_nesting():
+    from amateur_drawings.splits import fit_to
+
+    assert fit_to(CONFIG, 1000) == CONFIG
+    small = fit_to(CONFIG, 25)
+    assert small.val_size + small.pool_size == 25 and small.val_size == 5
+    assert small.train_sizes == (10, 20)
+    splits = make_splits(list(range(25)), small)
+    assert set(splits["train_10"].image_ids) <= set(splits["train_20"].image_ids)
+    with pytest.raises(SplitError):
+        fit_to(CONFIG, 1)

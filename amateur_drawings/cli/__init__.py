@@ -1,0 +1,1 @@
+"""The ``amateur-drawings`` console script: one subcommand per job."""

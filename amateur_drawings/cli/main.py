@@ -1,0 +1,46 @@
+"""Entry point of ``amateur-drawings``. Library errors become one line on stderr and exit status 1."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from amateur_drawings import __version__
+from amateur_drawings.cli import data, quickstart, segment, synth
+from amateur_drawings.errors import AmateurDrawingsError
+
+COMMANDS = (quickstart, synth, data, segment)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="amateur-drawings",
+        description="Toolkit for amateur drawings of the human figure: data, synthetic drawings, segmentation.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for command in COMMANDS:
+        command.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.handler(args) or 0)
+    except AmateurDrawingsError as error:
+        lines = str(error).splitlines() or [type(error).__name__]
+        more = f" (+{len(lines) - 1} more lines; see `amateur-drawings data validate`)" if len(lines) > 1 else ""
+        print(f"error: {lines[0]}{more}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

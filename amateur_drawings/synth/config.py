@@ -1,0 +1,204 @@
+"""Every knob of the synthetic generator: what is drawn, on what paper, photographed how, and labelled how badly.
+
+Probabilities are per image (or per figure, where the field says so) and rates are fractions in ``[0, 1]``.
+Categorical choices are typed weight tables, so that a typo in a key fails at load time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from amateur_drawings.config.base import StrictModel
+
+
+def _probability(default: float):
+    return Field(default=default, ge=0.0, le=1.0)
+
+
+class Weights(StrictModel):
+    """Base of the categorical weight tables; weights need not sum to one."""
+
+    @model_validator(mode="after")
+    def _some_weight(self):
+        values = list(self.model_dump().values())
+        if any(v < 0 for v in values) or sum(values) <= 0:
+            raise ValueError(f"{type(self).__name__}: weights must be >= 0 with a positive sum, got {values}")
+        return self
+
+    def sample(self, rng: np.random.Generator) -> str:
+        names = list(type(self).model_fields)
+        weights = np.array([getattr(self, name) for name in names], dtype=np.float64)
+        return names[int(rng.choice(len(names), p=weights / weights.sum()))]
+
+
+class SchemaWeights(Weights):
+    """Developmental figure schemas (paper, Background: tadpole -> transitional -> conventional)."""
+
+    tadpole: float = 0.2
+    transitional: float = 0.1
+    conventional: float = 0.7
+
+
+class StyleWeights(Weights):
+    stick: float = 0.3
+    hollow: float = 0.45
+    solid: float = 0.25
+
+
+class MediumWeights(Weights):
+    crayon: float = 0.35
+    marker: float = 0.35
+    pencil: float = 0.15
+    pen: float = 0.15
+
+
+class PaperWeights(Weights):
+    plain: float = 0.62
+    lined: float = 0.2
+    graph: float = 0.1
+    colored: float = 0.08
+
+
+class TableWeights(Weights):
+    wood: float = 0.55
+    solid: float = 0.45
+
+
+class FramingWeights(Weights):
+    """How the phone framed the page: the whole sheet on a table, the sheet filling the frame, or a crop."""
+
+    whole_page: float = 0.55
+    page_fills_frame: float = 0.3
+    close_crop: float = 0.15
+
+
+class FigureConfig(StrictModel):
+    schema_weights: SchemaWeights = SchemaWeights()
+    style_weights: StyleWeights = StyleWeights()
+    #: Figure height as a fraction of the page height: mostly large, sometimes small.
+    large_height_fraction: tuple[float, float] = (0.55, 0.85)
+    small_height_fraction: tuple[float, float] = (0.22, 0.4)
+    small_figure_prob: float = _probability(0.15)
+    second_figure_prob: float = _probability(0.12)
+    #: Relative left/right difference of limb lengths, angles and widths (children's figures are asymmetric).
+    asymmetry: float = Field(default=0.15, ge=0.0, le=0.5)
+    #: Each arm picks its own pose with this probability, otherwise it mirrors the other arm.
+    independent_arm_pose_prob: float = _probability(0.4)
+    # Parts that children often leave out (paper, Background; Cox 2013).
+    missing_arms_prob: float = _probability(0.06)
+    missing_hands_prob: float = _probability(0.35)
+    missing_feet_prob: float = _probability(0.3)
+    neck_prob: float = _probability(0.3)
+    fingers_prob: float = _probability(0.3)
+    hair_prob: float = _probability(0.6)
+    eyes_prob: float = _probability(0.97)
+    smile_prob: float = _probability(0.8)
+    nose_prob: float = _probability(0.35)
+    buttons_prob: float = _probability(0.2)
+    dress_prob: float = _probability(0.2)
+    #: Feet drawn pointing to the side while the body faces forward (paper, Background: twisted perspective).
+    twisted_perspective_prob: float = _probability(0.45)
+    # Non-human additions that turn the figure into a cat, a bear, a king... (paper, Background; Kellogg 1969).
+    animal_ears_prob: float = _probability(0.07)
+    crown_prob: float = _probability(0.05)
+    hat_prob: float = _probability(0.07)
+    tail_prob: float = _probability(0.05)
+    # The segmentation failure modes of the paper's Method (Figure Segmentation).
+    open_outline_prob: float = _probability(0.3)  # per hollow/solid-outlined figure
+    limb_touching_body_prob: float = _probability(0.1)
+    detached_limb_prob: float = _probability(0.08)
+    #: Hollow figures whose limb outlines stop at the body rather than crossing it.
+    limbs_clipped_by_body_prob: float = _probability(0.75)
+    #: Solid figures that also get an outline in a darker pen or marker.
+    solid_outline_prob: float = _probability(0.55)
+    #: Parts coloured in different colours (otherwise one colour for the whole figure).
+    multicolor_prob: float = _probability(0.55)
+
+
+class StrokeConfig(StrictModel):
+    medium_weights: MediumWeights = MediumWeights()
+    #: Low-frequency hand wobble, in page pixels at a 512-px page (scaled with the page).
+    wobble_px: float = Field(default=2.0, ge=0.0)
+    #: Closed loops that overshoot their start (the rest stop short of it, leaving a small gap).
+    loop_overshoot_prob: float = _probability(0.6)
+    #: Line ends that run past their end point.
+    overshoot_prob: float = _probability(0.3)
+    #: Pen lifts: a stroke broken into two with a small gap.
+    pen_lift_prob: float = _probability(0.12)
+
+
+class PageConfig(StrictModel):
+    paper_weights: PaperWeights = PaperWeights()
+    landscape_prob: float = _probability(0.3)
+    eraser_marks_prob: float = _probability(0.25)
+    smudge_prob: float = _probability(0.2)
+    #: Probability that the page holds a scene at all; each element then has its own probability.
+    scene_prob: float = _probability(0.55)
+    sun_prob: float = _probability(0.45)
+    house_prob: float = _probability(0.25)
+    tree_prob: float = _probability(0.3)
+    grass_prob: float = _probability(0.4)
+    clouds_prob: float = _probability(0.35)
+    text_prob: float = _probability(0.3)
+    #: Probability that the ground line or grass runs through the figure's feet.
+    scene_touches_figure_prob: float = _probability(0.3)
+
+
+class PhotoConfig(StrictModel):
+    image_long_side_px: int = Field(default=512, ge=64, le=4096)
+    #: Long side / short side of the photo, one picked per image.
+    aspect_ratios: tuple[float, ...] = (4 / 3, 4 / 3, 3 / 2, 1.0, 16 / 9)
+    portrait_prob: float = _probability(0.6)
+    framing_weights: FramingWeights = FramingWeights()
+    table_weights: TableWeights = TableWeights()
+    perspective_prob: float = _probability(0.7)
+    #: Largest corner displacement of the keystone warp, as a fraction of the page size.
+    perspective_strength: float = Field(default=0.07, ge=0.0, le=0.3)
+    rotation_prob: float = _probability(0.8)
+    max_rotation_deg: float = Field(default=8.0, ge=0.0, le=45.0)
+    #: Photos taken sideways or upside down (the figure is not upright in the image).
+    rotation_90_prob: float = _probability(0.03)
+    uneven_lighting_prob: float = _probability(0.75)
+    color_cast_prob: float = _probability(0.6)
+    #: A hard shadow of the phone, a hand or an arm across the page.
+    shadow_prob: float = _probability(0.25)
+    blur_prob: float = _probability(0.3)
+    noise_prob: float = _probability(0.6)
+    jpeg_prob: float = _probability(0.5)
+    jpeg_quality_range: tuple[int, int] = (30, 80)
+    #: Quality of the saved file when the JPEG-artifact nuisance is off.
+    clean_jpeg_quality: int = Field(default=95, ge=1, le=100)
+
+
+class LabelNoiseConfig(StrictModel):
+    """Edits that turn exact ground truth into "user-accepted" labels (paper, Amateur Drawing Dataset:
+    35% of boxes, 20% of masks and 29% of skeletons were modified)."""
+
+    bbox_rate: float = _probability(0.35)
+    mask_rate: float = _probability(0.20)
+    keypoints_rate: float = _probability(0.29)
+    #: Standard deviation of each box side's shift, as a fraction of the box side.
+    bbox_jitter_fraction: float = Field(default=0.08, ge=0.0, le=1.0)
+    #: Shares of keypoint edits (given one happens): jitter, left/right swap, a joint dragged off the figure.
+    keypoint_jitter_share: float = Field(default=0.6, ge=0.0)
+    keypoint_swap_share: float = Field(default=0.3, ge=0.0)
+    keypoint_displaced_share: float = Field(default=0.1, ge=0.0)
+    #: Jitter standard deviation as a fraction of the box diagonal.
+    keypoint_jitter_fraction: float = Field(default=0.04, ge=0.0, le=1.0)
+
+
+class SynthConfig(StrictModel):
+    figure: FigureConfig = FigureConfig()
+    strokes: StrokeConfig = StrokeConfig()
+    page: PageConfig = PageConfig()
+    photo: PhotoConfig = PhotoConfig()
+    label_noise: LabelNoiseConfig = LabelNoiseConfig()
+
+    def config_hash(self) -> str:
+        """Short stable hash of the resolved config (written beside every dataset)."""
+        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]

@@ -1,0 +1,409 @@
+"""The figure's plan: schema, proportions, pose and parts, with its 17 COCO keypoints, before any ink.
+
+Schemas follow the paper's Background (Cox 2014): a *tadpole* is a head with arms and legs growing from it;
+a *transitional* figure has two long legs from the head with the arms dropped onto them; a *conventional*
+figure has a separate torso. Coordinates are page pixels, y down; ``side`` is +1 for the figure's left,
+which faces the viewer and so lies at larger x, as in COCO.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from amateur_drawings.coco.schema import KEYPOINT_NAMES, NUM_KEYPOINTS
+from amateur_drawings.synth.config import FigureConfig
+from amateur_drawings.synth.strokes import resample
+
+_K = {name: i for i, name in enumerate(KEYPOINT_NAMES)}
+
+
+def _side_key(side: int, part: str) -> int:
+    return _K[("left_" if side > 0 else "right_") + part]
+
+
+@dataclass
+class LimbPlan:
+    kind: str  # "arm" or "leg"
+    side: int  # +1 the figure's left (image right), -1 its right
+    path: np.ndarray  # (M, 2) centre line, from where it leaves the body to its end
+    joints: np.ndarray  # (3, 2) shoulder/hip, elbow/knee, wrist/ankle
+    width: float  # thickness when drawn as a region (hollow and solid styles)
+    end_direction: np.ndarray  # (2,) unit vector the limb points along at its end
+    detached: bool = False
+    touching: bool = False
+
+
+@dataclass
+class TorsoPlan:
+    kind: str  # "ellipse", "rect", "trapezoid", "dress"
+    polygon: np.ndarray  # (N, 2) ideal outline
+    top: float
+    bottom: float
+    center_x: float
+
+
+@dataclass
+class FigurePlan:
+    schema: str
+    style: str
+    height: float
+    head_center: np.ndarray
+    head_radii: tuple[float, float]
+    head_angle: float
+    torso: TorsoPlan | None
+    spine: np.ndarray | None  # (2, 2) stick-style body line (neck to pelvis)
+    neck: np.ndarray | None  # (2, 2) from the head's bottom to the torso's top
+    arms: list[LimbPlan]
+    legs: list[LimbPlan]
+    keypoints: np.ndarray  # (17, 3) x, y, v
+    hand_style: str  # "none", "circle", "mitten", "fingers"
+    foot_style: str  # "none", "oval"
+    foot_directions: dict[int, int]  # side -> -1/+1 pointing sideways (twisted perspective) or 0 (front)
+    eyes: np.ndarray  # (2, 2) left eye, right eye
+    eye_style: str
+    smile: bool
+    nose: bool
+    hair: str | None
+    extras: list[str]
+    buttons: bool
+    missing_parts: list[str] = field(default_factory=list)
+
+    @property
+    def twisted_perspective(self) -> bool:
+        return any(d != 0 for d in self.foot_directions.values())
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.hypot(*v)), 1e-9)
+
+
+def _direction(side: int, angle_from_down_rad: float) -> np.ndarray:
+    """Unit vector ``angle`` from straight down, turning outward on ``side`` (pi/2 = horizontal, pi = up)."""
+    return np.array([side * np.sin(angle_from_down_rad), np.cos(angle_from_down_rad)])
+
+
+def _limb_path(joints: np.ndarray, step_px: float) -> np.ndarray:
+    """Centre line through the three joints with the middle corner rounded (children draw limbs in one go)."""
+    points = resample(joints, step_px)
+    if len(points) >= 7:
+        kernel = np.ones(5) / 5.0
+        smooth = np.stack([np.convolve(np.pad(points[:, i], 2, mode="edge"), kernel, "valid") for i in range(2)], 1)
+        smooth[0], smooth[-1] = points[0], points[-1]
+        points = smooth
+    return points
+
+
+def superellipse(center_x: float, center_y: float, half_width: float, half_height: float, exponent: float,
+                 count: int = 90) -> np.ndarray:
+    t = np.linspace(0, 2 * np.pi, count, endpoint=False)
+    c, s = np.cos(t), np.sin(t)
+    x = half_width * np.sign(c) * np.abs(c) ** (2.0 / exponent)
+    y = half_height * np.sign(s) * np.abs(s) ** (2.0 / exponent)
+    return np.stack([center_x + x, center_y + y], axis=1)
+
+
+def half_width_at(polygon: np.ndarray, y: float, center_x: float) -> float:
+    """Half the width of a (roughly symmetric, convex) outline at height ``y``."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    crossing = ((a[:, 1] - y) * (b[:, 1] - y) <= 0) & (a[:, 1] != b[:, 1])
+    if not crossing.any():
+        return 0.0
+    a, b = a[crossing], b[crossing]
+    xs = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return float(np.abs(xs - center_x).max())
+
+
+def _ellipse_point(center: np.ndarray, rx: float, ry: float, side: int, angle_from_down: float) -> np.ndarray:
+    return center + np.array([side * rx * np.sin(angle_from_down), ry * np.cos(angle_from_down)])
+
+
+def plan_figure(rng: np.random.Generator, config: FigureConfig, schema: str, style: str, center_x: float,
+                top_y: float, height: float, unit: float) -> FigurePlan:
+    """Proportions, pose and parts of one figure whose head top is near ``top_y`` and feet near ``top_y + height``."""
+    H = height
+
+    def asym() -> float:
+        return float(np.clip(1.0 + rng.normal(0.0, config.asymmetry), 0.6, 1.4))
+
+    missing: list[str] = []
+    has_arms = rng.random() >= config.missing_arms_prob
+    if not has_arms:
+        missing.append("arms")
+    hand_style = "none"
+    if has_arms:
+        if rng.random() < config.missing_hands_prob:
+            missing.append("hands")
+        elif rng.random() < config.fingers_prob:
+            hand_style = "fingers"
+        else:
+            hand_style = str(rng.choice(["circle", "circle", "mitten"]))
+    foot_style = "oval"
+    if rng.random() < config.missing_feet_prob:
+        foot_style = "none"
+        missing.append("feet")
+    if schema == "tadpole":
+        missing.append("torso")
+    foot_height = H * 0.04 if foot_style != "none" else 0.0
+    bottom_y = top_y + H
+
+    # Head: big and round; tadpoles are nearly all head.
+    ry = H * {"tadpole": rng.uniform(0.19, 0.27), "transitional": rng.uniform(0.11, 0.16)}.get(
+        schema, rng.uniform(0.085, 0.14))
+    rx = ry * rng.uniform(0.85, 1.2)
+    head_center = np.array([center_x + rng.normal(0, 0.01 * H), top_y + ry])
+    head_angle = float(rng.normal(0.0, 0.08))
+
+    arm_width = H * rng.uniform(0.045, 0.075)
+    leg_width = H * rng.uniform(0.055, 0.095)
+    keypoints = np.zeros((NUM_KEYPOINTS, 3), dtype=np.float64)
+    keypoints[:, 2] = 2
+    torso = spine = neck = None
+    arm_roots: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # side -> (drawn root, shoulder keypoint)
+    legs: list[LimbPlan] = []
+    step = max(2.0, 2.0 * unit)
+
+    spread_wide = rng.random() < 0.3
+    for_legs_angle = {side: np.deg2rad(rng.uniform(12, 30) if spread_wide else rng.uniform(0, 14)) * asym()
+                      for side in (1, -1)}
+
+    if schema == "conventional":
+        neck_length = H * rng.uniform(0.02, 0.05) if rng.random() < config.neck_prob else 0.0
+        torso_top = head_center[1] + ry * (0.97 if neck_length else 0.88) + neck_length
+        torso_height = H * rng.uniform(0.24, 0.34)
+        torso_width = torso_height * rng.uniform(0.55, 0.95)
+        kind = "dress" if rng.random() < config.dress_prob else str(rng.choice(["ellipse", "rect", "rect", "trapezoid"]))
+        cy = torso_top + torso_height / 2
+        if kind in ("ellipse", "rect"):
+            polygon = superellipse(center_x, cy, torso_width / 2, torso_height / 2,
+                                   2.0 if kind == "ellipse" else rng.uniform(3.0, 5.0))
+        else:
+            top_half = torso_width * (rng.uniform(0.28, 0.4) if kind == "dress" else rng.uniform(0.42, 0.55))
+            bottom_half = torso_width * (rng.uniform(0.7, 0.95) if kind == "dress" else rng.uniform(0.3, 0.42))
+            polygon = resample(np.array([[center_x - top_half, torso_top], [center_x + top_half, torso_top],
+                                         [center_x + bottom_half, torso_top + torso_height],
+                                         [center_x - bottom_half, torso_top + torso_height]]), 3.0, closed=True)
+        torso = TorsoPlan(kind, polygon, torso_top, torso_top + torso_height, center_x)
+        if neck_length:
+            neck = np.array([[head_center[0], head_center[1] + ry * 0.9], [center_x, torso_top + 1.0]])
+        if style == "stick":
+            spine = np.array([[head_center[0], head_center[1] + ry * 0.95], [center_x, torso.bottom]])
+        shoulder_y = torso_top + torso_height * rng.uniform(0.06, 0.18)
+        for side in (1, -1):
+            if style == "stick":
+                point = np.array([np.interp(shoulder_y, spine[:, 1], spine[:, 0]), shoulder_y])
+                arm_roots[side] = (point.copy(), point + [side * 0.5, 0])
+            else:
+                half = half_width_at(polygon, shoulder_y, center_x)
+                root = np.array([center_x + side * max(1.0, half - arm_width * 0.4), shoulder_y])
+                key = np.array([center_x + side * max(0.5, half - max(arm_width * 0.35, 2.0)), shoulder_y])
+                arm_roots[side] = (root, key)
+        for side in (1, -1):
+            if style == "stick":
+                hip = spine[1].copy() + [side * 0.5, 0]
+                root = spine[1].copy()
+            else:
+                offset = (torso_width * (rng.uniform(0.35, 0.55) if kind == "dress" else rng.uniform(0.15, 0.3)))
+                hip_y = torso.bottom - torso_height * 0.04
+                while hip_y > torso_top + torso_height * 0.5 and \
+                        half_width_at(polygon, hip_y, center_x) < offset + leg_width * 0.3:
+                    hip_y -= torso_height * 0.03
+                hip = np.array([center_x + side * offset, hip_y])
+                root = hip.copy()
+            angle = for_legs_angle[side]
+            ankle = np.array([root[0] + side * (bottom_y - foot_height - root[1]) * np.tan(angle),
+                              bottom_y - foot_height])
+            legs.append(_leg(rng, side, root, hip, ankle, leg_width * asym(), step))
+    elif schema == "tadpole":
+        for side in (1, -1):
+            angle = np.deg2rad(rng.uniform(60, 110)) * asym()
+            edge = _ellipse_point(head_center, rx, ry, side, angle)
+            inward = _unit(head_center - edge)
+            arm_roots[side] = (edge + inward * arm_width * 0.4, edge + inward * max(arm_width * 0.35, 0.1 * rx))
+        for side in (1, -1):
+            angle = np.deg2rad(rng.uniform(12, 32)) * asym()
+            edge = _ellipse_point(head_center, rx, ry, side, angle)
+            inward = _unit(head_center - edge)
+            root = edge + inward * leg_width * 0.4
+            hip = edge + inward * max(leg_width * 0.35, 0.1 * ry)
+            leg_angle = for_legs_angle[side] + np.deg2rad(rng.uniform(0, 8))
+            ankle = np.array([root[0] + side * (bottom_y - foot_height - root[1]) * np.tan(leg_angle),
+                              bottom_y - foot_height])
+            legs.append(_leg(rng, side, root, hip, ankle, leg_width * asym(), step))
+    else:  # transitional: long legs from the head carry the arms
+        arm_fraction = rng.uniform(0.18, 0.32)
+        hip_fraction = rng.uniform(0.45, 0.55)
+        for side in (1, -1):
+            angle = np.deg2rad(rng.uniform(14, 30))
+            edge = _ellipse_point(head_center, rx, ry, side, angle)
+            root = edge + _unit(head_center - edge) * leg_width * 0.4
+            leg_angle = np.deg2rad(rng.uniform(0, 10)) * asym()
+            ankle = np.array([root[0] + side * (bottom_y - foot_height - root[1]) * np.tan(leg_angle),
+                              bottom_y - foot_height])
+            body_line = np.stack([root, ankle])
+            along = ankle - root
+
+            def at(fraction: float) -> np.ndarray:
+                return root + along * fraction
+
+            knee = at(rng.uniform(0.72, 0.8)) + np.array([side, 0]) * rng.normal(0, 0.02) * H
+            joints = np.stack([at(hip_fraction), knee, ankle])
+            path = _limb_path(np.stack([root, at(hip_fraction), knee, ankle]), step)
+            legs.append(LimbPlan("leg", side, path, joints, leg_width, _unit(ankle - knee)))
+            shoulder = at(arm_fraction)
+            arm_roots[side] = (shoulder + np.array([side * leg_width * 0.1, 0]), shoulder)
+            del body_line
+
+    arms: list[LimbPlan] = []
+    poses = ("down", "out", "up")
+    pose_weights = np.array([0.35, 0.4, 0.25])
+    first_pose = str(rng.choice(poses, p=pose_weights))
+    first_angle = None
+    touching_sides: set[int] = set()
+    if has_arms and rng.random() < config.limb_touching_body_prob:
+        touching_sides.add(int(rng.choice([1, -1])))
+        if rng.random() < 0.4:
+            touching_sides = {1, -1}
+    arm_length = H * (rng.uniform(0.3, 0.44) if schema != "conventional" else rng.uniform(0.26, 0.4))
+    for side in (1, -1):
+        root, shoulder = arm_roots[side]
+        length = arm_length * asym()
+        if not has_arms:
+            # Annotators put the joints of a figure without arms on its body.
+            down = np.array([0.0, 1.0]) * (0.08 * H)
+            inward = np.array([-side, 0.0]) * 0.02 * H
+            joints = np.stack([shoulder, shoulder + down * 0.5 + inward, shoulder + down + inward])
+            arms_joint = joints
+            keypoints[_side_key(side, "shoulder"), :2] = arms_joint[0]
+            keypoints[_side_key(side, "elbow"), :2] = arms_joint[1]
+            keypoints[_side_key(side, "wrist"), :2] = arms_joint[2]
+            continue
+        if side in touching_sides:
+            # The hand rests on the body or a leg: the limb touches it away from any joint.
+            leg = next(limb for limb in legs if limb.side == side)
+            target_index = int(len(leg.path) * rng.uniform(0.2, 0.45)) if schema != "conventional" else None
+            if target_index is not None:
+                target = leg.path[target_index] + np.array([side * leg.width * 0.35, 0.0])
+            else:
+                y = torso.top + (torso.bottom - torso.top) * rng.uniform(0.6, 0.85)
+                target = np.array([torso.center_x + side * (half_width_at(torso.polygon, y, torso.center_x)
+                                                            + (0.0 if style == "stick" else arm_width * 0.2)), y])
+            reach = target - root
+            out = side * (abs(reach[1]) * 0.35 + arm_width)
+            elbow = root + reach * 0.5 + np.array([out, 0.0])
+            joints = np.stack([root, elbow, target])
+        else:
+            pose = first_pose if (first_angle is None or rng.random() >= config.independent_arm_pose_prob) \
+                else str(rng.choice(poses, p=pose_weights))
+            low, high = {"down": (20, 50), "out": (65, 110), "up": (115, 160)}[pose]
+            if first_angle is not None and pose == first_pose:
+                angle = first_angle + np.deg2rad(rng.normal(0, 8))
+            else:
+                angle = np.deg2rad(rng.uniform(low, high))
+            first_angle = angle if first_angle is None else first_angle
+            bend = np.deg2rad(rng.normal(0, 18))
+            upper = length * rng.uniform(0.45, 0.55)
+            elbow = root + _direction(side, angle) * upper
+            wrist = elbow + _direction(side, angle + bend) * (length - upper)
+            joints = np.stack([root, elbow, wrist])
+        path = _limb_path(joints, step)
+        key_joints = joints.copy()
+        key_joints[0] = shoulder
+        limb = LimbPlan("arm", side, path, key_joints, arm_width * asym(), _unit(joints[2] - joints[1]),
+                        touching=side in touching_sides)
+        arms.append(limb)
+
+    if rng.random() < config.detached_limb_prob:
+        candidates = [limb for limb in arms if not limb.touching] * 2 + legs
+        limb = candidates[int(rng.integers(len(candidates)))]
+        head_outline = superellipse(head_center[0], head_center[1], rx, ry, 2.0, 72)
+        bodies = [head_outline] + ([torso.polygon] if torso is not None else [])
+        # Every other limb is an obstacle too: legs close together, an arm carried by a transitional leg.
+        carriers = [other for other in arms + legs if other is not limb]
+        half = 2.0 * unit if style == "stick" else limb.width / 2
+        # Outline strokes (both sides) and wobble eat into the gap: leave room for them.
+        _detach(limb, bodies, carriers, half + (10.0 + rng.uniform(3.0, 8.0)) * unit, step)
+
+    for limb in arms + legs:
+        names = ("shoulder", "elbow", "wrist") if limb.kind == "arm" else ("hip", "knee", "ankle")
+        for name, point in zip(names, limb.joints):
+            keypoints[_side_key(limb.side, name), :2] = point
+
+    # Face.
+    eye_y = head_center[1] - ry * rng.uniform(0.05, 0.3)
+    eye_dx = rx * rng.uniform(0.28, 0.45)
+    eyes = np.array([[head_center[0] + eye_dx, eye_y], [head_center[0] - eye_dx, eye_y]])
+    keypoints[_K["left_eye"], :2] = eyes[0]
+    keypoints[_K["right_eye"], :2] = eyes[1]
+    keypoints[_K["nose"], :2] = [head_center[0] + rng.normal(0, 0.03) * rx, head_center[1] + ry * rng.uniform(0.0, 0.12)]
+    keypoints[_K["left_ear"], :2] = [head_center[0] + rx * 0.8, eye_y]
+    keypoints[_K["right_ear"], :2] = [head_center[0] - rx * 0.8, eye_y]
+
+    foot_directions: dict[int, int] = {}
+    if foot_style != "none":
+        if rng.random() < config.twisted_perspective_prob:
+            same = int(rng.choice([1, -1]))
+            foot_directions = {side: (same if rng.random() < 0.6 else side) for side in (1, -1)}
+        else:
+            foot_directions = {1: 0, -1: 0}
+
+    extras = []
+    for name, probability in (("animal_ears", config.animal_ears_prob), ("crown", config.crown_prob),
+                              ("hat", config.hat_prob), ("tail", config.tail_prob)):
+        if rng.random() < probability:
+            extras.append(name)
+    if "crown" in extras and "hat" in extras:
+        extras.remove("hat")
+    hair = None
+    if rng.random() < config.hair_prob:
+        choices = ["long", "scribble"] if ("hat" in extras or "crown" in extras) else ["spiky", "scribble", "long", "curls"]
+        hair = str(rng.choice(choices))
+    return FigurePlan(
+        schema=schema, style=style, height=H, head_center=head_center, head_radii=(float(rx), float(ry)),
+        head_angle=head_angle, torso=torso, spine=spine, neck=neck, arms=arms, legs=legs, keypoints=keypoints,
+        hand_style=hand_style, foot_style=foot_style, foot_directions=foot_directions, eyes=eyes,
+        eye_style=str(rng.choice(["dot", "dot", "circle", "line"])),
+        smile=bool(rng.random() < config.smile_prob), nose=bool(rng.random() < config.nose_prob),
+        hair=hair, extras=extras, buttons=bool(schema == "conventional" and rng.random() < config.buttons_prob),
+        missing_parts=missing,
+    )
+
+
+def _clearance(points: np.ndarray, bodies: list[np.ndarray], carriers: list[LimbPlan]) -> float:
+    """Smallest distance from ``points`` to the body outlines (negative inside) and to carrying limbs' edges."""
+    best = np.inf
+    for outline in bodies:
+        contour = outline.astype(np.float32).reshape(-1, 1, 2)
+        for x, y in points[::2]:
+            best = min(best, -cv2.pointPolygonTest(contour, (float(x), float(y)), True))
+    for carrier in carriers:
+        d = np.hypot(*(points[::2, None, :] - carrier.path[None, ::2, :]).transpose(2, 0, 1)).min()
+        best = min(best, d - carrier.width / 2)
+    return float(best)
+
+
+def _detach(limb: LimbPlan, bodies: list[np.ndarray], carriers: list[LimbPlan], clearance_px: float,
+            step_px: float) -> None:
+    """Move a limb away from the body until a visible gap separates it (paper, Figure Segmentation: limbs
+    "drawn separated" defeat the flood-fill segmenter). The shoulder/hip keypoint stays on the body."""
+    direction = np.array([limb.side, 0.0]) if limb.kind == "arm" else _unit(np.array([0.3 * limb.side, 1.0]))
+    shift = np.zeros(2)
+    for _ in range(60):
+        if _clearance(limb.path + shift, bodies, carriers) >= clearance_px:
+            break
+        shift += direction * step_px
+    limb.path = limb.path + shift
+    limb.joints[1:] = limb.joints[1:] + shift
+    limb.detached = True
+
+
+def _leg(rng: np.random.Generator, side: int, root: np.ndarray, hip: np.ndarray, ankle: np.ndarray, width: float,
+         step: float) -> LimbPlan:
+    along = ankle - root
+    normal = np.array([-along[1], along[0]]) / max(np.hypot(*along), 1e-9)
+    knee = root + along * rng.uniform(0.45, 0.55) + normal * rng.normal(0, 0.04) * np.hypot(*along)
+    joints = np.stack([hip, knee, ankle])
+    path = _limb_path(np.stack([root, knee, ankle]), step)
+    return LimbPlan("leg", side, path, joints, width, _unit(ankle - knee))
