@@ -91,10 +91,15 @@ def run_quickstart(out_dir: str | os.PathLike, resolved: ResolvedConfig) -> Quic
     dataset = load_coco(annotations)  # strict: the generator's output must be valid
     if step("validate"):
         statuses = check_image_files(dataset, images_dir)
-        summary = summarize(statuses)
-        atomic_write_json(validation_report, {"annotations": str(annotations), "num_images": len(dataset),
-                                              "num_annotations": dataset.num_annotations, "problems": [],
-                                              "image_files": summary}, indent=1)
+        report = {"annotations": str(annotations), "num_images": len(dataset),
+                  "num_annotations": dataset.num_annotations, "problems": [], "image_files": summarize(statuses)}
+        noisy_path = data_dir / "annotations_noisy.json"
+        if noisy_path.exists():
+            # User-accepted style labels may be bad on purpose (a box jittered past the page edge): report, don't fail.
+            noisy = load_coco(noisy_path, lenient=True)
+            report["noisy_annotations"] = {"path": str(noisy_path), "num_annotations": noisy.num_annotations,
+                                           "skipped": [p.to_dict() for p in noisy.skipped]}
+        atomic_write_json(validation_report, report, indent=1)
         finish("validate")
 
     stats_md = out_dir / "stats.md"
@@ -147,6 +152,8 @@ def _report_markdown(out_dir: Path, resolved: ResolvedConfig, stats: dict, valid
         f"{stats['num_annotations']} figures), images in `data/images/`",
         f"- validation: {len(validation.get('problems', []))} problems; image files: "
         + ", ".join(f"{k} {v}" for k, v in files.items()),
+        f"- noisy (user-accepted style) labels: `data/annotations_noisy.json`, "
+        f"{len(validation.get('noisy_annotations', {}).get('skipped', []))} records fail validation",
         "- statistics: `stats.md`, `stats.json`",
         "- splits: `splits/index.json`",
         "- gallery: `gallery.png`",

@@ -9,7 +9,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="YAML", help="config file (mmdetection style, `_base_` inheritance)")
     parser.add_argument(
         "--set", dest="overrides", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
-        help="override config values, e.g. --set synth.image_size_px=256 splits.val_size=50",
+        help="override config values, e.g. --set synth.photo.image_long_side_px=256 splits.val_size=50 (quickstart) or photo.image_long_side_px=256 (synth)",
     )
 
 

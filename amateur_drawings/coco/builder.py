@@ -223,7 +223,10 @@ class DatasetBuilder:
 
     def add_annotation_lazy(self, index: int, record: Any) -> None:
         """Fast path for a well-formed record from the simdjson reader: numbers go to the columns as raw buffers,
-        without a Python float per coordinate. Anything unusual takes the checked path of :meth:`add_annotation`."""
+        without a Python float per coordinate. Anything unusual takes the checked path of :meth:`add_annotation`.
+
+        ``as_buffer`` flattens nested arrays (``[1, [2], 3, 4]`` passes the length checks below); the reader never
+        hands over records holding such arrays (see ``io._SHORT_ARRAY``)."""
         try:
             ann_id, image_id, category_id = record["id"], record["image_id"], record["category_id"]
             bbox = record["bbox"]
@@ -243,7 +246,6 @@ class DatasetBuilder:
             num_kp = record.get("num_keypoints")
             if num_kp is not None and (type(num_kp) is not int or not 0 <= num_kp <= NUM_KEYPOINTS):
                 raise ValueError
-            arrays = 1  # bbox
             if "keypoints" in keys:
                 keypoints = record["keypoints"]
                 keypoints_buffer = bytes(keypoints.as_buffer(of_type="d"))
@@ -251,7 +253,6 @@ class DatasetBuilder:
                     raise ValueError
                 if num_kp is None:
                     raise ValueError
-                arrays += 1
             elif self.require_keypoints:
                 raise ValueError
             polygon_buffers = []
@@ -264,11 +265,6 @@ class DatasetBuilder:
                     if len(buffer) != 8 * len(polygon) or len(polygon) < 6 or len(polygon) % 2:
                         raise ValueError
                     polygon_buffers.append(buffer)
-                arrays += 1 + len(polygon_buffers)
-            # as_buffer flattens nested arrays, so [1, [2], 3, 4] would pass as a box. Every other value of the
-            # record is a number and every key a known name: its text has one "[" per array, or it is nested.
-            if record.mini.count(b"[") != arrays:
-                raise ValueError
         except (ValueError, TypeError, KeyError, AttributeError):
             self.add_annotation(index, record.as_dict() if hasattr(record, "as_dict") else record)
             return

@@ -321,8 +321,7 @@ def _json_number(value: float) -> int | float:
 def _json_numbers(values: np.ndarray) -> list:
     """Integral values are written as ints (as COCO files usually are: pixel coordinates, visibility flags), others
     as floats. Beyond 2**53 every float is integral; those stay floats (and clear of int64 overflow)."""
-    with np.errstate(invalid="ignore"):
-        integral = np.isfinite(values) & (values == np.round(values)) & (np.abs(values) < 2.0**53)
+    integral = (values == np.round(values)) & (np.abs(values) < 2.0**53)  # False for NaN and infinity too
     if integral.all():
         return values.astype(np.int64).tolist()
     numbers = values.tolist()

@@ -12,6 +12,7 @@ library instead, so the checks can report the bad value.
 from __future__ import annotations
 
 import codecs
+import itertools
 import json
 import os
 import re
@@ -140,7 +141,12 @@ def iter_sections(path: Path) -> Iterator[tuple[str, object]]:
 
 #: A record boundary candidate: the end of an object followed by the next record or the end of the array.
 _BOUNDARY = re.compile(r"\}\s*(?=,\s*\{|\])")
+#: The same, at the end of the array only.
+_ARRAY_END = re.compile(r"\}\s*(?=\])")
 _MAX_CANDIDATES = 4
+#: An array of at most one element. simdjson's ``as_buffer`` flattens nested arrays, so the builder's fast path
+#: would take ``[1, [2], 3, 4]`` for a box; every nested array that passes its length checks holds one of these.
+_SHORT_ARRAY = re.compile(r"\[[^\[\],]*\]")
 
 
 def _iter_array(reader: _BlockReader, decoder: json.JSONDecoder) -> Iterator[object]:
@@ -180,16 +186,33 @@ def _parse_block(reader: _BlockReader) -> tuple[list | None, int]:
         pass
     buffer, start = reader.buffer, reader.position
     cuts = [m.end() for m in _BOUNDARY.finditer(buffer, max(start, len(buffer) - (1 << 20)))]
-    for end in reversed(cuts[-_MAX_CANDIDATES:]):
+    # The last cuts, then (as they may all lie past this array, in the next section) the first ends of an array:
+    # the first of those that parses is this array's end.
+    array_ends = (m.end() for m in itertools.islice(_ARRAY_END.finditer(buffer, start), _MAX_CANDIDATES))
+    for end in itertools.chain(reversed(cuts[-_MAX_CANDIDATES:]), array_ends):
         try:
             document = simdjson.Parser().parse(("[" + buffer[start:end] + "]").encode("utf-8"))
         # A cut inside a record or a string, or a value simdjson rejects (NaN: ValueError; integers beyond 64 bits
         # and very deep nesting: RuntimeError).
         except (ValueError, RuntimeError):
             continue
+        if _has_nested_short_array(buffer, start, end):
+            return None, reader.consumed_chars + end
         reader.position = end
         return list(document), 0
     return None, reader.consumed_chars + (cuts[-1] if cuts else len(buffer))
+
+
+def _has_nested_short_array(text: str, start: int, end: int) -> bool:
+    """Whether ``text[start:end]`` holds an array of at most one element inside another array (rare: numbers only
+    come nested like that in malformed records, which the checked path then reports)."""
+    for match in _SHORT_ARRAY.finditer(text, start, end):
+        before = match.start() - 1
+        while text[before] in _WHITESPACE:
+            before -= 1
+        if text[before] in "[,":
+            return True
+    return False
 
 
 def load_coco(

@@ -35,13 +35,41 @@ def mask_to_rle(mask: np.ndarray) -> dict:
     return {"size": [int(v) for v in rle["size"]], "counts": rle["counts"].decode("ascii")}
 
 
-def mask_to_polygon(mask: np.ndarray) -> np.ndarray:
-    """Outer contour of the largest connected region as a flat float array ``[x1, y1, ...]`` (empty if none)."""
-    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+def mask_to_polygon(mask: np.ndarray, epsilon_px: float = 0.35) -> np.ndarray:
+    """The outer boundary of the largest region as a flat COCO polygon ``[x1, y1, ...]`` that rasterises back to
+    the mask (empty array when the mask is empty).
+
+    cv2 contours run through the centres of boundary pixels, so a polygon made of them loses half a pixel all
+    round (a 3-px stroke would lose a third of its area). Each point is pushed half a pixel outward, onto the pixel
+    edges, and shifted by half a pixel into COCO's continuous coordinates, where pixel ``i`` spans ``[i, i + 1)``;
+    thin stick-figure masks then keep IoU > 0.97 with their polygon. ``epsilon_px`` simplifies the outline
+    (``cv2.approxPolyDP``); 0 keeps every boundary pixel.
+    """
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return np.zeros(0, dtype=np.float64)
-    largest = max(contours, key=cv2.contourArea)
-    return largest.reshape(-1).astype(np.float64)
+    contour = max(contours, key=cv2.contourArea).reshape(-1, 2).astype(np.float64)
+    if len(contour) < 3:
+        x, y = contour[0]
+        return np.array([x, y, x + 1, y, x + 1, y + 1, x, y + 1], dtype=np.float64)
+    tangent = np.roll(contour, -1, axis=0) - np.roll(contour, 1, axis=0)
+    normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+    normal /= np.maximum(np.abs(normal).max(axis=1, keepdims=True), 1e-9)
+    x, y = contour[:, 0], contour[:, 1]
+    signed_area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    outward = 1.0 if signed_area > 0 else -1.0
+    points = contour + outward * 0.5 * normal
+    if epsilon_px > 0 and len(points) > 8:
+        points = cv2.approxPolyDP(points.astype(np.float32).reshape(-1, 1, 2), epsilon_px, True).reshape(-1, 2)
+    return (points.astype(np.float64) + 0.5).reshape(-1)
+
+
+def polygon_iou(polygon: np.ndarray, mask: np.ndarray) -> float:
+    """IoU between a COCO polygon rasterised by pycocotools and a bool mask."""
+    raster = polygons_to_mask([polygon], *mask.shape)
+    mask = mask.astype(bool)
+    union = np.logical_or(raster, mask).sum()
+    return float(np.logical_and(raster, mask).sum() / union) if union else 1.0
 
 
 def mask_bbox_xywh(mask: np.ndarray) -> np.ndarray:

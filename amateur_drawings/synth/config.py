@@ -84,6 +84,10 @@ class FigureConfig(StrictModel):
     small_height_fraction: tuple[float, float] = (0.22, 0.4)
     small_figure_prob: float = _probability(0.15)
     second_figure_prob: float = _probability(0.12)
+    #: The second figure is drawn with the first one's medium (otherwise one is drawn afresh).
+    second_figure_same_medium_prob: float = _probability(0.7)
+    #: Legs spread wide (12-30 degrees each) rather than nearly parallel.
+    legs_apart_prob: float = _probability(0.3)
     #: Relative left/right difference of limb lengths, angles and widths (children's figures are asymmetric).
     asymmetry: float = Field(default=0.15, ge=0.0, le=0.5)
     #: Each arm picks its own pose with this probability, otherwise it mirrors the other arm.
@@ -152,6 +156,9 @@ class PhotoConfig(StrictModel):
     image_long_side_px: int = Field(default=512, ge=64, le=4096)
     #: Long side / short side of the photo, one picked per image.
     aspect_ratios: tuple[float, ...] = (4 / 3, 4 / 3, 3 / 2, 1.0, 16 / 9)
+    #: The phone is held the way the page lies (portrait page, portrait photo) ...
+    orientation_follows_page_prob: float = _probability(0.8)
+    #: ... otherwise it is held in portrait with this probability.
     portrait_prob: float = _probability(0.6)
     framing_weights: FramingWeights = FramingWeights()
     table_weights: TableWeights = TableWeights()
@@ -167,6 +174,10 @@ class PhotoConfig(StrictModel):
     #: A hard shadow of the phone, a hand or an arm across the page.
     shadow_prob: float = _probability(0.25)
     blur_prob: float = _probability(0.3)
+    #: Of the blurred photos, the share with motion blur (the rest are out of focus).
+    motion_blur_share: float = _probability(0.35)
+    #: Unblurred photos that the phone over-sharpened (unsharp mask).
+    sharpen_prob: float = _probability(0.3)
     noise_prob: float = _probability(0.6)
     jpeg_prob: float = _probability(0.5)
     jpeg_quality_range: tuple[int, int] = (30, 80)

@@ -8,6 +8,7 @@ which faces the viewer and so lies at larger x, as in COCO.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import cv2
@@ -75,6 +76,27 @@ class FigurePlan:
     def twisted_perspective(self) -> bool:
         return any(d != 0 for d in self.foot_directions.values())
 
+    def scaled(self, factor: float, about: np.ndarray, offset: np.ndarray) -> "FigurePlan":
+        """The same figure scaled by ``factor`` about ``about`` and moved by ``offset`` (page pixels)."""
+
+        def move(points: np.ndarray) -> np.ndarray:
+            return about + (np.asarray(points, dtype=np.float64) - about) * factor + offset
+
+        keypoints = self.keypoints.copy()
+        keypoints[:, :2] = move(keypoints[:, :2])
+        torso = None
+        if self.torso is not None:
+            top, bottom = move(np.array([[self.torso.center_x, self.torso.top], [self.torso.center_x, self.torso.bottom]]))
+            torso = TorsoPlan(self.torso.kind, move(self.torso.polygon), float(top[1]), float(bottom[1]), float(top[0]))
+        limbs = [LimbPlan(limb.kind, limb.side, move(limb.path), move(limb.joints), limb.width * factor,
+                          limb.end_direction.copy(), limb.detached, limb.touching) for limb in self.arms + self.legs]
+        return dataclasses.replace(
+            self, height=self.height * factor, head_center=move(self.head_center),
+            head_radii=(self.head_radii[0] * factor, self.head_radii[1] * factor), torso=torso,
+            spine=None if self.spine is None else move(self.spine), neck=None if self.neck is None else move(self.neck),
+            arms=limbs[:len(self.arms)], legs=limbs[len(self.arms):], keypoints=keypoints, eyes=move(self.eyes),
+            missing_parts=list(self.missing_parts), extras=list(self.extras), foot_directions=dict(self.foot_directions))
+
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / max(float(np.hypot(*v)), 1e-9)
@@ -120,14 +142,41 @@ def _ellipse_point(center: np.ndarray, rx: float, ry: float, side: int, angle_fr
     return center + np.array([side * rx * np.sin(angle_from_down), ry * np.cos(angle_from_down)])
 
 
+@dataclass
+class _Body:
+    """What the schema-specific builders share: the figure's frame and where its limbs grow from."""
+
+    rng: np.random.Generator
+    config: FigureConfig
+    style: str
+    height: float
+    center_x: float
+    bottom_y: float  # where the feet end
+    ankle_y: float  # bottom_y less the feet
+    head_center: np.ndarray
+    rx: float
+    ry: float
+    arm_width: float
+    leg_width: float
+    leg_angles: dict[int, float]
+    step: float
+    torso: TorsoPlan | None = None
+    spine: np.ndarray | None = None
+    neck: np.ndarray | None = None
+    arm_roots: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # side -> (root, shoulder)
+    legs: list[LimbPlan] = field(default_factory=list)
+
+    def asym(self) -> float:
+        return float(np.clip(1.0 + self.rng.normal(0.0, self.config.asymmetry), 0.6, 1.4))
+
+    def ankle_below(self, root: np.ndarray, side: int, angle: float) -> np.ndarray:
+        return np.array([root[0] + side * (self.ankle_y - root[1]) * np.tan(angle), self.ankle_y])
+
+
 def plan_figure(rng: np.random.Generator, config: FigureConfig, schema: str, style: str, center_x: float,
                 top_y: float, height: float, unit: float) -> FigurePlan:
     """Proportions, pose and parts of one figure whose head top is near ``top_y`` and feet near ``top_y + height``."""
     H = height
-
-    def asym() -> float:
-        return float(np.clip(1.0 + rng.normal(0.0, config.asymmetry), 0.6, 1.4))
-
     missing: list[str] = []
     has_arms = rng.random() >= config.missing_arms_prob
     if not has_arms:
@@ -146,8 +195,6 @@ def plan_figure(rng: np.random.Generator, config: FigureConfig, schema: str, sty
         missing.append("feet")
     if schema == "tadpole":
         missing.append("torso")
-    foot_height = H * 0.04 if foot_style != "none" else 0.0
-    bottom_y = top_y + H
 
     # Head: big and round; tadpoles are nearly all head.
     ry = H * {"tadpole": rng.uniform(0.19, 0.27), "transitional": rng.uniform(0.11, 0.16)}.get(
@@ -155,183 +202,24 @@ def plan_figure(rng: np.random.Generator, config: FigureConfig, schema: str, sty
     rx = ry * rng.uniform(0.85, 1.2)
     head_center = np.array([center_x + rng.normal(0, 0.01 * H), top_y + ry])
     head_angle = float(rng.normal(0.0, 0.08))
+    body = _Body(rng=rng, config=config, style=style, height=H, center_x=center_x, bottom_y=top_y + H,
+                 ankle_y=top_y + H - (H * 0.04 if foot_style != "none" else 0.0), head_center=head_center,
+                 rx=rx, ry=ry, arm_width=H * rng.uniform(0.045, 0.075), leg_width=H * rng.uniform(0.055, 0.095),
+                 leg_angles={}, step=max(2.0, 2.0 * unit))
+    spread_wide = rng.random() < config.legs_apart_prob
+    body.leg_angles = {side: np.deg2rad(rng.uniform(12, 30) if spread_wide else rng.uniform(0, 14)) * body.asym()
+                       for side in (1, -1)}
+    {"conventional": _conventional_body, "tadpole": _tadpole_body, "transitional": _transitional_body}[schema](body)
 
-    arm_width = H * rng.uniform(0.045, 0.075)
-    leg_width = H * rng.uniform(0.055, 0.095)
     keypoints = np.zeros((NUM_KEYPOINTS, 3), dtype=np.float64)
     keypoints[:, 2] = 2
-    torso = spine = neck = None
-    arm_roots: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # side -> (drawn root, shoulder keypoint)
-    legs: list[LimbPlan] = []
-    step = max(2.0, 2.0 * unit)
-
-    spread_wide = rng.random() < 0.3
-    for_legs_angle = {side: np.deg2rad(rng.uniform(12, 30) if spread_wide else rng.uniform(0, 14)) * asym()
-                      for side in (1, -1)}
-
-    if schema == "conventional":
-        neck_length = H * rng.uniform(0.02, 0.05) if rng.random() < config.neck_prob else 0.0
-        torso_top = head_center[1] + ry * (0.97 if neck_length else 0.88) + neck_length
-        torso_height = H * rng.uniform(0.24, 0.34)
-        torso_width = torso_height * rng.uniform(0.55, 0.95)
-        kind = "dress" if rng.random() < config.dress_prob else str(rng.choice(["ellipse", "rect", "rect", "trapezoid"]))
-        cy = torso_top + torso_height / 2
-        if kind in ("ellipse", "rect"):
-            polygon = superellipse(center_x, cy, torso_width / 2, torso_height / 2,
-                                   2.0 if kind == "ellipse" else rng.uniform(3.0, 5.0))
-        else:
-            top_half = torso_width * (rng.uniform(0.28, 0.4) if kind == "dress" else rng.uniform(0.42, 0.55))
-            bottom_half = torso_width * (rng.uniform(0.7, 0.95) if kind == "dress" else rng.uniform(0.3, 0.42))
-            polygon = resample(np.array([[center_x - top_half, torso_top], [center_x + top_half, torso_top],
-                                         [center_x + bottom_half, torso_top + torso_height],
-                                         [center_x - bottom_half, torso_top + torso_height]]), 3.0, closed=True)
-        torso = TorsoPlan(kind, polygon, torso_top, torso_top + torso_height, center_x)
-        if neck_length:
-            neck = np.array([[head_center[0], head_center[1] + ry * 0.9], [center_x, torso_top + 1.0]])
-        if style == "stick":
-            spine = np.array([[head_center[0], head_center[1] + ry * 0.95], [center_x, torso.bottom]])
-        shoulder_y = torso_top + torso_height * rng.uniform(0.06, 0.18)
-        for side in (1, -1):
-            if style == "stick":
-                point = np.array([np.interp(shoulder_y, spine[:, 1], spine[:, 0]), shoulder_y])
-                arm_roots[side] = (point.copy(), point + [side * 0.5, 0])
-            else:
-                half = half_width_at(polygon, shoulder_y, center_x)
-                root = np.array([center_x + side * max(1.0, half - arm_width * 0.4), shoulder_y])
-                key = np.array([center_x + side * max(0.5, half - max(arm_width * 0.35, 2.0)), shoulder_y])
-                arm_roots[side] = (root, key)
-        for side in (1, -1):
-            if style == "stick":
-                hip = spine[1].copy() + [side * 0.5, 0]
-                root = spine[1].copy()
-            else:
-                offset = (torso_width * (rng.uniform(0.35, 0.55) if kind == "dress" else rng.uniform(0.15, 0.3)))
-                hip_y = torso.bottom - torso_height * 0.04
-                while hip_y > torso_top + torso_height * 0.5 and \
-                        half_width_at(polygon, hip_y, center_x) < offset + leg_width * 0.3:
-                    hip_y -= torso_height * 0.03
-                hip = np.array([center_x + side * offset, hip_y])
-                root = hip.copy()
-            angle = for_legs_angle[side]
-            ankle = np.array([root[0] + side * (bottom_y - foot_height - root[1]) * np.tan(angle),
-                              bottom_y - foot_height])
-            legs.append(_leg(rng, side, root, hip, ankle, leg_width * asym(), step))
-    elif schema == "tadpole":
-        for side in (1, -1):
-            angle = np.deg2rad(rng.uniform(60, 110)) * asym()
-            edge = _ellipse_point(head_center, rx, ry, side, angle)
-            inward = _unit(head_center - edge)
-            arm_roots[side] = (edge + inward * arm_width * 0.4, edge + inward * max(arm_width * 0.35, 0.1 * rx))
-        for side in (1, -1):
-            angle = np.deg2rad(rng.uniform(12, 32)) * asym()
-            edge = _ellipse_point(head_center, rx, ry, side, angle)
-            inward = _unit(head_center - edge)
-            root = edge + inward * leg_width * 0.4
-            hip = edge + inward * max(leg_width * 0.35, 0.1 * ry)
-            leg_angle = for_legs_angle[side] + np.deg2rad(rng.uniform(0, 8))
-            ankle = np.array([root[0] + side * (bottom_y - foot_height - root[1]) * np.tan(leg_angle),
-                              bottom_y - foot_height])
-            legs.append(_leg(rng, side, root, hip, ankle, leg_width * asym(), step))
-    else:  # transitional: long legs from the head carry the arms
-        arm_fraction = rng.uniform(0.18, 0.32)
-        hip_fraction = rng.uniform(0.45, 0.55)
-        for side in (1, -1):
-            angle = np.deg2rad(rng.uniform(14, 30))
-            edge = _ellipse_point(head_center, rx, ry, side, angle)
-            root = edge + _unit(head_center - edge) * leg_width * 0.4
-            leg_angle = np.deg2rad(rng.uniform(0, 10)) * asym()
-            ankle = np.array([root[0] + side * (bottom_y - foot_height - root[1]) * np.tan(leg_angle),
-                              bottom_y - foot_height])
-            body_line = np.stack([root, ankle])
-            along = ankle - root
-
-            def at(fraction: float) -> np.ndarray:
-                return root + along * fraction
-
-            knee = at(rng.uniform(0.72, 0.8)) + np.array([side, 0]) * rng.normal(0, 0.02) * H
-            joints = np.stack([at(hip_fraction), knee, ankle])
-            path = _limb_path(np.stack([root, at(hip_fraction), knee, ankle]), step)
-            legs.append(LimbPlan("leg", side, path, joints, leg_width, _unit(ankle - knee)))
-            shoulder = at(arm_fraction)
-            arm_roots[side] = (shoulder + np.array([side * leg_width * 0.1, 0]), shoulder)
-            del body_line
-
-    arms: list[LimbPlan] = []
-    poses = ("down", "out", "up")
-    pose_weights = np.array([0.35, 0.4, 0.25])
-    first_pose = str(rng.choice(poses, p=pose_weights))
-    first_angle = None
-    touching_sides: set[int] = set()
-    if has_arms and rng.random() < config.limb_touching_body_prob:
-        touching_sides.add(int(rng.choice([1, -1])))
-        if rng.random() < 0.4:
-            touching_sides = {1, -1}
-    arm_length = H * (rng.uniform(0.3, 0.44) if schema != "conventional" else rng.uniform(0.26, 0.4))
-    for side in (1, -1):
-        root, shoulder = arm_roots[side]
-        length = arm_length * asym()
-        if not has_arms:
-            # Annotators put the joints of a figure without arms on its body.
-            down = np.array([0.0, 1.0]) * (0.08 * H)
-            inward = np.array([-side, 0.0]) * 0.02 * H
-            joints = np.stack([shoulder, shoulder + down * 0.5 + inward, shoulder + down + inward])
-            arms_joint = joints
-            keypoints[_side_key(side, "shoulder"), :2] = arms_joint[0]
-            keypoints[_side_key(side, "elbow"), :2] = arms_joint[1]
-            keypoints[_side_key(side, "wrist"), :2] = arms_joint[2]
-            continue
-        if side in touching_sides:
-            # The hand rests on the body or a leg: the limb touches it away from any joint.
-            leg = next(limb for limb in legs if limb.side == side)
-            target_index = int(len(leg.path) * rng.uniform(0.2, 0.45)) if schema != "conventional" else None
-            if target_index is not None:
-                target = leg.path[target_index] + np.array([side * leg.width * 0.35, 0.0])
-            else:
-                y = torso.top + (torso.bottom - torso.top) * rng.uniform(0.6, 0.85)
-                target = np.array([torso.center_x + side * (half_width_at(torso.polygon, y, torso.center_x)
-                                                            + (0.0 if style == "stick" else arm_width * 0.2)), y])
-            reach = target - root
-            out = side * (abs(reach[1]) * 0.35 + arm_width)
-            elbow = root + reach * 0.5 + np.array([out, 0.0])
-            joints = np.stack([root, elbow, target])
-        else:
-            pose = first_pose if (first_angle is None or rng.random() >= config.independent_arm_pose_prob) \
-                else str(rng.choice(poses, p=pose_weights))
-            low, high = {"down": (20, 50), "out": (65, 110), "up": (115, 160)}[pose]
-            if first_angle is not None and pose == first_pose:
-                angle = first_angle + np.deg2rad(rng.normal(0, 8))
-            else:
-                angle = np.deg2rad(rng.uniform(low, high))
-            first_angle = angle if first_angle is None else first_angle
-            bend = np.deg2rad(rng.normal(0, 18))
-            upper = length * rng.uniform(0.45, 0.55)
-            elbow = root + _direction(side, angle) * upper
-            wrist = elbow + _direction(side, angle + bend) * (length - upper)
-            joints = np.stack([root, elbow, wrist])
-        path = _limb_path(joints, step)
-        key_joints = joints.copy()
-        key_joints[0] = shoulder
-        limb = LimbPlan("arm", side, path, key_joints, arm_width * asym(), _unit(joints[2] - joints[1]),
-                        touching=side in touching_sides)
-        arms.append(limb)
-
-    if rng.random() < config.detached_limb_prob:
-        candidates = [limb for limb in arms if not limb.touching] * 2 + legs
-        limb = candidates[int(rng.integers(len(candidates)))]
-        head_outline = superellipse(head_center[0], head_center[1], rx, ry, 2.0, 72)
-        bodies = [head_outline] + ([torso.polygon] if torso is not None else [])
-        # Every other limb is an obstacle too: legs close together, an arm carried by a transitional leg.
-        carriers = [other for other in arms + legs if other is not limb]
-        half = 2.0 * unit if style == "stick" else limb.width / 2
-        # Outline strokes (both sides) and wobble eat into the gap: leave room for them.
-        _detach(limb, bodies, carriers, half + (10.0 + rng.uniform(3.0, 8.0)) * unit, step)
-
-    for limb in arms + legs:
+    arms = _arms(body, schema, has_arms, keypoints)
+    for limb in arms + body.legs:
         names = ("shoulder", "elbow", "wrist") if limb.kind == "arm" else ("hip", "knee", "ankle")
         for name, point in zip(names, limb.joints):
             keypoints[_side_key(limb.side, name), :2] = point
 
-    # Face.
+    # Face: eyes, nose and ears are keypoints whether or not the child drew them.
     eye_y = head_center[1] - ry * rng.uniform(0.05, 0.3)
     eye_dx = rx * rng.uniform(0.28, 0.45)
     eyes = np.array([[head_center[0] + eye_dx, eye_y], [head_center[0] - eye_dx, eye_y]])
@@ -362,13 +250,183 @@ def plan_figure(rng: np.random.Generator, config: FigureConfig, schema: str, sty
         hair = str(rng.choice(choices))
     return FigurePlan(
         schema=schema, style=style, height=H, head_center=head_center, head_radii=(float(rx), float(ry)),
-        head_angle=head_angle, torso=torso, spine=spine, neck=neck, arms=arms, legs=legs, keypoints=keypoints,
-        hand_style=hand_style, foot_style=foot_style, foot_directions=foot_directions, eyes=eyes,
+        head_angle=head_angle, torso=body.torso, spine=body.spine, neck=body.neck, arms=arms, legs=body.legs,
+        keypoints=keypoints, hand_style=hand_style, foot_style=foot_style, foot_directions=foot_directions, eyes=eyes,
         eye_style=str(rng.choice(["dot", "dot", "circle", "line"])),
         smile=bool(rng.random() < config.smile_prob), nose=bool(rng.random() < config.nose_prob),
         hair=hair, extras=extras, buttons=bool(schema == "conventional" and rng.random() < config.buttons_prob),
         missing_parts=missing,
     )
+
+
+def _conventional_body(body: _Body) -> None:
+    """A torso below the head (with a neck, sometimes); arms from its shoulders, legs from its bottom."""
+    rng, H, center_x = body.rng, body.height, body.center_x
+    neck_length = H * rng.uniform(0.02, 0.05) if rng.random() < body.config.neck_prob else 0.0
+    torso_top = body.head_center[1] + body.ry * (0.97 if neck_length else 0.88) + neck_length
+    torso_height = H * rng.uniform(0.24, 0.34)
+    torso_width = torso_height * rng.uniform(0.55, 0.95)
+    kind = "dress" if rng.random() < body.config.dress_prob else str(rng.choice(["ellipse", "rect", "rect", "trapezoid"]))
+    if kind in ("ellipse", "rect"):
+        polygon = superellipse(center_x, torso_top + torso_height / 2, torso_width / 2, torso_height / 2,
+                               2.0 if kind == "ellipse" else rng.uniform(3.0, 5.0))
+    else:
+        top_half = torso_width * (rng.uniform(0.28, 0.4) if kind == "dress" else rng.uniform(0.42, 0.55))
+        bottom_half = torso_width * (rng.uniform(0.7, 0.95) if kind == "dress" else rng.uniform(0.3, 0.42))
+        polygon = resample(np.array([[center_x - top_half, torso_top], [center_x + top_half, torso_top],
+                                     [center_x + bottom_half, torso_top + torso_height],
+                                     [center_x - bottom_half, torso_top + torso_height]]), 3.0, closed=True)
+    torso = body.torso = TorsoPlan(kind, polygon, torso_top, torso_top + torso_height, center_x)
+    if neck_length:
+        body.neck = np.array([[body.head_center[0], body.head_center[1] + body.ry * 0.9], [center_x, torso_top + 1.0]])
+    stick = body.style == "stick"
+    if stick:
+        body.spine = np.array([[body.head_center[0], body.head_center[1] + body.ry * 0.95], [center_x, torso.bottom]])
+    shoulder_y = torso_top + torso_height * rng.uniform(0.06, 0.18)
+    for side in (1, -1):
+        if stick:
+            point = np.array([np.interp(shoulder_y, body.spine[:, 1], body.spine[:, 0]), shoulder_y])
+            body.arm_roots[side] = (point.copy(), point + [side * 0.5, 0])
+        else:
+            half = half_width_at(polygon, shoulder_y, center_x)
+            root = np.array([center_x + side * max(1.0, half - body.arm_width * 0.4), shoulder_y])
+            key = np.array([center_x + side * max(0.5, half - max(body.arm_width * 0.35, 2.0)), shoulder_y])
+            body.arm_roots[side] = (root, key)
+    for side in (1, -1):
+        if stick:
+            root = body.spine[1].copy()
+            hip = root + [side * 0.5, 0]
+        else:
+            offset = torso_width * (rng.uniform(0.35, 0.55) if kind == "dress" else rng.uniform(0.15, 0.3))
+            hip_y = torso.bottom - torso_height * 0.04
+            # Move up until the leg's top sits inside the (rounded) torso.
+            while hip_y > torso_top + torso_height * 0.5 and \
+                    half_width_at(polygon, hip_y, center_x) < offset + body.leg_width * 0.3:
+                hip_y -= torso_height * 0.03
+            hip = np.array([center_x + side * offset, hip_y])
+            root = hip.copy()
+        ankle = body.ankle_below(root, side, body.leg_angles[side])
+        body.legs.append(_leg(rng, side, root, hip, ankle, body.leg_width * body.asym(), body.step))
+
+
+def _tadpole_body(body: _Body) -> None:
+    """Arms from the head's sides and legs from its bottom; shoulders and hips are on the head."""
+    rng, center = body.rng, body.head_center
+    for side in (1, -1):
+        edge = _ellipse_point(center, body.rx, body.ry, side, np.deg2rad(rng.uniform(60, 110)) * body.asym())
+        inward = _unit(center - edge)
+        body.arm_roots[side] = (edge + inward * body.arm_width * 0.4,
+                                edge + inward * max(body.arm_width * 0.35, 0.1 * body.rx))
+    for side in (1, -1):
+        edge = _ellipse_point(center, body.rx, body.ry, side, np.deg2rad(rng.uniform(12, 32)) * body.asym())
+        inward = _unit(center - edge)
+        root = edge + inward * body.leg_width * 0.4
+        hip = edge + inward * max(body.leg_width * 0.35, 0.1 * body.ry)
+        ankle = body.ankle_below(root, side, body.leg_angles[side] + np.deg2rad(rng.uniform(0, 8)))
+        body.legs.append(_leg(rng, side, root, hip, ankle, body.leg_width * body.asym(), body.step))
+
+
+def _transitional_body(body: _Body) -> None:
+    """Two long legs from the head, no line between them; the arms have dropped onto the legs."""
+    rng = body.rng
+    arm_fraction = rng.uniform(0.18, 0.32)
+    hip_fraction = rng.uniform(0.45, 0.55)
+    for side in (1, -1):
+        edge = _ellipse_point(body.head_center, body.rx, body.ry, side, np.deg2rad(rng.uniform(14, 30)))
+        root = edge + _unit(body.head_center - edge) * body.leg_width * 0.4
+        ankle = body.ankle_below(root, side, np.deg2rad(rng.uniform(0, 10)) * body.asym())
+        along = ankle - root
+        hip = root + along * hip_fraction
+        knee = root + along * rng.uniform(0.72, 0.8) + np.array([side, 0]) * rng.normal(0, 0.02) * body.height
+        path = _limb_path(np.stack([root, hip, knee, ankle]), body.step)
+        body.legs.append(LimbPlan("leg", side, path, np.stack([hip, knee, ankle]), body.leg_width, _unit(ankle - knee)))
+        shoulder = root + along * arm_fraction
+        body.arm_roots[side] = (shoulder + np.array([side * body.leg_width * 0.1, 0]), shoulder)
+
+
+_ARM_POSES = ("down", "out", "up")
+_ARM_POSE_WEIGHTS = np.array([0.35, 0.4, 0.25])
+#: Arm angle from straight down, turning outward, per pose (degrees).
+_ARM_POSE_ANGLES = {"down": (20, 50), "out": (65, 110), "up": (115, 160)}
+
+
+def _arms(body: _Body, schema: str, has_arms: bool, keypoints: np.ndarray) -> list[LimbPlan]:
+    """Both arms in a pose (down, out or up, mirrored or not), or hands resting on the body; none if missing."""
+    rng, config, H = body.rng, body.config, body.height
+    if not has_arms:
+        # Annotators put the joints of a figure without arms on its body.
+        for side in (1, -1):
+            shoulder = body.arm_roots[side][1]
+            down, inward = np.array([0.0, 0.08 * H]), np.array([-side * 0.02 * H, 0.0])
+            for name, point in zip(("shoulder", "elbow", "wrist"),
+                                   (shoulder, shoulder + down * 0.5 + inward, shoulder + down + inward)):
+                keypoints[_side_key(side, name), :2] = point
+        return []
+    first_pose = str(rng.choice(_ARM_POSES, p=_ARM_POSE_WEIGHTS))
+    first_angle = None
+    touching: set[int] = set()
+    if rng.random() < config.limb_touching_body_prob:
+        touching = {1, -1} if rng.random() < 0.4 else {int(rng.choice([1, -1]))}
+    arm_length = H * (rng.uniform(0.3, 0.44) if schema != "conventional" else rng.uniform(0.26, 0.4))
+    on_torso = schema == "conventional" and (body.style != "stick" or body.torso.kind == "dress")
+    arms = []
+    for side in (1, -1):
+        root, shoulder = body.arm_roots[side]
+        length = arm_length * body.asym()
+        if side in touching:
+            # The hand rests on the body or a leg: the limb touches it away from any joint (a failure mode of the
+            # paper's segmenter).
+            if on_torso:
+                torso = body.torso
+                y = torso.top + (torso.bottom - torso.top) * rng.uniform(0.6, 0.85)
+                edge = half_width_at(torso.polygon, y, torso.center_x) + (0.0 if body.style == "stick" else body.arm_width * 0.2)
+                target = np.array([torso.center_x + side * edge, y])
+            else:
+                leg = next(limb for limb in body.legs if limb.side == side)
+                target = leg.path[int(len(leg.path) * rng.uniform(0.2, 0.45))] + np.array([side * leg.width * 0.35, 0.0])
+            reach = target - root
+            elbow = root + reach * 0.5 + np.array([side * (abs(reach[1]) * 0.35 + body.arm_width), 0.0])
+            joints = np.stack([root, elbow, target])
+        else:
+            pose = first_pose if (first_angle is None or rng.random() >= config.independent_arm_pose_prob) \
+                else str(rng.choice(_ARM_POSES, p=_ARM_POSE_WEIGHTS))
+            if first_angle is not None and pose == first_pose:
+                angle = first_angle + np.deg2rad(rng.normal(0, 8))  # mirrored, give or take
+            else:
+                angle = np.deg2rad(rng.uniform(*_ARM_POSE_ANGLES[pose]))
+            first_angle = angle if first_angle is None else first_angle
+            bend = np.deg2rad(rng.normal(0, 18))
+            upper = length * rng.uniform(0.45, 0.55)
+            elbow = root + _direction(side, angle) * upper
+            joints = np.stack([root, elbow, elbow + _direction(side, angle + bend) * (length - upper)])
+        key_joints = joints.copy()
+        key_joints[0] = shoulder
+        arms.append(LimbPlan("arm", side, _limb_path(joints, body.step), key_joints, body.arm_width * body.asym(),
+                             _unit(joints[2] - joints[1]), touching=side in touching))
+    return arms
+
+
+def detach_a_limb(plan: FigurePlan, rng: np.random.Generator, config: FigureConfig, unit: float) -> None:
+    """With ``config.detached_limb_prob``, move one limb off the body (in place, keypoints included).
+
+    Done after the plan is fitted to the page, so that shrinking the figure cannot close the gap again.
+    """
+    if rng.random() >= config.detached_limb_prob:
+        return
+    candidates = [limb for limb in plan.arms if not limb.touching] * 2 + plan.legs
+    limb = candidates[int(rng.integers(len(candidates)))]
+    rx, ry = plan.head_radii
+    bodies = [superellipse(plan.head_center[0], plan.head_center[1], rx, ry, 2.0, 72)]
+    if plan.torso is not None:
+        bodies.append(plan.torso.polygon)
+    # Every other limb is an obstacle too: legs close together, an arm carried by a transitional leg.
+    carriers = [other for other in plan.arms + plan.legs if other is not limb]
+    half = 2.0 * unit if plan.style == "stick" else limb.width / 2
+    # Outline strokes (both sides) and wobble eat into the gap: leave room for them.
+    _detach(limb, bodies, carriers, half + (10.0 + rng.uniform(3.0, 8.0)) * unit, max(2.0, 2.0 * unit))
+    names = ("shoulder", "elbow", "wrist") if limb.kind == "arm" else ("hip", "knee", "ankle")
+    for name, point in zip(names[1:], limb.joints[1:]):
+        plan.keypoints[_side_key(limb.side, name), :2] = point
 
 
 def _clearance(points: np.ndarray, bodies: list[np.ndarray], carriers: list[LimbPlan]) -> float:

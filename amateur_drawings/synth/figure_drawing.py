@@ -8,7 +8,7 @@ pixels the ink actually covers (hair, fingers, overshoots).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -51,6 +51,36 @@ def capsule(path: np.ndarray, width: float, end_width: float | None = None, step
     end_cap = cap(points[-1], normal[-1], half[-1, 0], -1.0)
     start_cap = cap(points[0], -normal[0], half[0, 0], -1.0)
     return np.vstack([left, end_cap, right[::-1], start_cap])
+
+
+@dataclass
+class _Inks:
+    main: Ink  # the figure's pen, crayon or marker
+    line: Ink | None  # what outlines are drawn with (None: a solid figure without outlines)
+    outline: dict[str, Ink | None]  # per part: head, torso, arm, leg, hand, foot
+    fills: dict[str, Ink]  # per part, solid figures only
+    face: Ink
+    colorful: bool
+    multicolor: bool
+    outlined: bool
+
+
+@dataclass
+class _Shapes:
+    head_loop: np.ndarray | None = None
+    head_region: np.ndarray | None = None
+    torso_loop: np.ndarray | None = None
+    torso_region: np.ndarray | None = None
+    stick_dress: bool = False
+    body: np.ndarray | None = None  # head | torso raster
+    hands: np.ndarray | None = None
+    feet: np.ndarray | None = None
+    legs: np.ndarray | None = None
+    hand_loops: list = field(default_factory=list)
+    foot_loops: list = field(default_factory=list)
+    finger_paths: list = field(default_factory=list)
+    limb_loops: dict = field(default_factory=dict)  # id(limb) -> loop
+    limb_regions: dict = field(default_factory=dict)  # id(limb) -> raster
 
 
 class _FigurePainter:
@@ -120,143 +150,26 @@ class _FigurePainter:
     # --- the figure ------------------------------------------------------------------------------------------
     def draw(self) -> DrawnFigure:
         plan, rng, cfg = self.plan, self.rng, self.figure_config
-        colorful = self.medium in ("crayon", "marker")
-        main_color = self.pick(_OUTLINE_COLORS)
-        main = self.ink(main_color)
-        multicolor = colorful and rng.random() < cfg.multicolor_prob
-
-        def part_ink(default: Ink) -> Ink:
-            return self.ink(self.pick(list(BRIGHT_COLORS))) if multicolor else default
-
-        style = plan.style
-        outline_ink = main
-        fills: dict[str, Ink] = {}
-        if style == "solid":
-            skin = self.ink(self.pick(_SKIN_COLORS)) if colorful else main
-            shirt = self.ink(self.pick(list(BRIGHT_COLORS))) if colorful else main
-            pants = self.ink(self.pick(list(BRIGHT_COLORS))) if colorful and multicolor else shirt
-            fills = {"head": skin, "torso": shirt, "arm": shirt if rng.random() < 0.6 else skin, "leg": pants,
-                     "hand": skin, "foot": self.ink(self.pick(["black", "brown", "red", "blue"])) if colorful else main}
-            outline_ink = None
-            if rng.random() < cfg.solid_outline_prob:
-                outline_ink = sample_ink(rng, "pen", self.unit) if rng.random() < 0.5 else self.ink("black", 0.7)
-        part_outline = {name: (part_ink(outline_ink) if outline_ink is not None and style == "hollow" else outline_ink)
-                        for name in ("head", "torso", "arm", "leg", "hand", "foot")}
-        if style == "stick":
-            part_outline = {name: main for name in part_outline}
-            if multicolor and rng.random() < 0.5:
-                part_outline["head"] = self.ink(self.pick(_OUTLINE_COLORS))
-        face_ink = outline_ink if outline_ink is not None else self.ink("black", 0.8)
-        if style == "solid" and rng.random() < 0.5:
-            face_ink = sample_ink(rng, "pen", self.unit) if not colorful else self.ink("black", 0.7)
-
-        drawn_outlines = outline_ink is not None or style == "stick"
+        inks = self._choose_inks()
         open_parts: set[str] = set()
-        if style != "stick" and drawn_outlines and rng.random() < cfg.open_outline_prob:
+        if plan.style != "stick" and inks.outlined and rng.random() < cfg.open_outline_prob:
             candidates = ["head"] + (["torso"] if plan.torso is not None else []) + ["arm", "leg"]
             open_parts = set(rng.choice(candidates, size=int(rng.integers(1, 3)), replace=False).tolist())
-
-        rx, ry = plan.head_radii
-        head_size = 2 * max(rx, ry)
-        head_loop = self.loop(ellipse_path(plan.head_center, rx, ry, plan.head_angle, step_px=2.0), head_size, lumpy=0.06)
-        head_region = self.region(head_loop)
-        torso_loop = torso_region = None
-        stick_dress = style == "stick" and plan.torso is not None and plan.torso.kind == "dress"
-        if plan.torso is not None and (style != "stick" or stick_dress):
-            torso_size = plan.torso.bottom - plan.torso.top
-            torso_loop = self.loop(plan.torso.polygon, torso_size, lumpy=0.05)
-            torso_region = self.region(torso_loop)
-        body = head_region | torso_region if torso_region is not None else head_region.copy()
-
-        limb_loops: dict[int, np.ndarray] = {}
-        limb_regions: dict[int, np.ndarray] = {}
-        hand_regions = np.zeros(self.shape, np.uint8)
-        foot_regions = np.zeros(self.shape, np.uint8)
-        hand_loops, foot_loops, finger_paths = [], [], []
-        for limb in plan.arms:
-            self._hand(limb, style, hand_loops, finger_paths)
-        for loop in hand_loops:
-            hand_regions |= self.region(loop)
-        for limb in plan.legs:
-            loop = self._foot(limb, style)
-            if loop is not None:
-                foot_loops.append(loop)
-                foot_regions |= self.region(loop)
-        if style != "stick":
-            for limb in plan.arms + plan.legs:
-                width_end = limb.width * (self.rng.uniform(0.75, 1.0))
-                limb_loops[id(limb)] = self.loop(capsule(limb.path, limb.width, width_end), limb.width * 3)
-                limb_regions[id(limb)] = self.region(limb_loops[id(limb)])
-        legs_region = np.zeros(self.shape, np.uint8)
-        for limb in plan.legs:
-            if id(limb) in limb_regions:
-                legs_region |= limb_regions[id(limb)]
-
+        shapes = self._shapes()
         # Fills first (multiplicative ink makes the order invisible, but the clip regions need the shapes).
-        if style == "solid":
-            coverage = rng.uniform(0.8, 1.0)
-            clip_limbs = rng.random() < 0.5
-            for limb in plan.legs + plan.arms:
-                self.canvas.scribble_fill(limb_regions[id(limb)], fills[limb.kind], rng, footprint=self.footprint,
-                                          clip_out=body if clip_limbs else None, coverage=coverage)
-            if torso_region is not None:
-                self.canvas.scribble_fill(torso_region, fills["torso"], rng, footprint=self.footprint, coverage=coverage)
-            self.canvas.scribble_fill(head_region, fills["head"], rng, footprint=self.footprint, coverage=coverage)
-            if hand_regions.any():
-                self.canvas.scribble_fill(hand_regions, fills["hand"], rng, footprint=self.footprint)
-            if foot_regions.any():
-                self.canvas.scribble_fill(foot_regions, fills["foot"], rng, footprint=self.footprint)
-        elif style == "stick" and rng.random() < 0.15 and colorful:
-            self.canvas.scribble_fill(head_region, self.ink(self.pick(_SKIN_COLORS)), rng, footprint=self.footprint)
-
-        if drawn_outlines:
-            width = (outline_ink or main).width_px
-            clipped = rng.random() < cfg.limbs_clipped_by_body_prob
-            body_clip = self.shrink(body, width * 0.5) if clipped else None
-            self.outline(head_loop, part_outline["head"], gap="head" in open_parts)
-            if torso_loop is not None:
-                self.outline(torso_loop, part_outline["torso"], clip_out=self.shrink(head_region, width * 0.5)
-                             if clipped else None, gap="torso" in open_parts)
-            if plan.neck is not None:
-                if style == "stick":
-                    pass  # the spine runs through the neck
-                else:
-                    half = max(2.0, plan.height * 0.018)
-                    for sx in (-1, 1):
-                        self.line(plan.neck + [sx * half, 0], part_outline["torso"], plan.height * 0.05,
-                                  clip_out=body_clip, overshoot=False)
-            if plan.spine is not None and not stick_dress:
-                self.line(plan.spine, main, plan.height)
-            arm_clip = body_clip
-            if clipped:
-                arm_clip = body_clip | self.shrink(hand_regions, width * 0.5)
-                if plan.schema == "transitional":
-                    arm_clip |= self.shrink(legs_region, width * 0.5)
-            leg_clip = body_clip | self.shrink(foot_regions, width * 0.5) if clipped else None
-            for limb in plan.arms + plan.legs:
-                clip = arm_clip if limb.kind == "arm" else leg_clip
-                ink = part_outline[limb.kind]
-                if style == "stick":
-                    self.line(limb.path, ink, plan.height, clip_out=self.shrink(hand_regions | foot_regions, 1)
-                              if (hand_loops or foot_loops) else None)
-                else:
-                    self.outline(limb_loops[id(limb)], ink, clip_out=clip, gap=limb.kind in open_parts)
-                    if limb.kind in open_parts:
-                        open_parts.discard(limb.kind)  # one open limb of that kind is enough
-            for loop in hand_loops:
-                self.outline(loop, part_outline["hand"])
-            for loop in foot_loops:
-                self.outline(loop, part_outline["foot"])
-        finger_ink = part_outline["hand"] or face_ink
-        for path in finger_paths:
-            self.line(path, finger_ink, plan.height * 0.05, width_scale=0.8, overshoot=False)
-
-        self._face(face_ink, style)
-        self._buttons(face_ink if style == "solid" else main)
-        hair_ink = self.ink(self.pick(_HAIR_COLORS)) if colorful else main
-        self._hair(hair_ink)
-        extras_ink = self.ink(self.pick(["yellow", "orange"])) if colorful else main
-        self._extras(outline_ink or face_ink, extras_ink, head_region, style)
+        if plan.style == "solid":
+            self._colour_in(shapes, inks)
+        elif plan.style == "stick" and inks.colorful and rng.random() < 0.15:
+            self.canvas.scribble_fill(shapes.head_region, self.ink(self.pick(_SKIN_COLORS)), rng, footprint=self.footprint)
+        if inks.outlined:
+            self._outlines(shapes, inks, open_parts)
+        for path in shapes.finger_paths:
+            self.line(path, inks.outline["hand"] or inks.face, plan.height * 0.05, width_scale=0.8, overshoot=False)
+        self._face(inks.face)
+        self._buttons(inks.face if plan.style == "solid" else inks.main)
+        self._hair(self.ink(self.pick(_HAIR_COLORS)) if inks.colorful else inks.main)
+        extras_ink = self.ink(self.pick(["yellow", "orange"])) if inks.colorful else inks.main
+        self._extras(inks.line or inks.face, extras_ink, shapes.head_region, plan.style)
 
         failure_modes = {
             "open_outline": self.open_loops > 0,
@@ -264,13 +177,133 @@ class _FigurePainter:
             "detached_limb": any(limb.detached for limb in plan.arms + plan.legs),
         }
         attributes = {
-            "schema": plan.schema, "style": style, "medium": self.medium, "missing_parts": list(plan.missing_parts),
+            "schema": plan.schema, "style": plan.style, "medium": self.medium, "missing_parts": list(plan.missing_parts),
             "extras": list(plan.extras), "hair": plan.hair, "hands": plan.hand_style, "feet": plan.foot_style,
-            "twisted_perspective": plan.twisted_perspective, "multicolor": bool(multicolor),
+            "twisted_perspective": plan.twisted_perspective, "multicolor": inks.multicolor,
             "torso": plan.torso.kind if plan.torso is not None else None,
             "failure_modes": failure_modes,
         }
         return DrawnFigure(self.footprint, plan.keypoints.copy(), attributes)
+
+    def _choose_inks(self) -> "_Inks":
+        plan, rng = self.plan, self.rng
+        colorful = self.medium in ("crayon", "marker")
+        main = self.ink(self.pick(_OUTLINE_COLORS))
+        multicolor = bool(colorful and rng.random() < self.figure_config.multicolor_prob)
+        line: Ink | None = main
+        fills: dict[str, Ink] = {}
+        if plan.style == "solid":
+            skin = self.ink(self.pick(_SKIN_COLORS)) if colorful else main
+            shirt = self.ink(self.pick(list(BRIGHT_COLORS))) if colorful else main
+            pants = self.ink(self.pick(list(BRIGHT_COLORS))) if colorful and multicolor else shirt
+            fills = {"head": skin, "torso": shirt, "arm": shirt if rng.random() < 0.6 else skin, "leg": pants,
+                     "hand": skin, "foot": self.ink(self.pick(["black", "brown", "red", "blue"])) if colorful else main}
+            line = None
+            if rng.random() < self.figure_config.solid_outline_prob:
+                line = sample_ink(rng, "pen", self.unit) if rng.random() < 0.5 else self.ink("black", 0.7)
+        parts = ("head", "torso", "arm", "leg", "hand", "foot")
+        if plan.style == "stick":
+            outline = {name: main for name in parts}
+            if multicolor and rng.random() < 0.5:
+                outline["head"] = self.ink(self.pick(_OUTLINE_COLORS))
+        elif plan.style == "hollow" and multicolor:
+            outline = {name: self.ink(self.pick(list(BRIGHT_COLORS))) for name in parts}
+        else:
+            outline = {name: line for name in parts}
+        face = line if line is not None else self.ink("black", 0.8)
+        if plan.style == "solid" and rng.random() < 0.5:
+            face = sample_ink(rng, "pen", self.unit) if not colorful else self.ink("black", 0.7)
+        return _Inks(main=main, line=line, outline=outline, fills=fills, face=face, colorful=colorful,
+                     multicolor=multicolor, outlined=line is not None or plan.style == "stick")
+
+    def _shapes(self) -> "_Shapes":
+        """Hand-drawn outlines of every region, their rasters (added to the footprint) and finger strokes."""
+        plan = self.plan
+        rx, ry = plan.head_radii
+        shapes = _Shapes()
+        ideal_head = ellipse_path(plan.head_center, rx, ry, plan.head_angle, step_px=2.0)
+        shapes.head_loop = self.loop(ideal_head, 2 * max(rx, ry), lumpy=0.06)
+        shapes.head_region = self.region(shapes.head_loop)
+        shapes.stick_dress = plan.style == "stick" and plan.torso is not None and plan.torso.kind == "dress"
+        body = shapes.head_region.copy()
+        if plan.torso is not None and (plan.style != "stick" or shapes.stick_dress):
+            shapes.torso_loop = self.loop(plan.torso.polygon, plan.torso.bottom - plan.torso.top, lumpy=0.05)
+            shapes.torso_region = self.region(shapes.torso_loop)
+            body |= shapes.torso_region
+        shapes.body = body
+        shapes.hands = np.zeros(self.shape, np.uint8)
+        shapes.feet = np.zeros(self.shape, np.uint8)
+        for limb in plan.arms:
+            self._hand(limb, plan.style, shapes.hand_loops, shapes.finger_paths)
+        for loop in shapes.hand_loops:
+            shapes.hands |= self.region(loop)
+        for limb in plan.legs:
+            loop = self._foot(limb, plan.style)
+            if loop is not None:
+                shapes.foot_loops.append(loop)
+                shapes.feet |= self.region(loop)
+        shapes.legs = np.zeros(self.shape, np.uint8)
+        if plan.style != "stick":
+            for limb in plan.arms + plan.legs:
+                ideal = capsule(limb.path, limb.width, limb.width * self.rng.uniform(0.75, 1.0))
+                shapes.limb_loops[id(limb)] = self.loop(ideal, limb.width * 3)
+                shapes.limb_regions[id(limb)] = self.region(shapes.limb_loops[id(limb)])
+                if limb.kind == "leg":
+                    shapes.legs |= shapes.limb_regions[id(limb)]
+        return shapes
+
+    def _colour_in(self, shapes: "_Shapes", inks: "_Inks") -> None:
+        plan, rng, fills = self.plan, self.rng, inks.fills
+        coverage = rng.uniform(0.8, 1.0)
+        clip_limbs = rng.random() < 0.5
+        for limb in plan.legs + plan.arms:
+            self.canvas.scribble_fill(shapes.limb_regions[id(limb)], fills[limb.kind], rng, footprint=self.footprint,
+                                      clip_out=shapes.body if clip_limbs else None, coverage=coverage)
+        if shapes.torso_region is not None:
+            self.canvas.scribble_fill(shapes.torso_region, fills["torso"], rng, footprint=self.footprint, coverage=coverage)
+        self.canvas.scribble_fill(shapes.head_region, fills["head"], rng, footprint=self.footprint, coverage=coverage)
+        if shapes.hand_loops:
+            self.canvas.scribble_fill(shapes.hands, fills["hand"], rng, footprint=self.footprint)
+        if shapes.foot_loops:
+            self.canvas.scribble_fill(shapes.feet, fills["foot"], rng, footprint=self.footprint)
+
+    def _outlines(self, shapes: "_Shapes", inks: "_Inks", open_parts: set[str]) -> None:
+        plan, rng = self.plan, self.rng
+        width = (inks.line or inks.main).width_px
+        # Limb outlines usually stop at the body's outline; sometimes they cross it (a see-through body).
+        clipped = rng.random() < self.figure_config.limbs_clipped_by_body_prob
+        body_clip = self.shrink(shapes.body, width * 0.5) if clipped else None
+        self.outline(shapes.head_loop, inks.outline["head"], gap="head" in open_parts)
+        if shapes.torso_loop is not None:
+            self.outline(shapes.torso_loop, inks.outline["torso"], gap="torso" in open_parts,
+                         clip_out=self.shrink(shapes.head_region, width * 0.5) if clipped else None)
+        if plan.neck is not None and plan.style != "stick":  # a stick figure's spine runs through its neck
+            half = max(2.0, plan.height * 0.018)
+            for sx in (-1, 1):
+                self.line(plan.neck + [sx * half, 0], inks.outline["torso"], plan.height * 0.05, clip_out=body_clip,
+                          overshoot=False)
+        if plan.spine is not None and not shapes.stick_dress:
+            self.line(plan.spine, inks.main, plan.height)
+        arm_clip = leg_clip = None
+        if clipped:
+            arm_clip = body_clip | self.shrink(shapes.hands, width * 0.5)
+            if plan.schema == "transitional":
+                arm_clip |= self.shrink(shapes.legs, width * 0.5)
+            leg_clip = body_clip | self.shrink(shapes.feet, width * 0.5)
+        ends = self.shrink(shapes.hands | shapes.feet, 1) if (shapes.hand_loops or shapes.foot_loops) else None
+        for limb in plan.arms + plan.legs:
+            ink = inks.outline[limb.kind]
+            if plan.style == "stick":
+                self.line(limb.path, ink, plan.height, clip_out=ends)
+            else:
+                gap = limb.kind in open_parts
+                open_parts.discard(limb.kind)  # one open limb of each kind is enough
+                self.outline(shapes.limb_loops[id(limb)], ink, clip_out=arm_clip if limb.kind == "arm" else leg_clip,
+                             gap=gap)
+        for loop in shapes.hand_loops:
+            self.outline(loop, inks.outline["hand"])
+        for loop in shapes.foot_loops:
+            self.outline(loop, inks.outline["foot"])
 
     # --- parts ---------------------------------------------------------------------------------------------
     def _hand(self, limb: LimbPlan, style: str, loops: list, fingers: list) -> None:
@@ -313,7 +346,7 @@ class _FigurePainter:
             length *= 0.8
         return self.loop(ellipse_path(center, length / 2, height / 2, rng.normal(0, 0.1), step_px=1.5), length)
 
-    def _face(self, ink: Ink, style: str) -> None:
+    def _face(self, ink: Ink) -> None:
         plan, rng = self.plan, self.rng
         rx, ry = plan.head_radii
         cx, cy = plan.head_center
@@ -462,7 +495,7 @@ class _FigurePainter:
                 length = plan.height * rng.uniform(0.18, 0.3)
                 t = np.linspace(0, 1, 30)
                 path = root + np.stack([side * length * t, -length * 0.45 * np.sin(np.pi * t * rng.uniform(0.8, 1.6))], 1)
-                self.line(path, line_ink if style != "hollow" else line_ink, length, width_scale=1.3)
+                self.line(path, line_ink, length, width_scale=1.3)
 
 
 def draw_figure(canvas: InkCanvas, plan: FigurePlan, rng: np.random.Generator, figure_config: FigureConfig,

@@ -31,7 +31,7 @@ from amateur_drawings.errors import ConfigError
 from amateur_drawings.fileio import atomic_write_bytes, atomic_write_json
 from amateur_drawings.synth.config import SynthConfig
 from amateur_drawings.synth.label_noise import apply_label_noise
-from amateur_drawings.synth.masks import outline_polygon
+from amateur_drawings.coco.masks import mask_to_polygon
 from amateur_drawings.synth.sample import SynthSample, generate_sample
 
 logger = logging.getLogger(__name__)
@@ -81,7 +81,7 @@ def sample_records(sample: SynthSample, config: SynthConfig) -> dict:
         exact.append(record)
         label = apply_label_noise(figure.mask, figure.keypoints, figure.bbox_xywh, noise_rng, config.label_noise,
                                   image_size=(width, height))
-        polygon = figure.polygon if label.edits["mask"] is False else outline_polygon(label.mask)
+        polygon = figure.polygon if label.edits["mask"] is False else mask_to_polygon(label.mask)
         noisy_record = _annotation(label.mask, polygon, label.bbox_xywh, label.keypoints)
         noisy_record["noise"] = label.edits
         noisy.append(noisy_record)

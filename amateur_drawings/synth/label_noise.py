@@ -44,8 +44,7 @@ def _largest(mask: np.ndarray) -> np.ndarray:
 
 def _edit_mask(mask: np.ndarray, keypoints: np.ndarray, edit: str, rng: np.random.Generator) -> np.ndarray:
     mask = mask.astype(np.uint8)
-    x, y, w, h = mask_bbox_xywh(mask)
-    size = max(w, h)
+    size = float(mask_bbox_xywh(mask)[2:].max())
     if edit in ("dilate", "erode"):
         radius = max(1, int(round(size * rng.uniform(0.01, 0.03))))
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
@@ -89,6 +88,9 @@ def apply_label_noise(mask: np.ndarray, keypoints: np.ndarray, bbox_xywh: np.nda
     if rng.random() < config.mask_rate:
         edit = MASK_EDITS[int(rng.integers(len(MASK_EDITS)))]
         edited = _edit_mask(mask, keypoints, edit, rng)
+        if edit == "erode" and edited.sum() < 0.5 * mask.sum():
+            # Thin (stick) figures: a 1-px erosion is all they can take.
+            edited = _largest(cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)))
         if edited.sum() < 0.3 * mask.sum() or np.array_equal(edited.astype(bool), noisy_mask):
             edit = "dilate"  # the edit erased the figure or changed nothing: fall back to a visible edit
             edited = _edit_mask(mask, keypoints, edit, rng)

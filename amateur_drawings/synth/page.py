@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from amateur_drawings.synth.config import SynthConfig
-from amateur_drawings.synth.figure import plan_figure
+from amateur_drawings.synth.figure import detach_a_limb, plan_figure
 from amateur_drawings.synth.figure_drawing import DrawnFigure, draw_figure
 from amateur_drawings.synth.lettering import WORDS, cursive_line, write_word
 from amateur_drawings.synth.strokes import (
@@ -48,7 +48,7 @@ def paper_texture(rng: np.random.Generator, kind: str, shape: tuple[int, int], u
         base = np.array(_PASTEL_PAPERS[int(rng.integers(len(_PASTEL_PAPERS)))], dtype=np.float32)
     else:
         base = np.array([0.96, 0.955, 0.94], dtype=np.float32) + rng.normal(0, 0.012, 3).astype(np.float32)
-    mottle = _low_frequency_noise(rng, shape, int(24 * unit)) * 0.012 + (grain - 0.5) * 0.03
+    mottle = _low_frequency_noise(rng, shape, int(48 * unit)) * 0.007 + (grain - 0.5) * 0.03
     rgb = np.clip(base[None, None, :] * (1.0 + mottle[..., None]), 0.0, 1.0).astype(np.float32)
     if kind in ("lined", "graph"):
         rules = np.zeros(shape, dtype=np.float32)
@@ -94,18 +94,20 @@ def _boxes_overlap(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _place(rng: np.random.Generator, size: tuple[float, float], area: tuple[float, float, float, float],
-           reserved: list[np.ndarray], tries: int = 12) -> np.ndarray | None:
-    """A free ``[x0, y0, x1, y1]`` box of ``size`` inside ``area``, clear of ``reserved`` boxes, or None."""
-    width, height = size
-    for _ in range(tries):
+           reserved: list[np.ndarray], tries: int = 48) -> np.ndarray | None:
+    """A free ``[x0, y0, x1, y1]`` box of ``size`` (or somewhat smaller) inside ``area``, clear of ``reserved``
+    boxes, or None. The box found is added to ``reserved``."""
+    for scale in (1.0, 0.75, 0.55, 0.4):
+        width, height = size[0] * scale, size[1] * scale
         if area[2] - area[0] < width or area[3] - area[1] < height:
-            return None
-        x0 = rng.uniform(area[0], area[2] - width)
-        y0 = rng.uniform(area[1], area[3] - height)
-        box = np.array([x0, y0, x0 + width, y0 + height])
-        if not any(_boxes_overlap(box, other) for other in reserved):
-            reserved.append(box)
-            return box
+            continue
+        for _ in range(max(1, tries // 4)):
+            x0 = rng.uniform(area[0], area[2] - width)
+            y0 = rng.uniform(area[1], area[3] - height)
+            box = np.array([x0, y0, x0 + width, y0 + height])
+            if not any(_boxes_overlap(box, other) for other in reserved):
+                reserved.append(box)
+                return box
     return None
 
 
@@ -239,25 +241,25 @@ class _ScenePainter:
 
 
 def _plan_fitted(rng, config: SynthConfig, schema: str, style: str, area: np.ndarray, height: float, unit: float):
-    """Plan a figure of about ``height`` that fits in ``area`` ``[x0, y0, x1, y1]``, shrinking it if needed."""
-    for _ in range(5):
-        center_x = rng.uniform(area[0] + 0.45 * height, area[2] - 0.45 * height) \
-            if area[2] - area[0] > 0.9 * height else (area[0] + area[2]) / 2
-        top = rng.uniform(area[1] + 0.18 * height, max(area[1] + 0.18 * height, area[3] - height))
-        plan = plan_figure(rng, config.figure, schema, style, center_x, top, height, unit)
-        extent = _figure_extent(plan, 0.06 * height)
-        shift_x = max(0.0, area[0] - extent[0]) - max(0.0, extent[2] - area[2])
-        shift_y = max(0.0, area[1] - extent[1]) - max(0.0, extent[3] - area[3])
-        fits = extent[2] - extent[0] <= area[2] - area[0] and extent[3] - extent[1] <= area[3] - area[1]
-        if fits:
-            if shift_x or shift_y:
-                plan = plan_figure(rng, config.figure, schema, style, center_x + shift_x, top + shift_y, height, unit)
-                extent = _figure_extent(plan, 0.06 * height)
-                if extent[0] < area[0] or extent[2] > area[2] or extent[1] < area[1] or extent[3] > area[3]:
-                    height *= 0.9
-                    continue
-            return plan
-        height *= 0.85
+    """Plan a figure of about ``height`` in ``area`` ``[x0, y0, x1, y1]``; shrink and move it until it fits.
+
+    The plan is drawn once and then transformed, so that what a figure looks like does not depend on whether
+    it fitted (re-drawing until one fits would favour narrow figures, e.g. ones without arms).
+    """
+    center_x = rng.uniform(area[0] + 0.45 * height, area[2] - 0.45 * height) \
+        if area[2] - area[0] > 0.9 * height else (area[0] + area[2]) / 2
+    top = rng.uniform(area[1] + 0.18 * height, max(area[1] + 0.18 * height, area[3] - height))
+    plan = plan_figure(rng, config.figure, schema, style, center_x, top, height, unit)
+    extent = _figure_extent(plan, 0.08 * height)
+    size = extent[2:] - extent[:2]
+    room = area[2:] - area[:2]
+    factor = min(1.0, float(np.min(room / np.maximum(size, 1e-6))))
+    about = (extent[:2] + extent[2:]) / 2
+    low, high = about - size * factor / 2, about + size * factor / 2
+    offset = np.maximum(0.0, area[:2] - low) - np.maximum(0.0, high - area[2:])
+    if factor < 1.0 or offset.any():
+        plan = plan.scaled(factor, about, offset)
+    detach_a_limb(plan, rng, config.figure, unit)
     return plan
 
 
@@ -279,7 +281,8 @@ def render_page(rng: np.random.Generator, config: SynthConfig, page_width: int, 
     for k in range(num_figures):
         schema = figure_cfg.schema_weights.sample(rng)
         style = figure_cfg.style_weights.sample(rng)
-        figure_medium = medium if (k == 0 or rng.random() < 0.7) else config.strokes.medium_weights.sample(rng)
+        figure_medium = medium if (k == 0 or rng.random() < figure_cfg.second_figure_same_medium_prob) \
+            else config.strokes.medium_weights.sample(rng)
         if num_figures == 1:
             fraction = figure_cfg.small_height_fraction if small else figure_cfg.large_height_fraction
             height = rng.uniform(*fraction) * page_height
@@ -372,7 +375,7 @@ def _draw_scene(canvas: InkCanvas, rng: np.random.Generator, config: SynthConfig
         word = str(rng.choice(WORDS))
         letter = min(shape) * rng.uniform(0.04, 0.07)
         text_width = letter * 0.95 * len(word)
-        box = _place(rng, (text_width, letter * 1.4), (pad, pad, width - pad, height - pad), reserved, tries=20)
+        box = _place(rng, (text_width, letter * 1.4), (pad, pad, width - pad, height - pad), reserved, tries=60)
         if box is not None:
             ink = painter.ink(str(rng.choice(["black", "blue", "red", "purple", "green"])), 0.8)
             write_word(canvas, word, box[:2] + [0, letter * 0.2], letter, ink, rng)

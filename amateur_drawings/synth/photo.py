@@ -89,7 +89,6 @@ def choose_homography(rng: np.random.Generator, config: PhotoConfig, page_size: 
         extent = high - low
         room = np.array([out_w, out_h]) - 2 * margin
         factor = min(1.0, float(np.min(room / np.maximum(extent, 1e-6))))
-        shift = np.zeros(2)
         center = (low + high) / 2 * factor + (1 - factor) * np.array([out_w / 2, out_h / 2])
         low2 = center - extent * factor / 2
         high2 = center + extent * factor / 2
@@ -172,11 +171,16 @@ def photograph(rng: np.random.Generator, config: PhotoConfig, page_rgb: np.ndarr
     """The photo of ``page_rgb`` (float32, page pixels) as float32 ``(H, W, 3)`` in [0, 1], and its nuisances."""
     width, height = out_size
     table_kind = config.table_weights.sample(rng)
-    page = np.concatenate([page_rgb, np.ones(page_rgb.shape[:2] + (1,), np.float32)], axis=2)
-    warped = cv2.warpPerspective(page, homography, out_size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+    warped = cv2.warpPerspective(page_rgb, homography, out_size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                                  borderValue=0)
-    alpha = warped[..., 3:4]
-    table_visible = bool(alpha.min() < 0.5)
+    # The sheet's coverage of each photo pixel: its warped outline, anti-aliased (cheaper than warping a channel).
+    page_h, page_w = page_rgb.shape[:2]
+    corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[page_w, 0]], [[page_w, page_h]], [[0, page_h]]],
+                                                np.float64), homography).reshape(-1, 2)
+    coverage = np.zeros((height, width), np.uint8)
+    cv2.fillConvexPoly(coverage, np.round((corners - 0.5) * 16).astype(np.int32), 255, cv2.LINE_AA, 4)
+    alpha = (coverage.astype(np.float32) * np.float32(1 / 255))[..., None]
+    table_visible = bool(coverage.min() < 128)
     if table_visible:
         table = table_texture(rng, table_kind, out_size)
         # The sheet lifts a little off the table: a soft shadow along its edges.
@@ -185,9 +189,9 @@ def photograph(rng: np.random.Generator, config: PhotoConfig, page_rgb: np.ndarr
         shadow = cv2.warpAffine(alpha[..., 0], shift, out_size)
         shadow = cv2.GaussianBlur(shadow, (0, 0), rng.uniform(2, 6) * width / 512)
         table *= 1.0 - rng.uniform(0.15, 0.4) * shadow[..., None]
-        image = table * (1.0 - alpha) + warped[..., :3]
+        image = table * (1.0 - alpha) + warped * alpha
     else:
-        image = np.ascontiguousarray(warped[..., :3])
+        image = warped
         table_kind = None
     nuisances = {"table": table_visible}
 
@@ -211,7 +215,8 @@ def photograph(rng: np.random.Generator, config: PhotoConfig, page_rgb: np.ndarr
     cast = rng.random() < config.color_cast_prob
     tint = np.ones(3, np.float32)
     if cast:
-        tint = np.array([[1.0, 0.95, 0.84], [0.9, 0.96, 1.04], [0.95, 1.0, 0.9], [1.02, 0.97, 0.93]][int(rng.integers(4))],
+        # Warm bulb, cool daylight, greenish fluorescent tube, slightly pink phone white balance.
+        tint = np.array([[1.0, 0.96, 0.87], [0.92, 0.97, 1.03], [0.97, 1.0, 0.93], [1.02, 0.98, 0.95]][int(rng.integers(4))],
                         np.float32) * rng.uniform(0.97, 1.03, 3).astype(np.float32)
     nuisances["color_cast"] = cast
     image *= gain[..., None] * tint[None, None, :]
@@ -225,7 +230,7 @@ def photograph(rng: np.random.Generator, config: PhotoConfig, page_rgb: np.ndarr
     blur = rng.random() < config.blur_prob
     if blur:
         scale = width / 512
-        if rng.random() < 0.35:
+        if rng.random() < config.motion_blur_share:
             length = int(rng.integers(3, 8))
             kernel = np.zeros((length, length), np.float32)
             kernel[length // 2, :] = 1.0 / length
@@ -234,7 +239,7 @@ def photograph(rng: np.random.Generator, config: PhotoConfig, page_rgb: np.ndarr
             image = cv2.filter2D(image, -1, kernel / max(kernel.sum(), 1e-6))
         else:
             image = cv2.GaussianBlur(image, (0, 0), rng.uniform(0.6, 1.6) * max(scale, 0.5))
-    elif rng.random() < 0.3:
+    elif rng.random() < config.sharpen_prob:
         # Phones sharpen: a mild unsharp mask.
         soft = cv2.GaussianBlur(image, (0, 0), 1.2)
         image = cv2.addWeighted(image, 1.4, soft, -0.4, 0)

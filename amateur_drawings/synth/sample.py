@@ -13,7 +13,8 @@ import numpy as np
 
 from amateur_drawings.coco.masks import mask_bbox_xywh
 from amateur_drawings.synth.config import SynthConfig
-from amateur_drawings.synth.masks import outline_polygon, polygon_iou, snap_to_mask, solidify
+from amateur_drawings.coco.masks import mask_to_polygon, polygon_iou
+from amateur_drawings.synth.masks import snap_to_mask, solidify
 from amateur_drawings.synth.page import render_page
 from amateur_drawings.synth.photo import choose_homography, output_size, photograph
 
@@ -59,7 +60,8 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
     rng = np.random.default_rng([seed, index])
     photo_cfg = config.photo
     landscape = rng.random() < config.page.landscape_prob
-    portrait_photo = (not landscape) if rng.random() < 0.8 else rng.random() < photo_cfg.portrait_prob
+    portrait_photo = (not landscape) if rng.random() < photo_cfg.orientation_follows_page_prob \
+        else rng.random() < photo_cfg.portrait_prob
     out_size = output_size(rng, photo_cfg, portrait_photo)
     framing = photo_cfg.framing_weights.sample(rng)
     page_size = _page_size(rng, out_size, framing, landscape)
@@ -84,7 +86,7 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
     nuisances["jpeg"] = jpeg
     pixels = np.round(image * 255.0).astype(np.uint8)
     if jpeg:
-        ok, encoded = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+        _, encoded = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
         pixels = cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1]
     pixels = np.ascontiguousarray(pixels)
 
@@ -107,7 +109,6 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
 
 def _ground_truth(drawn, homography: np.ndarray, out_size: tuple[int, int], unit: float, scale: float) -> SynthFigure:
     """Warp one figure's footprint and keypoints into the photo and make them COCO-ready."""
-    width, height = out_size
     footprint = drawn.footprint
     _, _, box_w, box_h = cv2.boundingRect(footprint)
     # Pieces of the figure's own ink (pen lifts, detached parts) are bridged; only true specks are dropped.
@@ -121,9 +122,9 @@ def _ground_truth(drawn, homography: np.ndarray, out_size: tuple[int, int], unit
     keypoints = np.zeros((len(points), 3), dtype=np.float32)
     keypoints[:, :2] = snap_to_mask(points.reshape(-1, 2), mask)
     keypoints[:, 2] = 2
-    polygon = outline_polygon(mask)
+    polygon = mask_to_polygon(mask)
     if polygon_iou(polygon, mask) < MIN_POLYGON_IOU:
-        polygon = outline_polygon(mask, epsilon_px=0.0)
+        polygon = mask_to_polygon(mask, epsilon_px=0.0)
     attributes = dict(drawn.attributes)
     attributes["mask_bridges"] = page_bridges + photo_bridges
     return SynthFigure(mask=mask.astype(bool), keypoints=keypoints, bbox_xywh=mask_bbox_xywh(mask),

@@ -106,7 +106,7 @@ def _smooth_noise(rng: np.random.Generator, count: int, sigma: float, correlatio
     if closed:
         values[-1] = values[0]
     x = np.arange(count) * ((controls - 1.0) / max(count - 1, 1))
-    base = np.floor(x).astype(int).clip(0, controls - 2)
+    base = np.minimum(x.astype(np.int64), controls - 2)
     t = x - base
     t = t * t * (3.0 - 2.0 * t)  # smoothstep: no kinks at the control points
     return values[base] * (1.0 - t) + values[base + 1] * t

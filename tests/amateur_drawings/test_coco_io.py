@@ -469,6 +469,34 @@ def test_fast_path_and_checked_path_build_identical_datasets(many_coco_dict, wri
     assert_same_dataset(from_file, from_dict)
 
 
+@pytest.mark.parametrize("keys", [
+    ("info", "licenses", "categories", "images", "annotations"),  # what save_coco writes
+    ("info", "licenses", "images", "annotations", "categories"),  # COCO's own order
+    ("annotations", "images", "categories"),
+])
+def test_plain_records_take_the_fast_path_whatever_section_follows(many_coco_dict, write_coco, monkeypatch, keys):
+    """The last cut candidates of a window can lie in the next section; the reader must still find the array's end
+    (checked through the builder: only RLE and extra-key records may take the checked path)."""
+    source = many_coco_dict(num_images=60)
+    for image in source["images"]:
+        image.pop("attributes", None)
+    for annotation in source["annotations"]:
+        annotation.pop("notes", None)
+    source = reorder(source, keys)
+    checked_calls = []
+    original = DatasetBuilder.add_annotation
+
+    def counting_add_annotation(self, index, record):
+        checked_calls.append(index)
+        return original(self, index, record)
+
+    monkeypatch.setattr(DatasetBuilder, "add_annotation", counting_add_annotation)
+    dataset = load_coco(write_coco(source))
+    must_check = [i for i, a in enumerate(source["annotations"]) if isinstance(a["segmentation"], dict)]
+    assert checked_calls == must_check
+    assert dataset.num_annotations == len(source["annotations"])
+
+
 def test_checked_path_alone_gives_the_same_dataset(many_coco_dict, write_coco, monkeypatch, assert_same_dataset):
     """With simdjson refusing every block, the reader decodes everything with the standard library."""
     source = many_coco_dict()

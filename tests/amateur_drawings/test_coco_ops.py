@@ -238,12 +238,12 @@ def test_mask_to_polygon_and_back():
     polygon = masks.mask_to_polygon(mask)
     assert polygon.dtype == np.float64 and polygon.ndim == 1 and polygon.size % 2 == 0 and polygon.size >= 6
     xs, ys = polygon[0::2], polygon[1::2]
-    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (20, 49, 10, 39)  # contour through the border pixels
+    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (20, 50, 10, 40)  # on the pixel edges, not centres
     back = masks.polygons_to_mask([polygon], 60, 80)
     largest = np.zeros_like(mask)
     largest[10:40, 20:50] = True
+    assert masks.polygon_iou(polygon, largest) > 0.97
     assert (back & ~largest).sum() == 0
-    assert (back & largest).sum() / largest.sum() > 0.9
     assert masks.mask_to_polygon(np.zeros((5, 5), dtype=bool)).size == 0
 
 
