@@ -124,6 +124,23 @@ class DatasetBuilder:
             self.categories.append(category)
 
     def add_image(self, index: int, record: Any) -> None:
+        # Fast path for the common, well-formed record; anything else takes the checked path below.
+        if type(record) is dict:
+            image_id, name = record.get("id"), record.get("file_name")
+            width, height = record.get("width"), record.get("height")
+            if (
+                type(image_id) is int and type(width) is int and type(height) is int and type(name) is str and name
+                and width > 0 and height > 0 and _INT64_MIN <= image_id <= _INT64_MAX
+            ):
+                self._image_ids.append(image_id)
+                self._image_w.append(width)
+                self._image_h.append(height)
+                self._image_names.append(name)
+                self._image_extras.append(
+                    {k: v for k, v in record.items() if k not in _IMAGE_KEYS} if len(record) > 4 else None
+                )
+                self._image_index.append(index)
+                return
         if not isinstance(record, dict):
             self._problem("images", index, "", f"expected an object, got {type(record).__name__}")
             return
@@ -231,8 +248,7 @@ class DatasetBuilder:
             ann_id, image_id, category_id = record["id"], record["image_id"], record["category_id"]
             bbox = record["bbox"]
             bbox_buffer = bytes(bbox.as_buffer(of_type="d"))
-            keys = set(record.keys())
-            if keys - _ANNOTATION_KEYS or type(ann_id) is not int or type(image_id) is not int or type(category_id) is not int:
+            if type(ann_id) is not int or type(image_id) is not int or type(category_id) is not int:
                 raise ValueError
             if min(ann_id, image_id, category_id) < _INT64_MIN or max(ann_id, image_id, category_id) > _INT64_MAX:
                 raise ValueError
@@ -246,8 +262,13 @@ class DatasetBuilder:
             num_kp = record.get("num_keypoints")
             if num_kp is not None and (type(num_kp) is not int or not 0 <= num_kp <= NUM_KEYPOINTS):
                 raise ValueError
-            if "keypoints" in keys:
-                keypoints = record["keypoints"]
+            keypoints = record.get("keypoints")
+            segmentation = record.get("segmentation")
+            # Extra keys (kept verbatim) take the checked path: count the known keys present.
+            present = 4 + sum(v is not None for v in (area, num_kp, keypoints, segmentation)) + ("iscrowd" in record)
+            if len(record) != present:
+                raise ValueError
+            if keypoints is not None:
                 keypoints_buffer = bytes(keypoints.as_buffer(of_type="d"))
                 if len(keypoints) != _KEYPOINT_NUMBERS or len(keypoints_buffer) != 8 * _KEYPOINT_NUMBERS:
                     raise ValueError
@@ -256,7 +277,6 @@ class DatasetBuilder:
             elif self.require_keypoints:
                 raise ValueError
             polygon_buffers = []
-            segmentation = record.get("segmentation")
             if segmentation is not None:
                 if not hasattr(segmentation, "as_buffer"):  # an RLE object
                     raise ValueError

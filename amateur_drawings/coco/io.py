@@ -260,11 +260,12 @@ def save_coco(dataset: CocoDataset, path: str | os.PathLike) -> Path:
     dumps = json.JSONEncoder(ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8") as handle:
-            handle.write('{"info":' + dumps(dataset.info) + ',"licenses":' + dumps(dataset.licenses))
-            handle.write(',"categories":' + dumps(dataset.categories))
-            _write_array(handle, "images", (dataset.image_dict(r) for r in range(len(dataset.images))), dumps)
+            _write(handle, '{"info":', dataset.info, dumps, path, "info")
+            _write(handle, ',"licenses":', dataset.licenses, dumps, path, "licenses")
+            _write(handle, ',"categories":', dataset.categories, dumps, path, "categories")
+            _write_array(handle, "images", (dataset.image_dict(r) for r in range(len(dataset.images))), dumps, path)
             _write_array(
-                handle, "annotations", (dataset.annotation_dict(r) for r in range(len(dataset.annotations))), dumps
+                handle, "annotations", (dataset.annotation_dict(r) for r in range(len(dataset.annotations))), dumps, path
             )
             handle.write("}\n")
             handle.flush()
@@ -272,12 +273,20 @@ def save_coco(dataset: CocoDataset, path: str | os.PathLike) -> Path:
     return path
 
 
-def _write_array(handle, key: str, records, dumps) -> None:
+def _write(handle, prefix: str, value, dumps, path: Path, key: str, number: int | None = None) -> None:
+    try:
+        handle.write(prefix + dumps(value))
+    # NaN or infinity in a key the checks do not look at (allow_nan=False), or a lone surrogate that came in as a
+    # JSON escape (UnicodeEncodeError is a ValueError).
+    except ValueError as error:
+        where = key if number is None else f"{key}[{number}] (id {value.get('id')})"
+        raise AnnotationError(f"{path}: cannot write {where} as JSON: {error}") from error
+
+
+def _write_array(handle, key: str, records, dumps, path: Path) -> None:
     handle.write(f',"{key}":[')
     for number, record in enumerate(records):
-        if number:
-            handle.write(",\n")
-        handle.write(dumps(record))
+        _write(handle, ",\n" if number else "", record, dumps, path, key, number)
     handle.write("]")
 
 

@@ -444,6 +444,31 @@ def test_save_replaces_an_existing_file_atomically(tiny_coco_dict, write_coco, t
     assert sorted(p.name for p in tmp_path.iterdir()) == ["annotations.json", "saved.json"]  # no temp files left
 
 
+@pytest.mark.parametrize(("section", "row", "key", "value"), [
+    ("images", 1, "attributes", {"score": float("nan")}),  # extra keys are not checked, so NaN can reach save_coco
+    ("annotations", 2, "score", float("inf")),
+    ("images", 0, "file_name", "bad\ud800.png"),  # a lone surrogate, read from a JSON escape
+])
+def test_save_refuses_values_json_cannot_hold(tiny_coco_dict, write_coco, tmp_path, section, row, key, value):
+    source = tiny_coco_dict()
+    source[section][row][key] = value
+    dataset = load_coco(write_coco(source))
+    target = tmp_path / "out" / "saved.json"
+    with pytest.raises(AnnotationError) as caught:
+        save_coco(dataset, target)
+    record_id = source[section][row]["id"]
+    assert str(caught.value).startswith(f"{target}: cannot write {section}[{row}] (id {record_id}) as JSON")
+    assert list(target.parent.iterdir()) == []  # neither the file nor a temporary one
+
+
+def test_save_refuses_nan_in_info(tiny_coco_dict, tmp_path):
+    source = tiny_coco_dict()
+    source["info"]["scale"] = float("nan")
+    dataset = CocoDataset.from_dict(source)
+    with pytest.raises(AnnotationError, match="cannot write info as JSON"):
+        save_coco(dataset, tmp_path / "saved.json")
+
+
 # --- the simdjson fast path against the checked Python path ------------------------------------------------------
 @pytest.mark.parametrize("block_chars", BLOCK_SIZES)
 def test_fast_path_and_checked_path_build_identical_datasets(many_coco_dict, write_coco, set_block_chars,

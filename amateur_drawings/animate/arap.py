@@ -1,0 +1,168 @@
+"""As-rigid-as-possible shape manipulation (Igarashi, Moscovich and Hughes 2005), the paper's mesh deformer.
+
+The two-step method: (1) a similarity-invariant fit of every triangle to the handle positions (one sparse linear
+solve), (2a) each triangle's best similarity to its step-1 shape, scaled to a rotation, (2b) a second sparse solve
+that pulls the mesh's edges towards those rotated rest triangles. Both system matrices depend only on the rest mesh
+and where the handles sit in it, so they are built and LU-factorised once per character (``scipy.sparse.linalg.splu``);
+a frame costs two back-substitutions and vectorised array work. Handles are soft constraints of weight
+``handle_weight`` (squared in the normal equations), placed by barycentric coordinates in their rest triangle, so
+joints need not be mesh vertices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sparse
+from scipy.sparse.linalg import splu, spsolve
+
+from amateur_drawings.animate.errors import AnimationError
+
+
+class ArapDeformer:
+    """Deforms one rest mesh; build once per character, then call :meth:`deform` per frame (or for many frames)."""
+
+    def __init__(self, vertices: np.ndarray, triangles: np.ndarray, handles_rest: np.ndarray,
+                 handle_weight: float = 1000.0):
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self.triangles = np.asarray(triangles, dtype=np.int64)
+        handles_rest = np.asarray(handles_rest, dtype=np.float64).reshape(-1, 2)
+        if len(self.triangles) == 0 or len(handles_rest) < 2:
+            raise AnimationError("ARAP needs a mesh with triangles and at least two handles")
+        self.handle_weight = float(handle_weight)
+        num_vertices = len(self.vertices)
+        #: ``(H, V)`` sparse barycentric weights: handle h's position is ``handle_matrix[h] @ vertices``.
+        self.handle_matrix = _barycentric_matrix(self.vertices, self.triangles, handles_rest)
+        # A joint just outside the figure is tied to its closest mesh point; this offset keeps the rest pose at rest.
+        self._handle_offsets = self.handle_matrix @ self.vertices - handles_rest
+        step1 = _similarity_matrix(self.vertices, self.triangles)
+        handle_matrix2 = sparse.kron(self.handle_matrix, sparse.identity(2), format="csr")  # interleaved x, y
+        weight_sq = self.handle_weight**2
+        self._handle_matrix2_t = (weight_sq * handle_matrix2.T).tocsr()
+        self._handle_matrix_t = (weight_sq * self.handle_matrix.T).tocsr()
+        #: Normal matrices of step 1 (``(2V, 2V)``, interleaved x, y) and step 2 (``(V, V)``, x and y separately).
+        self.step1_matrix = (step1.T @ step1 + weight_sq * handle_matrix2.T @ handle_matrix2).tocsc()
+        edges = np.concatenate([self.triangles[:, [0, 1]], self.triangles[:, [1, 2]], self.triangles[:, [2, 0]]])
+        rows = np.repeat(np.arange(len(edges)), 2)
+        values = np.tile([1.0, -1.0], len(edges))
+        self._edge_matrix = sparse.csr_matrix((values, (rows, edges.ravel())), shape=(len(edges), num_vertices))
+        self._edge_matrix_t = self._edge_matrix.T.tocsr()
+        self.step2_matrix = (self._edge_matrix.T @ self._edge_matrix
+                             + weight_sq * self.handle_matrix.T @ self.handle_matrix).tocsc()
+        try:
+            self._step1 = splu(self.step1_matrix)
+            self._step2 = splu(self.step2_matrix)
+        except RuntimeError as error:  # singular: a mesh piece without a handle
+            raise AnimationError(f"ARAP: the system is singular ({error}); is every mesh piece reached by a joint?") from None
+        # Step 1's right-hand side is linear in the handles alone, so its solution is too: back-substitute the 2H
+        # handle columns once here and a frame's step 1 becomes one small dense product.
+        self._step1_response = _column_solver(self._step1)(self._handle_matrix2_t.toarray())  # (2V, 2H)
+        rest = self.vertices[self.triangles]  # (T, 3, 2)
+        self._rest_centered = rest - rest.mean(axis=1, keepdims=True)
+
+    def deform(self, handles: np.ndarray) -> np.ndarray:
+        """``(V, 2)`` vertex positions for handle positions ``(H, 2)``, or ``(F, V, 2)`` for ``(F, H, 2)``."""
+        return self._deform(handles, lambda columns: self._step1_response @ columns, _column_solver(self._step2))
+
+    def deform_resolving(self, handles: np.ndarray) -> np.ndarray:
+        """The same two steps solved from scratch (``spsolve``, no reused factorisation): the benchmark baseline,
+        what a deformer costs that re-solves its sparse systems every frame."""
+        return self._deform(handles, lambda columns: spsolve(self.step1_matrix, self._handle_matrix2_t @ columns),
+                            lambda rhs: spsolve(self.step2_matrix, rhs))
+
+    def _deform(self, handles: np.ndarray, solve1, solve2) -> np.ndarray:
+        # solve1 maps handle columns (2H, F) to step-1 positions (2V, F); solve2 solves step 2's (V, 2F) system.
+        handles = np.asarray(handles, dtype=np.float64)
+        single = handles.ndim == 2
+        handles = handles[None] if single else handles
+        frames, num_handles = handles.shape[:2]
+        if num_handles != self.handle_matrix.shape[0]:
+            raise AnimationError(f"ARAP: expected {self.handle_matrix.shape[0]} handles, got {num_handles}")
+        handles = handles + self._handle_offsets[None]
+        num_vertices = len(self.vertices)
+        # Step 1: right-hand sides of all frames at once, one column per frame.
+        step1 = np.asarray(solve1(handles.reshape(frames, -1).T)).reshape(2 * num_vertices, frames)
+        step1 = step1.T.reshape(frames, num_vertices, 2)
+        # Step 2a: per triangle, the rotation of the best similarity from rest to the step-1 shape.
+        current = step1[:, self.triangles]  # (F, T, 3, 2)
+        centroid = current.mean(axis=2, keepdims=True)
+        centered = current - centroid
+        rest = self._rest_centered[None]
+        cos = (rest * centered).sum(axis=(2, 3))
+        sin = (rest[..., 0] * centered[..., 1] - rest[..., 1] * centered[..., 0]).sum(axis=2)
+        norm = np.maximum(np.hypot(cos, sin), 1e-12)
+        cos, sin = cos / norm, sin / norm
+        fitted_x = cos[..., None] * rest[..., 0] - sin[..., None] * rest[..., 1]
+        fitted_y = sin[..., None] * rest[..., 0] + cos[..., None] * rest[..., 1]
+        fitted = np.stack([fitted_x, fitted_y], axis=-1)  # (F, T, 3, 2); translation cancels in edge vectors
+        # Step 2b: edges towards the fitted triangles' edges, handles as before; x and y of all frames together.
+        target_edges = np.concatenate([fitted[:, :, 0] - fitted[:, :, 1], fitted[:, :, 1] - fitted[:, :, 2],
+                                       fitted[:, :, 2] - fitted[:, :, 0]], axis=1)  # (F, 3T, 2)
+        edge_columns = target_edges.transpose(1, 0, 2).reshape(target_edges.shape[1], frames * 2)
+        handle_columns = handles.transpose(1, 0, 2).reshape(num_handles, frames * 2)
+        rhs2 = self._edge_matrix_t @ edge_columns + self._handle_matrix_t @ handle_columns  # (V, 2F)
+        solved = np.asarray(solve2(rhs2)).reshape(num_vertices, frames, 2).transpose(1, 0, 2)
+        return solved[0] if single else solved
+
+
+def _column_solver(factor):
+    """Back-substitute column by column: SuperLU's own many-column solve is several times slower per column."""
+    def solve(rhs: np.ndarray) -> np.ndarray:
+        rhs = np.asarray(rhs, dtype=np.float64)
+        if rhs.ndim == 1:
+            return factor.solve(rhs)
+        out = np.empty_like(rhs)
+        for column in range(rhs.shape[1]):
+            out[:, column] = factor.solve(np.ascontiguousarray(rhs[:, column]))
+        return out
+    return solve
+
+
+def _similarity_matrix(vertices: np.ndarray, triangles: np.ndarray) -> sparse.csr_matrix:
+    """Step 1's ``(6T, 2V)`` matrix: for each triangle and each vertex, the residual between that vertex and where
+    the other two place it by the rest triangle's local coordinates (Igarashi et al. 2005, eq. 1)."""
+    rows, cols, values = [], [], []
+    num_triangles = len(triangles)
+    for role in range(3):
+        i0, i1, i2 = triangles[:, role], triangles[:, (role + 1) % 3], triangles[:, (role + 2) % 3]
+        d = vertices[i1] - vertices[i0]
+        e = vertices[i2] - vertices[i0]
+        length_sq = np.maximum((d**2).sum(axis=1), 1e-12)
+        x = (e * d).sum(axis=1) / length_sq
+        y = (e[:, 0] * d[:, 1] - e[:, 1] * d[:, 0]) / length_sq  # e . R90 d with R90 (dx, dy) = (dy, -dx)
+        row_x = 2 * (role * num_triangles + np.arange(num_triangles))
+        row_y = row_x + 1
+        for row, entries in (
+            (row_x, ((2 * i2, 1.0), (2 * i0, -(1 - x)), (2 * i1, -x), (2 * i1 + 1, -y), (2 * i0 + 1, y))),
+            (row_y, ((2 * i2 + 1, 1.0), (2 * i0 + 1, -(1 - x)), (2 * i1 + 1, -x), (2 * i1, y), (2 * i0, -y))),
+        ):
+            for col, value in entries:
+                rows.append(row)
+                cols.append(col)
+                values.append(np.broadcast_to(value, row.shape))
+    return sparse.csr_matrix(
+        (np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(6 * num_triangles, 2 * len(vertices)),
+    )
+
+
+def _barycentric_matrix(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray) -> sparse.csr_matrix:
+    """``(P, V)``: each point as barycentric weights of the triangle containing it (or the closest triangle's
+    clamped weights when the point lies outside the mesh, as a joint drawn just off the figure may)."""
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    rows, cols, values = [], [], []
+    for index, point in enumerate(points):
+        v0, v1, v2 = b - a, c - a, point[None] - a
+        d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+        d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+        denominator = np.where(np.abs(d00 * d11 - d01**2) < 1e-12, 1e-12, d00 * d11 - d01**2)
+        beta = (d11 * d20 - d01 * d21) / denominator
+        gamma = (d00 * d21 - d01 * d20) / denominator
+        weights = np.stack([1 - beta - gamma, beta, gamma], axis=1)
+        clamped = np.clip(weights, 0.0, None)
+        clamped /= np.maximum(clamped.sum(axis=1, keepdims=True), 1e-12)
+        projected = clamped[:, :1] * a + clamped[:, 1:2] * b + clamped[:, 2:] * c
+        best = int(np.argmin(((projected - point) ** 2).sum(axis=1)))
+        rows.extend([index] * 3)
+        cols.extend(triangles[best].tolist())
+        values.extend(clamped[best].tolist())
+    return sparse.csr_matrix((values, (rows, cols)), shape=(len(points), len(vertices)))

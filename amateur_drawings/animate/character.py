@@ -1,0 +1,217 @@
+"""Character folders (the reference project's format) and building characters from keypoints or COCO ground truth.
+
+A folder holds ``texture.png`` (RGBA, the cropped drawing), ``mask.png`` (8-bit, nonzero on the figure) and
+``char_cfg.yaml`` (``width`` and ``height`` as plain ints, ``skeleton`` as a list of ``{name, parent, loc}``, with a
+``root`` whose parent is null; ``loc`` is ``[x, y]`` in texture pixels).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+import yaml
+from PIL import Image
+
+from amateur_drawings.animate.errors import CharacterError
+from amateur_drawings.animate.rig import Skeleton, check_rig_joints, skeleton_from_keypoints, skeleton_from_table
+from amateur_drawings.errors import ImageLoadError
+from amateur_drawings.fileio import atomic_path, atomic_write_text
+from amateur_drawings.images import load_image
+
+TEXTURE_FILE = "texture.png"
+MASK_FILE = "mask.png"
+CONFIG_FILE = "char_cfg.yaml"
+
+
+@dataclass(frozen=True, eq=False)
+class Character:
+    """A drawn figure ready to rig: ``texture`` ``(H, W, 4)`` uint8 RGBA, ``mask`` ``(H, W)`` bool, its skeleton."""
+
+    texture: np.ndarray
+    mask: np.ndarray
+    skeleton: Skeleton
+    name: str = "character"
+
+    @property
+    def width(self) -> int:
+        return int(self.texture.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.texture.shape[0])
+
+
+def load_character(folder: str | os.PathLike) -> Character:
+    """Read a character folder; :class:`CharacterError` names the missing file or the inconsistent field."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise CharacterError(f"{folder}: not a character folder (expected a directory with {TEXTURE_FILE}, "
+                             f"{MASK_FILE} and {CONFIG_FILE})")
+    for name in (TEXTURE_FILE, MASK_FILE, CONFIG_FILE):
+        if not (folder / name).is_file():
+            raise CharacterError(f"{folder}: missing {name} (a character folder needs {TEXTURE_FILE}, {MASK_FILE} "
+                                 f"and {CONFIG_FILE})")
+    config_path = folder / CONFIG_FILE
+    try:
+        config = yaml.safe_load(config_path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as error:
+        raise CharacterError(f"{config_path}: cannot read YAML: {error}") from None
+    if not isinstance(config, dict):
+        raise CharacterError(f"{config_path}: expected a mapping with width, height and skeleton")
+    for key in ("width", "height", "skeleton"):
+        if key not in config:
+            raise CharacterError(f"{config_path}: missing field {key!r}")
+    width, height = config["width"], config["height"]
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (width, height)):
+        raise CharacterError(f"{config_path}: width and height must be positive integers, got {width!r}, {height!r}")
+    skeleton = _skeleton_from_config(config["skeleton"], config_path)
+    check_rig_joints(skeleton, str(config_path))
+
+    try:
+        texture = load_image(folder / TEXTURE_FILE, mode="RGBA")
+        mask = load_image(folder / MASK_FILE, mode="L")
+    except ImageLoadError as error:
+        raise CharacterError(str(error)) from None
+    for name, array in ((TEXTURE_FILE, texture), (MASK_FILE, mask)):
+        if array.shape[:2] != (height, width):
+            raise CharacterError(
+                f"{folder / name}: image is {array.shape[1]}x{array.shape[0]} but {CONFIG_FILE} says "
+                f"width={width}, height={height}"
+            )
+    figure = mask > 0
+    if not figure.any():
+        raise CharacterError(f"{folder / MASK_FILE}: the mask is empty (no figure pixels)")
+    return Character(texture=texture, mask=figure, skeleton=skeleton, name=folder.name)
+
+
+def _skeleton_from_config(entries: object, source: Path) -> Skeleton:
+    if not isinstance(entries, list) or not entries:
+        raise CharacterError(f"{source}: skeleton must be a non-empty list of {{name, parent, loc}}")
+    rows = []
+    for index, entry in enumerate(entries):
+        if not isinstance(entry, dict) or not {"name", "parent", "loc"} <= set(entry):
+            raise CharacterError(f"{source}: skeleton[{index}] must have name, parent and loc")
+        loc = entry["loc"]
+        if not (isinstance(loc, (list, tuple)) and len(loc) == 2 and all(isinstance(v, (int, float)) for v in loc)):
+            raise CharacterError(f"{source}: skeleton[{index}] ({entry['name']}): loc must be [x, y], got {loc!r}")
+        rows.append((str(entry["name"]), None if entry["parent"] is None else str(entry["parent"]), tuple(loc)))
+    roots = [name for name, parent, _ in rows if parent is None]
+    if roots != ["root"]:
+        raise CharacterError(f"{source}: skeleton needs one joint named 'root' with parent null, found {roots}")
+    try:
+        return skeleton_from_table(rows)
+    except CharacterError as error:
+        raise CharacterError(f"{source}: {error}") from None
+
+
+def save_character(character: Character, folder: str | os.PathLike) -> Path:
+    """Write ``character`` as a reference-compatible folder (each file atomically) and return the folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with atomic_path(folder / TEXTURE_FILE) as tmp:
+        Image.fromarray(np.ascontiguousarray(character.texture), mode="RGBA").save(tmp, format="PNG")
+    with atomic_path(folder / MASK_FILE) as tmp:
+        Image.fromarray(np.where(character.mask, 255, 0).astype(np.uint8), mode="L").save(tmp, format="PNG")
+    skeleton = character.skeleton
+    entries = [
+        {
+            "loc": [int(round(float(x))) for x in skeleton.positions[index]],
+            "name": name,
+            "parent": None if skeleton.parents[index] < 0 else skeleton.names[int(skeleton.parents[index])],
+        }
+        for index, name in enumerate(skeleton.names)
+    ]
+    config = {"height": character.height, "skeleton": entries, "width": character.width}
+    atomic_write_text(folder / CONFIG_FILE, yaml.safe_dump(config, sort_keys=True))
+    return folder
+
+
+def character_from_keypoints(
+    image: np.ndarray,
+    mask: np.ndarray,
+    keypoints: np.ndarray,
+    crop_xywh: Sequence[float] | None = None,
+    name: str = "character",
+) -> Character:
+    """Build a character from an image, its figure mask and COCO keypoints ``(17, 3)``, all in image pixels.
+
+    ``crop_xywh`` (``[x, y, w, h]``) crops all three first, as the reference crops to the detected box; the
+    mask's largest connected region is kept. Raises :class:`CharacterError` when the mask has no figure.
+    """
+    image = np.asarray(image)
+    mask = np.asarray(mask) > 0
+    if image.ndim == 2:
+        image = np.repeat(image[:, :, None], 3, axis=2)
+    if image.ndim != 3 or image.shape[2] not in (3, 4) or image.dtype != np.uint8:
+        raise CharacterError(f"image must be uint8 (H, W, 3) or (H, W, 4), got {image.dtype} {image.shape}")
+    if mask.shape != image.shape[:2]:
+        raise CharacterError(f"mask is {mask.shape[1]}x{mask.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}")
+    keypoints = np.array(keypoints, dtype=np.float64)
+    if crop_xywh is not None:
+        x, y, w, h = (float(v) for v in crop_xywh)
+        x0, y0 = max(0, int(np.floor(x))), max(0, int(np.floor(y)))
+        x1, y1 = min(image.shape[1], int(np.ceil(x + w))), min(image.shape[0], int(np.ceil(y + h)))
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            raise CharacterError(f"crop {tuple(crop_xywh)} leaves no image (image is {image.shape[1]}x{image.shape[0]})")
+        image, mask = image[y0:y1, x0:x1], mask[y0:y1, x0:x1]
+        keypoints[:, :2] -= (x0, y0)
+    mask = largest_region(mask)
+    if mask is None:
+        raise CharacterError("the mask has no figure pixels: nothing to animate")
+    texture = image if image.shape[2] == 4 else np.concatenate([image, np.full(image.shape[:2] + (1,), 255, np.uint8)], 2)
+    return Character(texture=np.ascontiguousarray(texture), mask=mask, skeleton=skeleton_from_keypoints(keypoints), name=name)
+
+
+def largest_region(mask: np.ndarray) -> np.ndarray | None:
+    """The largest 8-connected region of a bool mask, holes filled; ``None`` when the mask is empty."""
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return None
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    region = (labels == largest).astype(np.uint8)
+    contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    filled = np.zeros_like(region)
+    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    return filled.astype(bool)
+
+
+def character_from_coco(
+    dataset,
+    annotation_id: int,
+    images_dir: str | os.PathLike,
+    padding: float = 0.05,
+) -> Character:
+    """A character straight from COCO ground truth: the annotation's box (grown by ``padding`` of its size), its
+    polygon or RLE mask (the image-processing segmentation when it has none) and its 17 keypoints."""
+    from amateur_drawings.segmentation import segment
+
+    rows = np.flatnonzero(dataset.annotations.ids == annotation_id)
+    if rows.size == 0:
+        raise CharacterError(f"{dataset.source if hasattr(dataset, 'source') else 'dataset'}: no annotation id {annotation_id}")
+    annotation = dataset.annotation_at(int(rows[0]))
+    if annotation.keypoints is None:
+        raise CharacterError(f"annotation {annotation_id}: has no keypoints; a rig needs the 17 COCO keypoints")
+    record = dataset.image(annotation.image_id)
+    image = load_image(Path(images_dir) / record.file_name, mode="RGB")
+    x, y, w, h = annotation.bbox_xywh
+    crop = (x - padding * w, y - padding * h, w * (1 + 2 * padding), h * (1 + 2 * padding))
+    if annotation.has_mask:
+        mask = annotation.mask(image.shape[0], image.shape[1])
+    else:
+        mask = segment(image, bbox_xywh=annotation.bbox_xywh).mask
+    return character_from_keypoints(image, mask, annotation.keypoints, crop_xywh=crop,
+                                    name=f"{Path(record.file_name).stem}_{annotation_id}")
+
+
+def encode_png(array: np.ndarray) -> bytes:
+    """PNG bytes of an image array (used by tests and tools that embed frames)."""
+    buffer = io.BytesIO()
+    Image.fromarray(array).save(buffer, format="PNG")
+    return buffer.getvalue()

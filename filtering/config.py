@@ -1,0 +1,167 @@
+"""Every knob of the curation funnel (paper, Amateur Drawing Dataset section), as typed config values.
+
+Defaults follow the paper where it says something: a ResNet-50 (2048-d pooled features), k = 100 clusters,
+near-duplicates under a Euclidean distance of 0.5, seven manual-review reasons. CPU-scale configs in
+``configs/filter/`` swap in a lighter trunk and lower resolution.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from amateur_drawings.config.base import StrictModel
+
+TrunkName = Literal["resnet50", "resnet18", "tiny"]
+
+
+class AugmentConfig(StrictModel):
+    """SimCLR's two-view augmentations (Chen et al. 2020, Appendix A), plus an optional perspective warp."""
+
+    resolution_px: int = Field(default=224, ge=16, le=1024)
+    min_crop_scale: float = Field(default=0.2, gt=0.0, le=1.0)
+    flip_prob: float = Field(default=0.5, ge=0.0, le=1.0)
+    #: brightness, contrast, saturation, hue (SimCLR: 0.8, 0.8, 0.8, 0.2 at strength 1; MoCo v2: 0.4, 0.4, 0.4, 0.1).
+    color_jitter: tuple[float, float, float, float] = (0.4, 0.4, 0.4, 0.1)
+    color_jitter_prob: float = Field(default=0.8, ge=0.0, le=1.0)
+    grayscale_prob: float = Field(default=0.2, ge=0.0, le=1.0)
+    blur_prob: float = Field(default=0.5, ge=0.0, le=1.0)
+    #: Not in SimCLR; a re-photographed sheet differs from the first photo mostly by perspective.
+    perspective_prob: float = Field(default=0.0, ge=0.0, le=1.0)
+    perspective_distortion: float = Field(default=0.2, ge=0.0, le=1.0)
+
+
+class EmbedModelConfig(StrictModel):
+    trunk: TrunkName = "resnet50"
+    #: A local torchvision state dict (ImageNet weights) to start from; nothing is ever downloaded.
+    imagenet_weights: str | None = None
+    projection_hidden_dim: int = Field(default=2048, ge=8)
+    projection_dim: int = Field(default=128, ge=8)
+
+
+class MocoConfig(StrictModel):
+    """MoCo v2 (He et al. 2020; Chen et al. 2020b): a queue of negatives from a momentum encoder."""
+
+    enabled: bool = False
+    queue_size: int = Field(default=4096, ge=16)
+    momentum: float = Field(default=0.99, ge=0.0, lt=1.0)
+
+
+class EmbedTrainConfig(StrictModel):
+    model: EmbedModelConfig = EmbedModelConfig()
+    augment: AugmentConfig = AugmentConfig()
+    moco: MocoConfig = MocoConfig()
+    steps: int = Field(default=1000, ge=0)
+    batch_size: int = Field(default=64, ge=2)
+    learning_rate: float = Field(default=0.03, gt=0.0)
+    momentum: float = Field(default=0.9, ge=0.0, lt=1.0)
+    weight_decay: float = Field(default=1e-4, ge=0.0)
+    temperature: float = Field(default=0.2, gt=0.0)
+    checkpoint_every_steps: int = Field(default=50, ge=1)
+    #: Crops are decoded once and kept in memory at this long side (pixels), so that steps are not I/O bound.
+    cache_long_side_px: int = Field(default=96, ge=16)
+    #: At most this many crops are used for training (a random subset, fixed by ``seed``); None: all.
+    max_train_images: int | None = Field(default=None, ge=2)
+    seed: int = 0
+    threads: int | None = Field(default=None, ge=1)
+
+
+class ExtractConfig(StrictModel):
+    batch_size: int = Field(default=64, ge=1)
+    shard_size: int = Field(default=4096, ge=1)
+    #: L2-normalise features before writing. The paper's 0.5 Euclidean threshold is a cosine of 0.875 with it and
+    #: depends on feature scale without it; the choice is recorded in the manifest and checked downstream.
+    l2_normalize: bool = True
+    #: Crop to the annotation's bbox when there is one (the paper embeds bbox crops).
+    crop_to_bbox: bool = True
+    bbox_margin: float = Field(default=0.05, ge=0.0, le=1.0)
+    #: Resolution fed to the trunk; None: the resolution the model was trained at.
+    resolution_px: int | None = Field(default=None, ge=16)
+    threads: int | None = Field(default=None, ge=1)
+
+
+class ClusterGalleryConfig(StrictModel):
+    nearest: int = Field(default=6, ge=0)
+    median: int = Field(default=3, ge=0)
+    farthest: int = Field(default=6, ge=0)
+    thumbnail_px: int = Field(default=112, ge=16)
+
+
+class ClusterConfig(StrictModel):
+    num_clusters: int = Field(default=100, ge=1)
+    iterations: int = Field(default=20, ge=1)
+    #: faiss trains on at most ``num_clusters * max_points_per_centroid`` points and silently subsamples above
+    #: that. Here the subsample is drawn by us (with ``seed``) and recorded, so faiss never subsamples again.
+    max_points_per_centroid: int = Field(default=256, ge=1)
+    redo: int = Field(default=1, ge=1)
+    seed: int = 0
+    assign_batch_size: int = Field(default=65536, ge=1)
+    #: For each cluster, how many nearest other clusters (by centroid) dedup searches across.
+    neighbour_clusters: int = Field(default=3, ge=0)
+    gallery: ClusterGalleryConfig = ClusterGalleryConfig()
+    threads: int | None = Field(default=None, ge=1)
+
+
+class DedupConfig(StrictModel):
+    #: Pairs closer than this Euclidean distance are near-duplicates (paper: 0.5). faiss range search takes the
+    #: squared radius; :mod:`filtering.dedup` squares it in exactly one place.
+    threshold: float = Field(default=0.5, gt=0.0)
+    #: ``clusters``: each cluster against itself and its ``cluster.neighbour_clusters`` nearest clusters;
+    #: ``ivf``: one faiss IVF index (for millions); ``exact``: all pairs (the reference, quadratic).
+    method: Literal["clusters", "ivf", "exact"] = "clusters"
+    ivf_lists: int = Field(default=1024, ge=1)
+    ivf_probes: int = Field(default=8, ge=1)
+    query_batch_size: int = Field(default=16384, ge=1)
+    #: Which member of a duplicate group is kept: the largest resolution (width * height); ties go to the first
+    #: upload (lowest row).
+    keep_rule: Literal["largest_resolution", "first"] = "largest_resolution"
+    gallery_groups: int = Field(default=24, ge=0)
+    histogram_bins: int = Field(default=50, ge=2)
+    threads: int | None = Field(default=None, ge=1)
+
+
+class ReviewConfig(StrictModel):
+    batch_size: int = Field(default=200, ge=1)
+    thumbnail_px: int = Field(default=160, ge=16)
+
+
+class InputConfig(StrictModel):
+    """Either an image folder (every image file below it) or a COCO file (with ``images_dir`` as its root)."""
+
+    images_dir: str
+    coco_file: str | None = None
+    #: The upload stream's truth file, to score the funnel (``filtering.upload_stream``); optional.
+    truth_file: str | None = None
+
+
+class ClusterReviewConfig(StrictModel):
+    """Where the keep/discard decisions on clusters come from in ``filter run``.
+
+    ``file``: a decisions export made in the gallery (``decisions_file``); the run stops after clustering when
+    it is missing. ``simulated``: a reviewer who sees exactly the gallery members and discards a cluster when most
+    of them are out of domain according to the truth file (for scoring the method on synthetic streams only).
+    """
+
+    source: Literal["file", "simulated"] = "file"
+    decisions_file: str | None = None
+    undecided: Literal["error", "keep", "discard"] = "error"
+
+
+class FilterRunConfig(StrictModel):
+    input: InputConfig
+    work_dir: str
+    #: An existing embedding checkpoint to use instead of training one (``embed.steps`` is then ignored).
+    checkpoint: str | None = None
+    embed: EmbedTrainConfig = EmbedTrainConfig()
+    extract: ExtractConfig = ExtractConfig()
+    cluster: ClusterConfig = ClusterConfig()
+    cluster_review: ClusterReviewConfig = ClusterReviewConfig()
+    dedup: DedupConfig = DedupConfig()
+    review: ReviewConfig = ReviewConfig()
+
+    @model_validator(mode="after")
+    def _simulated_needs_truth(self):
+        if self.cluster_review.source == "simulated" and not self.input.truth_file:
+            raise ValueError("cluster_review.source 'simulated' needs input.truth_file")
+        return self

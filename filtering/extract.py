@@ -1,0 +1,176 @@
+"""Embedding extraction: items (image files or COCO boxes) to sharded float32 arrays plus a manifest.
+
+Layout of ``out_dir``:
+
+- ``extract.json``: what made the embeddings (model fingerprint, resolution, ``l2_normalized``, shard size); a
+  second run with anything different is refused rather than mixing shards;
+- ``shard_NNNNN.npy`` ``(n, D)`` float32 and ``shard_NNNNN.json`` (the rows in it, image sizes, failures): shard
+  ``k`` covers items ``k * shard_size ..``; shards on disk are skipped, so a killed run resumes;
+- ``manifest.json``: one entry per embedded item in array order (``index``, the item, ``width``, ``height``),
+  the failures (unreadable images, reported and skipped), and the facts above. :func:`load_embeddings` reads it.
+
+Under ``torchrun`` each rank takes the shards ``k % WORLD_SIZE == RANK``; rank 0 writes the manifest once all
+shards exist.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from amateur_drawings.errors import ConfigError, ImageLoadError
+from amateur_drawings.fileio import atomic_path, atomic_write_json
+from filtering.config import ExtractConfig
+from filtering.embed_model import build_trunk, eval_transform
+from filtering.items import Item, load_crop
+
+logger = logging.getLogger(__name__)
+
+META_FILE = "extract.json"
+MANIFEST_FILE = "manifest.json"
+
+
+def load_embedding_model(path: str | os.PathLike) -> tuple[torch.nn.Module, dict]:
+    """The trunk saved by :func:`filtering.embed_train.save_embedding_model` (eval mode) and its metadata."""
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    trunk = build_trunk(state["trunk"])
+    trunk.load_state_dict(state["trunk_state"])
+    trunk.eval()
+    meta = {k: state[k] for k in ("trunk", "feature_dim", "resolution_px", "fingerprint")}
+    return trunk, meta
+
+
+def _shard_paths(out_dir: Path, shard: int) -> tuple[Path, Path]:
+    return out_dir / f"shard_{shard:05d}.npy", out_dir / f"shard_{shard:05d}.json"
+
+
+def _check_meta(out_dir: Path, meta: dict) -> None:
+    path = out_dir / META_FILE
+    if path.exists():
+        with open(path, encoding="utf-8") as handle:
+            existing = json.load(handle)
+        if existing != meta:
+            changed = sorted(k for k in set(existing) | set(meta) if existing.get(k) != meta.get(k))
+            raise ConfigError(f"{path}: embeddings in this folder were made with other settings ({', '.join(changed)}"
+                              f" differ); use a new output folder")
+    else:
+        atomic_write_json(path, meta, indent=1)
+
+
+def _embed_shard(trunk: torch.nn.Module, images_dir: Path, items: list[Item], config: ExtractConfig,
+                 resolution_px: int) -> tuple[np.ndarray, dict]:
+    transform = eval_transform(resolution_px)
+    rows, sizes, failures, features = [], [], [], []
+    batch: list[torch.Tensor] = []
+
+    def flush() -> None:
+        if batch:
+            with torch.inference_mode():
+                out = trunk(torch.stack(batch)).float()
+                if config.l2_normalize:
+                    out = torch.nn.functional.normalize(out, dim=1)
+            features.append(out.numpy())
+            batch.clear()
+
+    for item in items:
+        source = item if config.crop_to_bbox else Item(item.row, item.file_name)
+        try:
+            crop, size = load_crop(images_dir, source, config.bbox_margin)
+        except ImageLoadError as error:
+            logger.warning("skipped unreadable image: %s", error)
+            failures.append({"row": item.row, "file_name": item.file_name, "error": str(error)})
+            continue
+        rows.append(item.row)
+        sizes.append(list(size))
+        batch.append(transform(crop))
+        if len(batch) >= config.batch_size:
+            flush()
+    flush()
+    array = np.concatenate(features).astype(np.float32) if features else np.zeros((0, 0), np.float32)
+    return array, {"rows": rows, "sizes_wh": sizes, "failures": failures}
+
+
+def extract_embeddings(model_path: str | os.PathLike, images_dir: str | os.PathLike, items: list[Item],
+                       out_dir: str | os.PathLike, config: ExtractConfig = ExtractConfig(), progress: bool = True,
+                       max_shards_this_call: int | None = None) -> Path | None:
+    """Embed ``items``; returns the manifest path, or None when this rank is not 0 or ``max_shards_this_call``
+    stopped early (call again to go on)."""
+    out_dir = Path(out_dir)
+    images_dir = Path(images_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    trunk, model_meta = load_embedding_model(model_path)
+    resolution_px = config.resolution_px or model_meta["resolution_px"]
+    items_digest = hashlib.sha256(json.dumps([i.to_dict() for i in items]).encode()).hexdigest()[:16]
+    meta = {"model_fingerprint": model_meta["fingerprint"], "trunk": model_meta["trunk"],
+            "feature_dim": model_meta["feature_dim"], "resolution_px": resolution_px,
+            "l2_normalized": config.l2_normalize, "crop_to_bbox": config.crop_to_bbox,
+            "bbox_margin": config.bbox_margin, "shard_size": config.shard_size, "num_items": len(items),
+            "items_digest": items_digest, "images_dir": str(images_dir)}
+    _check_meta(out_dir, meta)
+    rank, world = int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))
+    num_shards = max(1, -(-len(items) // config.shard_size))
+    mine = [k for k in range(num_shards) if k % world == rank]
+    todo = [k for k in mine if not _shard_paths(out_dir, k)[1].exists()]
+    done_now = 0
+    with tqdm(total=len(mine), initial=len(mine) - len(todo), desc=f"embed (rank {rank})", unit="shard",
+              disable=not progress) as bar:
+        for shard in todo:
+            if max_shards_this_call is not None and done_now >= max_shards_this_call:
+                return None
+            shard_items = items[shard * config.shard_size:(shard + 1) * config.shard_size]
+            array, info = _embed_shard(trunk, images_dir, shard_items, config, resolution_px)
+            npy_path, json_path = _shard_paths(out_dir, shard)
+            with atomic_path(npy_path) as tmp:
+                np.save(tmp, array)
+            atomic_write_json(json_path, info)  # written last: its presence marks the shard complete
+            done_now += 1
+            bar.update(1)
+    if rank != 0:
+        return None
+    while not all(_shard_paths(out_dir, k)[1].exists() for k in range(num_shards)):
+        time.sleep(2.0)  # other ranks still working
+    return write_manifest(out_dir, items, meta, num_shards)
+
+
+def write_manifest(out_dir: Path, items: list[Item], meta: dict, num_shards: int) -> Path:
+    entries, failures, index = [], [], 0
+    for shard in range(num_shards):
+        with open(_shard_paths(out_dir, shard)[1], encoding="utf-8") as handle:
+            info = json.load(handle)
+        failures += info["failures"]
+        for offset, (row, (width, height)) in enumerate(zip(info["rows"], info["sizes_wh"])):
+            entries.append({"index": index, "shard": shard, "offset": offset, **items[row].to_dict(),
+                            "width": width, "height": height})
+            index += 1
+    manifest = {**meta, "num_shards": num_shards, "num_embedded": len(entries), "num_failed": len(failures),
+                "entries": entries, "failures": failures}
+    digest = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16]
+    manifest["embedding_id"] = digest
+    return atomic_write_json(out_dir / MANIFEST_FILE, manifest)
+
+
+def load_embeddings(out_dir: str | os.PathLike) -> tuple[np.ndarray, dict]:
+    """``(N, D)`` float32 embeddings in manifest order and the manifest (``entries[i]`` describes row ``i``)."""
+    out_dir = Path(out_dir)
+    path = out_dir / MANIFEST_FILE
+    if not path.exists():
+        raise ConfigError(f"{path}: no embedding manifest; run `amateur-drawings filter embed` first")
+    with open(path, encoding="utf-8") as handle:
+        manifest = json.load(handle)
+    arrays = [np.load(_shard_paths(out_dir, k)[0]) for k in range(manifest["num_shards"])]
+    arrays = [a for a in arrays if a.size]
+    array = np.concatenate(arrays) if arrays else np.zeros((0, manifest["feature_dim"]), np.float32)
+    if array.shape[0] != manifest["num_embedded"]:
+        raise ConfigError(f"{out_dir}: shards hold {array.shape[0]} rows but the manifest lists "
+                          f"{manifest['num_embedded']}")
+    return np.ascontiguousarray(array, dtype=np.float32), manifest

@@ -1,0 +1,415 @@
+"""ONNX export of the detector and the pose model, with an onnxruntime parity check on synthetic drawings.
+
+The contract (what the animation module and the evaluation read; metadata keys in
+:mod:`amateur_drawings.onnx_metadata`):
+
+Detector (``export_detector``), TorchScript-based exporter (``dynamo=False``; the dynamo exporter fails inside
+torchvision's ``batched_nms`` / ``MultiScaleRoIAlign``), opset 17, one image per call, any height and width:
+
+- input ``image``: float32 ``(3, H, W)``, RGB in [0, 1]; resizing (``min_size`` / ``max_size``) and ImageNet
+  normalisation happen inside the graph;
+- outputs, ``N`` detections sorted by decreasing score, already score-thresholded (``score_threshold``), NMS'd and
+  mapped back to the input: ``boxes`` float32 ``(N, 4)`` x0, y0, x1, y1 in input pixels; ``labels`` int64 ``(N,)``
+  (1 = ``class_names[1]`` = "human figure"); ``scores`` float32 ``(N,)``; ``masks`` float32 ``(N, 1, H, W)``
+  probabilities, the figure being ``masks > mask_threshold`` (0.5).
+
+Pose (``export_pose``), opset 17, one file (no external ``.onnx.data``):
+
+- input ``image``: float32 ``(B, 3, h, w)`` with ``(w, h) = input_size_wh`` (paper: 192 x 256), RGB scaled to
+  [0, 1], minus ``normalization_mean``, over ``normalization_std``; the crop of a detector box grown to
+  ``aspect_ratio_wh`` 0.75 and padded by ``bbox_padding`` 1.25; any batch size;
+- output ``heatmaps``: float32 ``(B, 17, h / heatmap_stride, w / heatmap_stride)`` (paper: 64 x 48), channels in
+  ``keypoint_names`` order; decode with ``heatmaps_to_keypoints(heatmaps, stride=heatmap_stride)``.
+
+Every export runs ``onnx.checker.check_model`` and a parity check of onnxruntime against torch on the given sample
+inputs, written beside the model as ``MODEL.onnx.parity.json``; export fails (:class:`ExportError`, the model file
+removed) when parity fails. Detector parity: the same number of detections per image and, matched one to one,
+boxes within 1 px and masks (at 0.5) with IoU > 0.99. Pose parity: heatmaps within 1e-4 (max abs).
+
+``quantize_int8`` adds ``MODEL.int8.onnx`` (onnxruntime dynamic quantisation, int8 weights) and records its accuracy
+change against the float model in the parity JSON: it is reported, not required to pass.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import math
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from amateur_drawings.datasets.heatmaps import (
+    box_to_center_scale,
+    crop_affine,
+    heatmaps_to_keypoints,
+    normalize_image,
+    warp_crop,
+)
+from amateur_drawings.errors import AmateurDrawingsError
+from amateur_drawings.fileio import atomic_path, atomic_write_json
+from amateur_drawings.onnx_metadata import ASPECT_RATIO_WH, MASK_THRESHOLD, detector_metadata, pose_metadata
+from training.models import model_from_checkpoint, read_model_checkpoint
+from training.models.detector import DetectorConfig
+
+logger = logging.getLogger(__name__)
+
+OPSET = 17
+BOX_TOLERANCE_PX = 1.0
+MASK_IOU_MIN = 0.99
+HEATMAP_TOLERANCE = 1e-4
+
+
+class ExportError(AmateurDrawingsError):
+    """An export failed: the ONNX checker rejected the model, or onnxruntime disagrees with torch."""
+
+
+def parity_path(onnx_path: str | Path) -> Path:
+    return Path(f"{onnx_path}.parity.json")
+
+
+def int8_path(onnx_path: str | Path) -> Path:
+    path = Path(onnx_path)
+    return path.with_name(f"{path.stem}.int8{path.suffix or '.onnx'}")
+
+
+# --- Writing the file -----------------------------------------------------------------------------------------
+
+
+class _SingleImageDetector(nn.Module):
+    """``image (3, H, W) -> boxes, labels, scores, masks`` around torchvision's list-of-dicts interface."""
+
+    def __init__(self, model: nn.Module):
+        super().__init__()
+        self.model = model
+
+    def forward(self, image: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        out = self.model([image])[0]
+        return out["boxes"], out["labels"], out["scores"], out["masks"]
+
+
+def _torchscript_export(module: nn.Module, args: tuple, path: Path, **options) -> None:
+    with warnings.catch_warnings():
+        # The TorchScript exporter warns about every traced Python branch and its own deprecation; the parity
+        # check below is what tells whether the trace is right.
+        warnings.simplefilter("ignore")
+        torch.onnx.export(module, args, str(path), dynamo=False, opset_version=OPSET, do_constant_folding=True,
+                          **options)
+
+
+def _finish_onnx(path: Path, metadata: dict[str, str]) -> None:
+    """Attach metadata, check, and rewrite ``path`` as one self-contained file."""
+    import onnx
+
+    model = onnx.load(str(path))
+    del model.metadata_props[:]
+    for key, value in metadata.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    try:
+        onnx.checker.check_model(model)
+    except onnx.checker.ValidationError as error:
+        raise ExportError(f"{path}: onnx.checker rejected the exported model: {error}") from error
+    onnx.save(model, str(path), save_as_external_data=False)
+
+
+def _ort_session(path: Path):
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.log_severity_level = 3
+    return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def _write_with_parity(out_path: Path, write, check) -> dict:
+    """``write(tmp)`` the model, ``check(tmp) -> report``; the model lands at ``out_path`` only if parity passes."""
+    out_path = Path(out_path)
+    with atomic_path(out_path) as tmp:
+        write(tmp)
+        report = check(tmp)
+        report["model"] = str(out_path)
+        atomic_write_json(parity_path(out_path), report, indent=2)
+        if not report["passed"]:
+            raise ExportError(f"{out_path}: onnxruntime disagrees with torch: {report['failures'][:5]} "
+                              f"(details in {parity_path(out_path)})")
+    return report
+
+
+# --- Detector ---------------------------------------------------------------------------------------------------
+
+
+def _detector_outputs(model: nn.Module, image: Tensor) -> dict[str, np.ndarray]:
+    with torch.no_grad():
+        out = model([image])[0]
+    return {key: out[key].cpu().numpy() for key in ("boxes", "labels", "scores", "masks")}
+
+
+def _mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.logical_or(a, b).sum()
+    return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)
+
+
+def compare_detections(reference: dict[str, np.ndarray], candidate: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Match ``candidate`` detections one to one to ``reference`` ones (nearest box, greedily, by reference score).
+
+    Returns counts, the worst box difference (px, max over coordinates), the worst and mean mask IoU at
+    :data:`MASK_THRESHOLD`, label disagreements and the largest mask-probability difference of matched pairs.
+    """
+    ref_boxes, cand_boxes = reference["boxes"], candidate["boxes"]
+    report: dict[str, Any] = {"count_reference": int(len(ref_boxes)), "count_candidate": int(len(cand_boxes))}
+    free = list(range(len(cand_boxes)))
+    box_diffs, ious, mask_diffs, label_mismatches = [], [], [], 0
+    for i in range(len(ref_boxes)):
+        if not free:
+            break
+        diffs = np.abs(cand_boxes[free] - ref_boxes[i]).max(axis=1)
+        j = free.pop(int(diffs.argmin()))
+        box_diffs.append(float(diffs.min()))
+        label_mismatches += int(reference["labels"][i] != candidate["labels"][j])
+        ref_mask, cand_mask = reference["masks"][i, 0], candidate["masks"][j, 0]
+        ious.append(_mask_iou(ref_mask > MASK_THRESHOLD, cand_mask > MASK_THRESHOLD))
+        mask_diffs.append(float(np.abs(ref_mask - cand_mask).max()))
+    report.update(
+        matched=len(box_diffs),
+        max_box_diff_px=max(box_diffs, default=0.0),
+        min_mask_iou=min(ious, default=1.0),
+        mean_mask_iou=float(np.mean(ious)) if ious else 1.0,
+        max_mask_prob_diff=max(mask_diffs, default=0.0),
+        label_mismatches=label_mismatches,
+        max_score_diff=float(np.abs(np.sort(reference["scores"])[::-1][: len(box_diffs)]
+                                    - np.sort(candidate["scores"])[::-1][: len(box_diffs)]).max())
+        if box_diffs else 0.0,
+    )
+    return report
+
+
+def _detector_failures(index: int, report: dict) -> list[str]:
+    failures = []
+    if report["count_reference"] != report["count_candidate"]:
+        failures.append(f"image {index}: {report['count_candidate']} detections, torch {report['count_reference']}")
+    if report["max_box_diff_px"] >= BOX_TOLERANCE_PX:
+        failures.append(f"image {index}: box differs by {report['max_box_diff_px']:.3g} px (limit {BOX_TOLERANCE_PX})")
+    if report["min_mask_iou"] <= MASK_IOU_MIN:
+        failures.append(f"image {index}: mask IoU {report['min_mask_iou']:.4f} (limit > {MASK_IOU_MIN})")
+    if report["label_mismatches"]:
+        failures.append(f"image {index}: {report['label_mismatches']} labels differ")
+    return failures
+
+
+def _run_detector_onnx(session, image: Tensor) -> dict[str, np.ndarray]:
+    boxes, labels, scores, masks = session.run(None, {"image": image.cpu().numpy().astype(np.float32)})
+    return {"boxes": boxes, "labels": labels, "scores": scores, "masks": masks}
+
+
+def _check_detector(model: nn.Module, path: Path, sample_images: Sequence[Tensor]) -> dict:
+    model.eval()
+    session = _ort_session(path)
+    images = []
+    failures: list[str] = []
+    for index, image in enumerate(sample_images):
+        reference = _detector_outputs(model, image)
+        report = compare_detections(reference, _run_detector_onnx(session, image))
+        report["image_hw"] = list(image.shape[1:])
+        failures += _detector_failures(index, report)
+        images.append(report)
+    total = sum(r["count_reference"] for r in images)
+    result = {
+        "task": "detector", "passed": not failures, "failures": failures, "images": images,
+        "total_detections": total,
+        "tolerances": {"box_px": BOX_TOLERANCE_PX, "mask_iou_min": MASK_IOU_MIN, "mask_threshold": MASK_THRESHOLD},
+    }
+    if total == 0:
+        result["warning"] = "no detections on any sample image: parity covers only the empty output"
+        logger.warning("%s: %s", path, result["warning"])
+    return result
+
+
+def export_detector(
+    model: nn.Module, out_path: str | Path, sample_images: Sequence[Tensor], config_sha256: str, opset: int = OPSET,
+) -> dict:
+    """Export a torchvision Mask R-CNN to ``out_path`` (contract: module docstring); returns the parity report.
+
+    ``sample_images`` are float32 ``(3, H, W)`` RGB tensors in [0, 1]; the first is traced, all are checked (give
+    at least two sizes to exercise the dynamic height and width).
+    """
+    if opset != OPSET:
+        raise ValueError(f"the contract is opset {OPSET}, got {opset}")
+    if not sample_images:
+        raise ValueError("export_detector needs at least one sample image for tracing and parity")
+    model = model.eval()
+    metadata = detector_metadata(config_sha256, float(model.roi_heads.score_thresh))
+    detections_axes = {0: "detections"}
+
+    def write(tmp: Path) -> None:
+        _torchscript_export(
+            _SingleImageDetector(model).eval(), (sample_images[0],), tmp,
+            input_names=["image"], output_names=["boxes", "labels", "scores", "masks"],
+            dynamic_axes={"image": {1: "height", 2: "width"}, "boxes": detections_axes, "labels": detections_axes,
+                          "scores": detections_axes, "masks": {0: "detections", 2: "height", 3: "width"}},
+        )
+        _finish_onnx(tmp, metadata)
+
+    return _write_with_parity(Path(out_path), write, lambda tmp: _check_detector(model, tmp, sample_images))
+
+
+# --- Pose --------------------------------------------------------------------------------------------------------
+
+
+def _check_pose(model: nn.Module, path: Path, sample_images: Tensor) -> dict:
+    model.eval()
+    with torch.no_grad():
+        reference = model(sample_images).numpy()
+    candidate = _ort_session(path).run(None, {"image": sample_images.numpy().astype(np.float32)})[0]
+    result = {"task": "pose", "batch": int(sample_images.shape[0]), "input_shape": list(sample_images.shape),
+              "tolerances": {"heatmap_max_abs": HEATMAP_TOLERANCE}}
+    result.update(_heatmap_agreement(reference, candidate, stride=sample_images.shape[-1] / reference.shape[-1]))
+    failures = []
+    if candidate.shape != reference.shape:
+        failures.append(f"heatmaps shape {candidate.shape}, torch {reference.shape}")
+    elif result["max_abs_heatmap_diff"] >= HEATMAP_TOLERANCE:
+        failures.append(f"heatmaps differ by {result['max_abs_heatmap_diff']:.3g} (limit {HEATMAP_TOLERANCE})")
+    result.update(passed=not failures, failures=failures)
+    return result
+
+
+def _heatmap_agreement(reference: np.ndarray, candidate: np.ndarray, stride: float) -> dict:
+    if reference.shape != candidate.shape:
+        return {"max_abs_heatmap_diff": math.inf, "max_keypoint_diff_px": math.inf}
+    ref_coords, _ = heatmaps_to_keypoints(reference, stride=stride)
+    cand_coords, _ = heatmaps_to_keypoints(candidate, stride=stride)
+    distance = np.linalg.norm(ref_coords - cand_coords, axis=-1)
+    return {"max_abs_heatmap_diff": float(np.abs(reference - candidate).max()),
+            "max_keypoint_diff_px": float(distance.max()), "mean_keypoint_diff_px": float(distance.mean()),
+            "keypoints_moved_fraction": float((distance > 0).mean())}
+
+
+def export_pose(model: nn.Module, out_path: str | Path, sample_images: Tensor, config_sha256: str) -> dict:
+    """Export a pose model to ``out_path`` (contract: module docstring); returns the parity report.
+
+    ``sample_images`` is a float32 ``(B, 3, h, w)`` batch of ImageNet-normalised crops (``B >= 2`` checks that the
+    batch axis is dynamic: the trace uses one crop).
+    """
+    model = model.eval()
+    height, width = sample_images.shape[-2:]
+    stride = getattr(model, "heatmap_stride", 4)
+    metadata = pose_metadata(config_sha256, (int(width), int(height)), int(stride))
+
+    def write(tmp: Path) -> None:
+        _torchscript_export(model, (sample_images[:1],), tmp, input_names=["image"], output_names=["heatmaps"],
+                            dynamic_axes={"image": {0: "batch"}, "heatmaps": {0: "batch"}})
+        _finish_onnx(tmp, metadata)
+
+    return _write_with_parity(Path(out_path), write, lambda tmp: _check_pose(model, tmp, sample_images))
+
+
+# --- INT8 --------------------------------------------------------------------------------------------------------
+
+
+def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tensor] | Tensor) -> dict:
+    """Write ``MODEL.int8.onnx`` (dynamic quantisation, int8 weights) and measure its change against ``MODEL.onnx``.
+
+    Pose: heatmap and decoded-keypoint differences. Detector: the detection comparison of
+    :func:`compare_detections` per image. Returns ``{"path", "ok", ...}``; ``ok`` is False with an ``error``
+    when quantisation or inference fails (reported, never raised).
+    """
+    import onnx
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    onnx_path = Path(onnx_path)
+    out = int8_path(onnx_path)
+    report: dict[str, Any] = {"path": str(out), "method": "onnxruntime.quantization.quantize_dynamic, QInt8 weights"}
+    try:
+        with atomic_path(out) as tmp:
+            with tempfile.TemporaryDirectory() as scratch:
+                preprocessed = Path(scratch) / "model.onnx"
+                preprocessed.write_bytes(onnx_path.read_bytes())
+                quantize_dynamic(str(preprocessed), str(tmp), weight_type=QuantType.QInt8)
+            # quantize_dynamic does not promise to keep metadata_props: copy them over.
+            source, quantized = onnx.load(str(onnx_path)), onnx.load(str(tmp))
+            del quantized.metadata_props[:]
+            quantized.metadata_props.extend(source.metadata_props)
+            onnx.save(quantized, str(tmp), save_as_external_data=False)
+            float_session, int8_session = _ort_session(onnx_path), _ort_session(tmp)
+            if task == "pose":
+                feed = {"image": sample_inputs.numpy().astype(np.float32)}
+                reference = float_session.run(None, feed)[0]
+                candidate = int8_session.run(None, feed)[0]
+                report.update(_heatmap_agreement(reference, candidate, stride=sample_inputs.shape[-1] / reference.shape[-1]))
+            else:
+                report["images"] = [
+                    compare_detections(_run_detector_onnx(float_session, image), _run_detector_onnx(int8_session, image))
+                    for image in sample_inputs
+                ]
+        report["ok"] = True
+        report["size_bytes"] = out.stat().st_size
+        report["float_size_bytes"] = onnx_path.stat().st_size
+    except Exception as error:  # quantisation support differs per op and ORT version; the float model stands
+        logger.warning("%s: int8 quantisation failed: %s", onnx_path, error)
+        report.update(ok=False, error=f"{type(error).__name__}: {error}")
+        with contextlib.suppress(FileNotFoundError):
+            out.unlink()
+    return report
+
+
+# --- Sample inputs from synthetic drawings -------------------------------------------------------------------------
+
+
+def synthetic_detector_images(count: int = 2, long_side_px: int = 256, seed: int = 0) -> list[Tensor]:
+    """``count`` synthetic drawing photos as float32 ``(3, H, W)`` tensors in [0, 1] (sizes differ between them)."""
+    from amateur_drawings.synth import SynthConfig, generate_sample
+
+    images = []
+    for index in range(count):
+        config = SynthConfig.model_validate({"photo": {"image_long_side_px": max(64, long_side_px - 16 * index)}})
+        pixels = generate_sample(index, seed, config).image
+        images.append(torch.from_numpy(np.ascontiguousarray(pixels.transpose(2, 0, 1))).float() / 255.0)
+    return images
+
+
+def synthetic_pose_crops(count: int = 2, input_size_wh: tuple[int, int] = (192, 256), seed: int = 0) -> Tensor:
+    """``(count, 3, h, w)`` ImageNet-normalised crops of synthetic figures, cut as the pose model expects."""
+    from amateur_drawings.synth import SynthConfig, generate_sample
+
+    config = SynthConfig.model_validate({"photo": {"image_long_side_px": 2 * max(input_size_wh)}})
+    crops = []
+    index = 0
+    while len(crops) < count:
+        sample = generate_sample(index, seed, config)
+        for figure in sample.figures[: count - len(crops)]:
+            center, scale = box_to_center_scale(figure.bbox_xywh, ASPECT_RATIO_WH)
+            crop = warp_crop(sample.image, crop_affine(center, scale, input_size_wh), input_size_wh)
+            crops.append(normalize_image(crop))
+        index += 1
+    return torch.from_numpy(np.stack(crops))
+
+
+# --- Checkpoints ---------------------------------------------------------------------------------------------------
+
+
+def export_checkpoint(checkpoint_path: str | Path, out_path: str | Path, *, quantize: bool = False,
+                      num_samples: int = 2, seed: int = 0) -> dict:
+    """Export a model checkpoint (``training.models`` format) to ONNX with parity on synthetic drawings.
+
+    Returns the parity report (also in ``MODEL.onnx.parity.json``), with an ``int8`` section when ``quantize``.
+    """
+    task, model, config, payload_sha = model_from_checkpoint(
+        read_model_checkpoint(checkpoint_path), source=str(checkpoint_path)
+    )
+    if isinstance(config, DetectorConfig):
+        samples: Any = synthetic_detector_images(num_samples, long_side_px=min(config.min_size, 512), seed=seed)
+        report = export_detector(model, out_path, samples, payload_sha)
+    else:
+        samples = synthetic_pose_crops(num_samples, config.input_size_wh, seed=seed)
+        report = export_pose(model, out_path, samples, payload_sha)
+    if quantize:
+        report["int8"] = quantize_int8(out_path, task, samples)
+        atomic_write_json(parity_path(out_path), report, indent=2)
+    report["checkpoint"] = str(checkpoint_path)
+    return report
+

@@ -1,0 +1,159 @@
+"""The pose model: SimpleBaseline (ResNet + deconvolution head), its MSE loss and flip-test decoding.
+
+Paper, "Pose Estimation": an ImageNet-pretrained ResNet-50 and "a top-down heat map keypoint head that predicts an
+individual heatmap for each joint", input 192x256, trained with MSE through mmpose's defaults. mmpose's default
+head is SimpleBaseline's (Xiao et al. 2018): three 4x4 stride-2 transposed convolutions of 256 channels, each with
+BN and ReLU, then a 1x1 conv to 17 maps, so the heatmaps are a quarter of the input (48x64). The whole network
+trains (mmpose does not freeze the pose backbone); BN is ordinary ``nn.BatchNorm2d``.
+
+Coordinates follow :mod:`amateur_drawings.datasets.heatmaps`: heatmap pixel ``j`` is centred on input pixel
+``(j + 0.5) * stride - 0.5``. In that convention a mirrored input gives an exactly mirrored heatmap, so the flip test
+needs no shift; mmpose's ``shift_heatmap`` (one heatmap pixel to the right) compensates the half-cell offset of
+*its* convention and is available as ``shift_heatmap=True`` for comparison with mmpose numbers.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Literal
+
+import numpy as np
+import torch
+from pydantic import model_validator
+from torch import Tensor, nn
+from torchvision.models import resnet
+
+from amateur_drawings.coco.schema import NUM_KEYPOINTS, flip_index
+from amateur_drawings.config import StrictModel
+from amateur_drawings.datasets.heatmaps import heatmaps_to_keypoints
+from training.weights import WeightsFile, apply_state_dict, load_state_dict
+
+_TRUNK_CHANNELS = {"resnet18": 512, "resnet34": 512, "resnet50": 2048}
+_TRUNK_STRIDE = 32
+
+
+class PoseConfig(StrictModel):
+    """Architecture and initial weights of the pose model. Defaults are the paper's (mmpose SimpleBaseline R50)."""
+
+    backbone: Literal["resnet50", "resnet34", "resnet18"] = "resnet50"
+    #: An ImageNet state dict (torchvision ``resnet*`` format); None trains from random initialisation.
+    backbone_weights: WeightsFile | None = None
+    input_size_wh: tuple[int, int] = (192, 256)
+    heatmap_stride: int = 4
+    deconv_layers: int = 3
+    deconv_channels: int = 256
+    deconv_kernel: int = 4
+    num_keypoints: int = NUM_KEYPOINTS
+
+    @model_validator(mode="after")
+    def _check_geometry(self) -> "PoseConfig":
+        if self.deconv_kernel not in (2, 3, 4):
+            raise ValueError(f"deconv_kernel must be 2, 3 or 4 (SimpleBaseline's choices), got {self.deconv_kernel}")
+        if _TRUNK_STRIDE % (2**self.deconv_layers) or _TRUNK_STRIDE // 2**self.deconv_layers != self.heatmap_stride:
+            raise ValueError(
+                f"heatmap_stride {self.heatmap_stride} does not follow from the trunk's stride {_TRUNK_STRIDE} and "
+                f"{self.deconv_layers} stride-2 deconv layers (expected {_TRUNK_STRIDE / 2**self.deconv_layers:g})"
+            )
+        width, height = self.input_size_wh
+        if width % _TRUNK_STRIDE or height % _TRUNK_STRIDE or width <= 0 or height <= 0:
+            raise ValueError(f"input_size_wh {self.input_size_wh} must be positive multiples of {_TRUNK_STRIDE}")
+        return self
+
+    @property
+    def heatmap_size_wh(self) -> tuple[int, int]:
+        return self.input_size_wh[0] // self.heatmap_stride, self.input_size_wh[1] // self.heatmap_stride
+
+
+class PoseModel(nn.Module):
+    """``forward(images (B, 3, H, W) ImageNet-normalised) -> heatmaps (B, K, H / stride, W / stride)``."""
+
+    def __init__(self, config: PoseConfig):
+        super().__init__()
+        trunk = getattr(resnet, config.backbone)(weights=None)
+        # The classifier's layers minus avgpool/fc, under their torchvision names so ImageNet files load as they are.
+        self.backbone = nn.Sequential(OrderedDict(
+            (name, getattr(trunk, name))
+            for name in ("conv1", "bn1", "relu", "maxpool", "layer1", "layer2", "layer3", "layer4")
+        ))
+        padding, output_padding = {4: (1, 0), 3: (1, 1), 2: (0, 0)}[config.deconv_kernel]
+        layers: list[nn.Module] = []
+        channels = _TRUNK_CHANNELS[config.backbone]
+        for _ in range(config.deconv_layers):
+            layers += [
+                nn.ConvTranspose2d(channels, config.deconv_channels, config.deconv_kernel, stride=2, padding=padding,
+                                   output_padding=output_padding, bias=False),
+                nn.BatchNorm2d(config.deconv_channels),
+                nn.ReLU(inplace=True),
+            ]
+            channels = config.deconv_channels
+        self.deconv = nn.Sequential(*layers)
+        self.final = nn.Conv2d(channels, config.num_keypoints, kernel_size=1)
+        # SimpleBaseline / mmpose init of the head: N(0, 0.001) weights, zero biases, unit BN.
+        for module in [*self.deconv.modules(), self.final]:
+            if isinstance(module, (nn.ConvTranspose2d, nn.Conv2d)):
+                nn.init.normal_(module.weight, std=0.001)
+                if module.bias is not None:
+                    nn.init.zeros_(module.bias)
+        self.heatmap_stride = config.heatmap_stride
+
+    def forward(self, images: Tensor) -> Tensor:
+        return self.final(self.deconv(self.backbone(images)))
+
+
+def build_pose_model(config: PoseConfig, *, load_weights: bool = True) -> PoseModel:
+    """A SimpleBaseline model in train mode, its trunk from ``backbone_weights`` when given (and ``load_weights``)."""
+    model = PoseModel(config)
+    if load_weights and config.backbone_weights is not None:
+        what = f"pose trunk weights ({config.backbone})"
+        state = load_state_dict(config.backbone_weights, what=what)
+        apply_state_dict(model.backbone, state, what=f"{what} from {config.backbone_weights.path}",
+                         allow_unexpected=("fc.",))
+    return model
+
+
+def pose_loss(heatmaps: Tensor, target: Tensor, target_weight: Tensor) -> Tensor:
+    """Weighted heatmap MSE, mmpose 0.x ``JointsMSELoss(use_target_weight=True)``: ``0.5 * mean((w * (p - t))^2)``.
+
+    ``heatmaps``, ``target``: ``(B, K, H, W)``; ``target_weight``: ``(B, K)`` or ``(B, K, 1)``, 0 for unlabelled
+    joints. The mean runs over every element, unlabelled joints included (they add zeros), and the 0.5 is mmpose
+    0.x's (the version the paper trained with; mmpose 1.x's ``KeypointMSELoss`` drops it, halving nothing else).
+    """
+    weight = target_weight.reshape(*target_weight.shape[:2], 1, 1).to(heatmaps.dtype)
+    return 0.5 * torch.mean(((heatmaps - target) * weight) ** 2)
+
+
+@torch.no_grad()
+def predict_heatmaps(model: nn.Module, images: Tensor, flip_test: bool = True, shift_heatmap: bool = False) -> Tensor:
+    """Heatmaps ``(B, K, h, w)`` of ``images`` in eval mode; with ``flip_test`` averaged with the mirrored input's.
+
+    The mirrored input's maps are flipped back and their left/right channels swapped (``flip_index()``) before
+    averaging. ``shift_heatmap`` moves those maps one pixel right first, as mmpose does (see the module docstring).
+    """
+    was_training = model.training
+    model.eval()
+    try:
+        heatmaps = model(images)
+        if flip_test:
+            flipped = model(torch.flip(images, dims=[3]))
+            flipped = torch.flip(flipped, dims=[3])[:, flip_index()]
+            if shift_heatmap:
+                flipped = torch.cat([flipped[..., :1], flipped[..., :-1]], dim=3)
+            heatmaps = 0.5 * (heatmaps + flipped)
+    finally:
+        model.train(was_training)
+    return heatmaps
+
+
+def predict_keypoints(
+    model: nn.Module, images: Tensor, flip_test: bool = True, shift_heatmap: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoints of each crop: ``coords (B, K, 2)`` float32 x, y in input-crop pixels and ``scores (B, K)``.
+
+    Decoding is :func:`amateur_drawings.datasets.heatmaps.heatmaps_to_keypoints` (argmax, quarter-pixel step toward
+    the higher neighbour), the same code the torch-free ONNX path runs; the scores are the heatmap maxima. Map
+    the coords to the image with :func:`~amateur_drawings.datasets.heatmaps.crop_to_image`.
+    """
+    heatmaps = predict_heatmaps(model, images, flip_test=flip_test, shift_heatmap=shift_heatmap)
+    stride = images.shape[-1] / heatmaps.shape[-1]
+    coords, scores = heatmaps_to_keypoints(heatmaps.float().cpu().numpy(), stride=stride)
+    return coords.astype(np.float32), scores.astype(np.float32)

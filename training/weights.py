@@ -1,0 +1,127 @@
+"""Pretrained weights from local files only: a state-dict file, its checksum, and loading it with a clear report.
+
+Nothing here downloads. A :class:`WeightsFile` names a torchvision state-dict ``.pth`` on disk (the file
+torchvision's ``weights=...`` would have fetched; see the README, "Where the weights come from") and optionally its
+SHA-256. ``sha256`` may be the full 64 hex digits or a prefix of at least 8: torchvision's file names end in the
+first 8 hex digits of the file's SHA-256 (``resnet50-0676ba61.pth``), which is what ``torch.hub``'s ``check_hash``
+verifies, so the published name alone gives a usable check.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import torch
+from pydantic import field_validator
+from torch import Tensor, nn
+
+from amateur_drawings.config import StrictModel
+from amateur_drawings.errors import AmateurDrawingsError
+
+_HEX = re.compile(r"^[0-9a-f]{8,64}$")
+
+
+class WeightsError(AmateurDrawingsError):
+    """A weights file is missing, fails its checksum, is not a state dict or does not fit the model."""
+
+
+class WeightsFile(StrictModel):
+    """A local state-dict file (torchvision format) and, optionally, its SHA-256 (full or a >= 8 hex-digit prefix)."""
+
+    path: Path
+    sha256: str | None = None
+
+    @field_validator("sha256")
+    @classmethod
+    def _check_sha256(cls, value: str | None) -> str | None:
+        if value is None:
+            return None
+        value = value.strip().lower()
+        if not _HEX.match(value):
+            raise ValueError(f"sha256 must be 8 to 64 hex digits (a prefix is allowed), got {value!r}")
+        return value
+
+
+def file_sha256(path: str | Path, chunk_bytes: int = 1 << 20) -> str:
+    """The SHA-256 hex digest of a file, read in chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while chunk := handle.read(chunk_bytes):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def load_state_dict(ref: WeightsFile, *, what: str) -> dict[str, Tensor]:
+    """The tensors of ``ref`` (on CPU), after checking that the file exists and matches its checksum.
+
+    ``what`` says what the weights are for (``"detector COCO weights"``); it starts every error message. The file
+    is read with ``weights_only=True`` (no pickled code runs). A mapping of names to tensors is accepted, and so is
+    one of this toolkit's checkpoints (its ``model_state``).
+    """
+    path = Path(ref.path)
+    if not path.is_file():
+        raise WeightsError(
+            f"{what}: weights file {path} not found (nothing is downloaded; put the file there or fix the path)"
+        )
+    if ref.sha256 is not None:
+        actual = file_sha256(path)
+        if not actual.startswith(ref.sha256):
+            raise WeightsError(f"{what}: {path}: checksum mismatch: expected sha256 {ref.sha256}, actual {actual}")
+    try:
+        loaded = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises pickle, zip and runtime errors alike
+        raise WeightsError(f"{what}: {path}: cannot be read as a torch state dict: {error}") from error
+    if isinstance(loaded, Mapping) and isinstance(loaded.get("model_state"), Mapping):
+        loaded = loaded["model_state"]
+    if not isinstance(loaded, Mapping) or not loaded:
+        raise WeightsError(f"{what}: {path}: not a state dict (got {type(loaded).__name__})")
+    not_tensors = [str(key) for key, value in loaded.items() if not (isinstance(key, str) and isinstance(value, Tensor))]
+    if not_tensors:
+        raise WeightsError(
+            f"{what}: {path}: not a state dict: {len(not_tensors)} entries are not name -> tensor, e.g. "
+            f"{', '.join(not_tensors[:5])}"
+        )
+    return dict(loaded)
+
+
+def _matches(key: str, patterns: Iterable[str]) -> bool:
+    return any(key == p or (p.endswith(".") and key.startswith(p)) or re.fullmatch(p, key) for p in patterns)
+
+
+def apply_state_dict(
+    module: nn.Module,
+    state: Mapping[str, Tensor],
+    *,
+    what: str,
+    allow_missing: Iterable[str] = (),
+    allow_unexpected: Iterable[str] = (),
+) -> None:
+    """Load ``state`` into ``module``; any missing, unexpected or shape-mismatched key is one :class:`WeightsError`.
+
+    ``allow_missing`` / ``allow_unexpected`` are key names, prefixes ending in ``.`` or regular expressions
+    (``"fc."`` allows an ImageNet classifier the trunk has no use for). ``num_batches_tracked`` buffers are never
+    required: :class:`torchvision.ops.FrozenBatchNorm2d` has none.
+    """
+    allow_missing, allow_unexpected = tuple(allow_missing), tuple(allow_unexpected)
+    own = module.state_dict()
+    missing = [k for k in own if k not in state and not k.endswith("num_batches_tracked") and not _matches(k, allow_missing)]
+    unexpected = [
+        k for k in state if k not in own and not k.endswith("num_batches_tracked") and not _matches(k, allow_unexpected)
+    ]
+    mismatched = [
+        f"{k} (file {tuple(state[k].shape)}, model {tuple(own[k].shape)})"
+        for k in state
+        if k in own and tuple(state[k].shape) != tuple(own[k].shape)
+    ]
+    problems = []
+    for label, keys in (("missing", missing), ("unexpected", unexpected), ("shape-mismatched", mismatched)):
+        if keys:
+            shown = ", ".join(keys[:10]) + (f", ... (+{len(keys) - 10} more)" if len(keys) > 10 else "")
+            problems.append(f"{len(keys)} {label} keys: {shown}")
+    if problems:
+        raise WeightsError(f"{what}: weights do not fit the model: " + "; ".join(problems))
+    usable = {k: v for k, v in state.items() if k in own}
+    module.load_state_dict(usable, strict=False)
