@@ -194,3 +194,22 @@ def assert_datasets_equal(first: CocoDataset, second: CocoDataset, source_index:
 @pytest.fixture
 def assert_same_dataset() -> Callable[..., None]:
     return assert_datasets_equal
+
+
+def find_shared_dir() -> Path | None:
+    """The team's shared data (paper, characters, motions): $AMATEUR_DRAWINGS_SHARED, else ``shared/`` next to
+    the checkout (``../shared``) or inside it. Tests only read it."""
+    import os
+
+    repo = Path(__file__).resolve().parents[1]
+    candidates = [Path(p) for p in [os.environ.get("AMATEUR_DRAWINGS_SHARED")] if p]
+    candidates += [repo.parent / "shared", repo / "shared"]
+    return next((c for c in candidates if (c / "characters").is_dir()), None)
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    found = find_shared_dir()
+    if found is None:
+        pytest.fail("shared data not found: set AMATEUR_DRAWINGS_SHARED to the folder holding characters/ and motions/")
+    return found

@@ -19,11 +19,12 @@ CHARACTERS = ("char1", "char2", "char3")
 
 
 def _shared_characters_dir() -> Path:
-    # The shared data sits next to the checkout (../shared); some copies carry it inside the repository instead.
-    for candidate in (REPO_ROOT.parent / "shared", REPO_ROOT / "shared"):
-        if (candidate / "characters").is_dir():
-            return candidate / "characters"
-    pytest.fail(f"shared characters not found next to or inside {REPO_ROOT}")
+    from conftest import find_shared_dir  # tests/conftest.py: $AMATEUR_DRAWINGS_SHARED, ../shared or ./shared
+
+    found = find_shared_dir()
+    if found is None:
+        pytest.fail(f"shared characters not found (set AMATEUR_DRAWINGS_SHARED); looked beside and inside {REPO_ROOT}")
+    return found / "characters"
 
 
 def _read_rgba(path: Path) -> np.ndarray:
