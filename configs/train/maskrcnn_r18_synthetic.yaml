@@ -1,0 +1,30 @@
+# CPU scale: the detector pipeline end to end on the synthetic quickstart data in a few minutes on 2 cores.
+# ResNet-18 trunk trained from scratch (no weights on disk needed), 128-px images, batch 2 (lr scaled from 8).
+_base_: [_base_/data_synthetic.yaml, _base_/schedule_mmdet_1x.yaml]
+task:
+  name: detector
+  model:
+    backbone: resnet18
+    freeze_trunk: false
+    min_size: 128
+    max_size: 192
+  min_size: 128
+  max_size: 192
+data:
+  batch_size: 2
+optimizer:
+  name: sgd
+  lr: 0.02
+  lr_reference_batch: 8
+  momentum: 0.9
+  weight_decay: 0.0001
+  grad_clip_norm: 10.0
+schedule:
+  epochs: 4
+  warmup_iterations: 10
+  step_epochs: [3]
+early_stopping:
+  patience: 2
+checkpoint:
+  interval_iterations: 10
+threads: 2

@@ -1,0 +1,220 @@
+"""Near-duplicate removal: pairs closer than a Euclidean threshold, grouped, one kept per group.
+
+Paper: near-duplicates removed "where the Euclidean distance was under 0.5". faiss's range search takes the
+*squared* L2 radius and returns squared distances; :func:`range_pairs` is the one place that squares the threshold
+and takes the square root back, so every other function speaks Euclidean distance.
+
+Search strategies (``method``):
+
+- ``clusters``: each k-means cluster's members against the members of that cluster and of its ``m`` nearest
+  clusters (by centroid). Cost ~ sum of |cluster| x |cluster + neighbours| instead of N^2; duplicates that fall
+  in clusters further apart are missed (``bench/bench_dedup.py`` measures the recall against ``exact``);
+- ``ivf``: one faiss ``IndexIVFFlat`` searched with ``ivf_probes`` lists (approximate, for millions);
+- ``exact``: all pairs, a flat index (the reference).
+
+Pairs become groups by connected components; the kept member of a group is the largest image (width x height),
+ties to the lowest row (the first upload); rule ``first`` keeps the lowest row.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import cv2
+import faiss
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+logger = logging.getLogger(__name__)
+
+
+def range_pairs(index: faiss.Index, queries: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (query, base) pair of Euclidean distance < ``threshold``: query positions, base ids, distances."""
+    radius_squared = float(threshold) ** 2  # faiss range_search takes the squared L2 radius
+    limits, squared, ids = index.range_search(np.ascontiguousarray(queries, dtype=np.float32), radius_squared)
+    query = np.repeat(np.arange(len(queries), dtype=np.int64), np.diff(limits))
+    return query, ids.astype(np.int64), np.sqrt(np.maximum(squared, 0)).astype(np.float32)
+
+
+def _unique_pairs(first: np.ndarray, second: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """``(P, 3)`` float64 rows ``i, j, distance`` with ``i < j``, each pair once, sorted."""
+    keep = first != second
+    low, high = np.minimum(first, second)[keep], np.maximum(first, second)[keep]
+    distance = distance[keep]
+    if not len(low):
+        return np.zeros((0, 3), np.float64)
+    order = np.lexsort((high, low))
+    low, high, distance = low[order], high[order], distance[order]
+    fresh = np.ones(len(low), bool)
+    fresh[1:] = (low[1:] != low[:-1]) | (high[1:] != high[:-1])
+    return np.stack([low[fresh], high[fresh], distance[fresh]], axis=1).astype(np.float64)
+
+
+def pairs_exact(embeddings: np.ndarray, rows: np.ndarray, threshold: float,
+                batch_size: int = 16384) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs among ``rows`` under ``threshold`` (flat index), and each row's nearest-neighbour distance."""
+    points = np.ascontiguousarray(embeddings[rows], dtype=np.float32)
+    index = faiss.IndexFlatL2(points.shape[1])
+    index.add(points)
+    return _search_all(index, points, rows, threshold, batch_size)
+
+
+def pairs_ivf(embeddings: np.ndarray, rows: np.ndarray, threshold: float, lists: int = 1024, probes: int = 8,
+              batch_size: int = 16384, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Approximate pairs with an IVF index (trained on at most ``256 * lists`` points, drawn with ``seed``)."""
+    points = np.ascontiguousarray(embeddings[rows], dtype=np.float32)
+    lists = max(1, min(lists, len(points) // 4))
+    quantizer = faiss.IndexFlatL2(points.shape[1])
+    index = faiss.IndexIVFFlat(quantizer, points.shape[1], lists, faiss.METRIC_L2)
+    sample_size = min(len(points), 256 * lists)
+    sample = points if sample_size == len(points) else points[
+        np.sort(np.random.default_rng(seed).choice(len(points), sample_size, False))]
+    index.cp.max_points_per_centroid = -(-sample_size // lists) + 1  # we subsampled; faiss must not again
+    index.train(sample)
+    index.add(points)
+    index.nprobe = min(probes, lists)
+    return _search_all(index, points, rows, threshold, batch_size)
+
+
+def _search_all(index: faiss.Index, points: np.ndarray, rows: np.ndarray, threshold: float,
+                batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+    found = []
+    nearest = np.full(len(rows), np.inf, np.float32)
+    for start in range(0, len(points), batch_size):
+        chunk = points[start:start + batch_size]
+        query, base, distance = range_pairs(index, chunk, threshold)
+        found.append((rows[query + start], rows[base], distance))
+        squared, ids = index.search(chunk, 2)
+        for column in range(ids.shape[1]):
+            other = (ids[:, column] >= 0) & (ids[:, column] != np.arange(start, start + len(chunk)))
+            values = np.sqrt(np.maximum(squared[:, column], 0))
+            target = nearest[start:start + len(chunk)]
+            target[other] = np.minimum(target[other], values[other])
+    return _concat(found), nearest
+
+
+def pairs_within_clusters(embeddings: np.ndarray, rows: np.ndarray, assignments: np.ndarray,
+                          neighbours: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs among ``rows`` under ``threshold``, each cluster searched against itself and its neighbour clusters
+    (``neighbours`` ``(k, m)``), and each row's nearest-neighbour distance within that search."""
+    rows = np.asarray(rows, dtype=np.int64)
+    labels = assignments[rows]
+    order = np.argsort(labels, kind="stable")
+    sorted_labels = labels[order]
+    clusters = np.unique(sorted_labels)
+    starts = np.searchsorted(sorted_labels, clusters)
+    ends = np.searchsorted(sorted_labels, clusters, side="right")
+    members = {int(c): rows[order[s:e]] for c, s, e in zip(clusters, starts, ends)}
+    position = {int(r): i for i, r in enumerate(rows)}
+    nearest = np.full(len(rows), np.inf, np.float32)
+    found = []
+    for cluster, own in members.items():
+        base_rows = np.concatenate([own] + [members[int(n)] for n in neighbours[cluster] if int(n) in members])
+        index = faiss.IndexFlatL2(embeddings.shape[1])
+        index.add(np.ascontiguousarray(embeddings[base_rows], dtype=np.float32))
+        queries = np.ascontiguousarray(embeddings[own], dtype=np.float32)
+        query, base, distance = range_pairs(index, queries, threshold)
+        found.append((own[query], base_rows[base], distance))
+        squared, ids = index.search(queries, min(2, len(base_rows)))
+        for i, row in enumerate(own):
+            others = [np.sqrt(max(d, 0.0)) for d, j in zip(squared[i], ids[i]) if j >= 0 and base_rows[j] != row]
+            if others:
+                nearest[position[int(row)]] = min(others)
+    return _concat(found), nearest
+
+
+def _concat(found: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
+    if not found:
+        return np.zeros((0, 3), np.float64)
+    return _unique_pairs(*(np.concatenate([f[k] for f in found]) for k in range(3)))
+
+
+def group_pairs(pairs: np.ndarray) -> list[np.ndarray]:
+    """Connected components of the pair graph with two or more members, as sorted row arrays (largest first)."""
+    if not len(pairs):
+        return []
+    first, second = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+    nodes, inverse = np.unique(np.concatenate([first, second]), return_inverse=True)
+    count = len(nodes)
+    graph = coo_matrix((np.ones(len(first)), (inverse[:len(first)], inverse[len(first):])), shape=(count, count))
+    _, labels = connected_components(graph, directed=False)
+    groups = [np.sort(nodes[labels == label]) for label in np.unique(labels)]
+    return sorted(groups, key=lambda g: (-len(g), int(g[0])))
+
+
+def choose_kept(group: np.ndarray, sizes_wh: np.ndarray, rule: str = "largest_resolution") -> int:
+    """The row kept from a duplicate ``group`` (see the module docstring for the rules)."""
+    if rule == "first":
+        return int(group.min())
+    if rule != "largest_resolution":
+        raise ValueError(f"unknown keep rule {rule!r}")
+    pixels = sizes_wh[group, 0].astype(np.int64) * sizes_wh[group, 1]
+    best = np.flatnonzero(pixels == pixels.max())
+    return int(group[best].min())
+
+
+def distance_histogram(nearest: np.ndarray, threshold: float, bins: int = 50, width_px: int = 640,
+                       height_px: int = 320) -> tuple[np.ndarray, dict]:
+    """A PNG-ready ``(H, W, 3)`` uint8 histogram of nearest-neighbour distances with the threshold as a red line,
+    and its counts (``edges``, ``counts``). Pairs under the threshold are the mass left of the line."""
+    values = nearest[np.isfinite(nearest)]
+    top = float(max(threshold * 2, np.quantile(values, 0.99) if len(values) else 1.0))
+    counts, edges = np.histogram(np.clip(values, 0, top), bins=bins, range=(0, top))
+    image = np.full((height_px, width_px, 3), 255, np.uint8)
+    left, bottom, plot_w, plot_h = 50, height_px - 40, width_px - 70, height_px - 70
+    peak = max(1, int(counts.max()) if len(counts) else 1)
+    for i, count in enumerate(counts):
+        x0 = left + int(i * plot_w / bins)
+        x1 = left + int((i + 1) * plot_w / bins) - 1
+        colour = (200, 90, 90) if edges[i + 1] <= threshold else (110, 110, 110)
+        cv2.rectangle(image, (x0, bottom - int(count / peak * plot_h)), (x1, bottom), colour, -1)
+    x = left + int(threshold / top * plot_w)
+    cv2.line(image, (x, bottom), (x, bottom - plot_h - 5), (220, 0, 0), 2)
+    cv2.line(image, (left, bottom), (left + plot_w, bottom), (0, 0, 0), 1)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for fraction in (0, 0.25, 0.5, 0.75, 1.0):
+        px = left + int(fraction * plot_w)
+        cv2.putText(image, f"{fraction * top:.2f}", (px - 12, bottom + 16), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(image, f"nearest-neighbour distance (threshold {threshold:g}; peak {peak})", (left, 20), font, 0.5,
+                (0, 0, 0), 1, cv2.LINE_AA)
+    return image, {"edges": edges.tolist(), "counts": counts.tolist()}
+
+
+def find_duplicates(embeddings: np.ndarray, rows: np.ndarray, sizes_wh: np.ndarray, threshold: float,
+                    method: str = "clusters", assignments: np.ndarray | None = None,
+                    neighbours: np.ndarray | None = None, keep_rule: str = "largest_resolution",
+                    ivf_lists: int = 1024, ivf_probes: int = 8, batch_size: int = 16384) -> dict:
+    """Pairs, groups and the kept/removed rows among ``rows`` (numpy in, numpy out).
+
+    Returns ``pairs`` ``(P, 3)`` (i, j, distance), ``groups`` (list of row arrays), ``kept`` (one row per
+    group), ``removed`` (sorted rows), ``retained`` (sorted ``rows`` minus ``removed``) and ``nearest`` (each row's
+    nearest-neighbour distance, aligned with ``rows``).
+    """
+    rows = np.sort(np.asarray(rows, dtype=np.int64))
+    if method == "clusters":
+        if assignments is None or neighbours is None:
+            raise ValueError("method 'clusters' needs assignments and neighbours")
+        pairs, nearest = pairs_within_clusters(embeddings, rows, assignments, neighbours, threshold)
+    elif method == "ivf":
+        pairs, nearest = pairs_ivf(embeddings, rows, threshold, ivf_lists, ivf_probes, batch_size)
+    elif method == "exact":
+        pairs, nearest = pairs_exact(embeddings, rows, threshold, batch_size)
+    else:
+        raise ValueError(f"unknown dedup method {method!r}")
+    groups = group_pairs(pairs)
+    kept = np.array([choose_kept(g, sizes_wh, keep_rule) for g in groups], np.int64)
+    removed = np.sort(np.concatenate([g[g != k] for g, k in zip(groups, kept)])) if groups else np.zeros(0, np.int64)
+    retained = np.setdiff1d(rows, removed)
+    return {"pairs": pairs, "groups": groups, "kept": kept, "removed": removed, "retained": retained,
+            "nearest": nearest}
+
+
+def write_pairs(path: str | os.PathLike, pairs: np.ndarray) -> Path:
+    from amateur_drawings.fileio import atomic_path
+
+    with atomic_path(path) as tmp:
+        np.save(tmp, pairs)
+    return Path(path)
