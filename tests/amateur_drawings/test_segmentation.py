@@ -18,15 +18,6 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 CHARACTERS = ("char1", "char2", "char3")
 
 
-def _shared_characters_dir() -> Path:
-    from conftest import find_shared_dir  # tests/conftest.py: $AMATEUR_DRAWINGS_SHARED, ../shared or ./shared
-
-    found = find_shared_dir()
-    if found is None:
-        pytest.fail(f"shared characters not found (set AMATEUR_DRAWINGS_SHARED); looked beside and inside {REPO_ROOT}")
-    return found / "characters"
-
-
 def _read_rgba(path: Path) -> np.ndarray:
     return load_image(path, mode="RGBA")
 
@@ -56,8 +47,8 @@ def _drawing(scale: float = 1.0, thickness_px: int = 3) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", CHARACTERS)
-def test_default_reproduces_reference_mask(name: str) -> None:
-    folder = _shared_characters_dir() / name
+def test_default_reproduces_reference_mask(name: str, shared_dir: Path) -> None:
+    folder = shared_dir / "characters" / name
     texture = _read_rgba(folder / "texture.png")
     expected = load_image(folder / "mask.png", mode="L")
 
@@ -233,8 +224,8 @@ def test_luminance_and_min_channel_differ_on_a_colour_line() -> None:
 
 
 @pytest.mark.parametrize("name", CHARACTERS)
-def test_single_polygon_on_mask_boundary_without_holes(name: str) -> None:
-    result = segment(_read_rgba(_shared_characters_dir() / name / "texture.png"))
+def test_single_polygon_on_mask_boundary_without_holes(name: str, shared_dir: Path) -> None:
+    result = segment(_read_rgba(shared_dir / "characters" / name / "texture.png"))
     mask = result.mask > 0
 
     assert ndimage.label(mask, structure=np.ones((3, 3)))[1] == 1
