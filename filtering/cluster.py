@@ -135,8 +135,8 @@ def cluster_embeddings(embeddings: np.ndarray, embedding_manifest: dict, out_dir
 
 
 def load_clustering(out_dir: str | os.PathLike, required: bool = True) -> dict | None:
-    """The ``clustering.json`` record plus its arrays (``centroids``, ``assignments``, ``distances``,
-    ``neighbours``) as numpy values; None when absent and not ``required``."""
+    """The ``clustering.json`` record (arrays: :func:`load_cluster_arrays`); None when absent and not
+    ``required``."""
     path = Path(out_dir) / CLUSTERING_FILE
     if not path.exists():
         if required:
@@ -148,6 +148,7 @@ def load_clustering(out_dir: str | os.PathLike, required: bool = True) -> dict |
 
 
 def load_cluster_arrays(out_dir: str | os.PathLike) -> dict[str, np.ndarray]:
+    """``centroids`` ``(k, D)``, ``assignments`` ``(N,)``, ``distances`` ``(N,)`` and ``neighbours`` ``(k, m)``."""
     out_dir = Path(out_dir)
     return {name: np.load(out_dir / f"{name}.npy") for name in ("centroids", "assignments", "distances",
                                                                "neighbours")}

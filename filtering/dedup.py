@@ -35,7 +35,7 @@ def range_pairs(index: faiss.Index, queries: np.ndarray, threshold: float) -> tu
     """Every (query, base) pair of Euclidean distance < ``threshold``: query positions, base ids, distances."""
     radius_squared = float(threshold) ** 2  # faiss range_search takes the squared L2 radius
     limits, squared, ids = index.range_search(np.ascontiguousarray(queries, dtype=np.float32), radius_squared)
-    query = np.repeat(np.arange(len(queries), dtype=np.int64), np.diff(limits))
+    query = np.repeat(np.arange(len(queries), dtype=np.int64), np.diff(limits.astype(np.int64)))
     return query, ids.astype(np.int64), np.sqrt(np.maximum(squared, 0)).astype(np.float32)
 
 
@@ -53,17 +53,17 @@ def _unique_pairs(first: np.ndarray, second: np.ndarray, distance: np.ndarray) -
     return np.stack([low[fresh], high[fresh], distance[fresh]], axis=1).astype(np.float64)
 
 
-def pairs_exact(embeddings: np.ndarray, rows: np.ndarray, threshold: float,
-                batch_size: int = 16384) -> tuple[np.ndarray, np.ndarray]:
+def pairs_exact(embeddings: np.ndarray, rows: np.ndarray, threshold: float, batch_size: int = 16384,
+                with_nearest: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """All pairs among ``rows`` under ``threshold`` (flat index), and each row's nearest-neighbour distance."""
     points = np.ascontiguousarray(embeddings[rows], dtype=np.float32)
     index = faiss.IndexFlatL2(points.shape[1])
     index.add(points)
-    return _search_all(index, points, rows, threshold, batch_size)
+    return _search_all(index, points, rows, threshold, batch_size, with_nearest)
 
 
 def pairs_ivf(embeddings: np.ndarray, rows: np.ndarray, threshold: float, lists: int = 1024, probes: int = 8,
-              batch_size: int = 16384, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+              batch_size: int = 16384, seed: int = 0, with_nearest: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Approximate pairs with an IVF index (trained on at most ``256 * lists`` points, drawn with ``seed``)."""
     points = np.ascontiguousarray(embeddings[rows], dtype=np.float32)
     lists = max(1, min(lists, len(points) // 4))
@@ -76,31 +76,31 @@ def pairs_ivf(embeddings: np.ndarray, rows: np.ndarray, threshold: float, lists:
     index.train(sample)
     index.add(points)
     index.nprobe = min(probes, lists)
-    return _search_all(index, points, rows, threshold, batch_size)
+    return _search_all(index, points, rows, threshold, batch_size, with_nearest)
 
 
 def _search_all(index: faiss.Index, points: np.ndarray, rows: np.ndarray, threshold: float,
-                batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+                batch_size: int, with_nearest: bool) -> tuple[np.ndarray, np.ndarray]:
     found = []
     nearest = np.full(len(rows), np.inf, np.float32)
     for start in range(0, len(points), batch_size):
         chunk = points[start:start + batch_size]
         query, base, distance = range_pairs(index, chunk, threshold)
         found.append((rows[query + start], rows[base], distance))
-        squared, ids = index.search(chunk, 2)
-        for column in range(ids.shape[1]):
-            other = (ids[:, column] >= 0) & (ids[:, column] != np.arange(start, start + len(chunk)))
-            values = np.sqrt(np.maximum(squared[:, column], 0))
-            target = nearest[start:start + len(chunk)]
-            target[other] = np.minimum(target[other], values[other])
+        if with_nearest:
+            squared, ids = index.search(chunk, 2)
+            other = (ids >= 0) & (ids != np.arange(start, start + len(chunk))[:, None])
+            nearest[start:start + len(chunk)] = np.where(other, np.sqrt(np.maximum(squared, 0)), np.inf).min(axis=1)
     return _concat(found), nearest
 
 
 def pairs_within_clusters(embeddings: np.ndarray, rows: np.ndarray, assignments: np.ndarray,
-                          neighbours: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+                          neighbours: np.ndarray, threshold: float,
+                          with_nearest: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Pairs among ``rows`` under ``threshold``, each cluster searched against itself and its neighbour clusters
-    (``neighbours`` ``(k, m)``), and each row's nearest-neighbour distance within that search."""
-    rows = np.asarray(rows, dtype=np.int64)
+    (``neighbours`` ``(k, m)``), and each row's nearest-neighbour distance within that search (for the
+    histogram; inf where ``with_nearest`` is False). Nearest distances are aligned with ``sorted(rows)``."""
+    rows = np.sort(np.asarray(rows, dtype=np.int64))
     labels = assignments[rows]
     order = np.argsort(labels, kind="stable")
     sorted_labels = labels[order]
@@ -108,7 +108,7 @@ def pairs_within_clusters(embeddings: np.ndarray, rows: np.ndarray, assignments:
     starts = np.searchsorted(sorted_labels, clusters)
     ends = np.searchsorted(sorted_labels, clusters, side="right")
     members = {int(c): rows[order[s:e]] for c, s, e in zip(clusters, starts, ends)}
-    position = {int(r): i for i, r in enumerate(rows)}
+    rows_sorted = np.sort(rows)
     nearest = np.full(len(rows), np.inf, np.float32)
     found = []
     for cluster, own in members.items():
@@ -118,11 +118,11 @@ def pairs_within_clusters(embeddings: np.ndarray, rows: np.ndarray, assignments:
         queries = np.ascontiguousarray(embeddings[own], dtype=np.float32)
         query, base, distance = range_pairs(index, queries, threshold)
         found.append((own[query], base_rows[base], distance))
-        squared, ids = index.search(queries, min(2, len(base_rows)))
-        for i, row in enumerate(own):
-            others = [np.sqrt(max(d, 0.0)) for d, j in zip(squared[i], ids[i]) if j >= 0 and base_rows[j] != row]
-            if others:
-                nearest[position[int(row)]] = min(others)
+        if with_nearest:
+            squared, ids = index.search(queries, min(2, len(base_rows)))
+            other = (ids >= 0) & (base_rows[np.maximum(ids, 0)] != own[:, None])
+            values = np.where(other, np.sqrt(np.maximum(squared, 0)), np.inf).min(axis=1)
+            nearest[np.searchsorted(rows_sorted, own)] = values
     return _concat(found), nearest
 
 

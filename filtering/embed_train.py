@@ -101,6 +101,7 @@ def train_embedding(config: EmbedTrainConfig, images_dir: str | os.PathLike, ite
     if config.threads:
         torch.set_num_threads(config.threads)
     checkpoint_path = work_dir / CHECKPOINT_FILE
+    torch.manual_seed(config.seed)  # the initial weights (and MoCo queue) are part of the run
     model = ContrastiveModel(config.model, config.moco)
     optimizer = torch.optim.SGD(model.parameters(), lr=config.learning_rate, momentum=config.momentum,
                                 weight_decay=config.weight_decay)
@@ -134,15 +135,16 @@ def train_embedding(config: EmbedTrainConfig, images_dir: str | os.PathLike, ite
                 group["lr"] = _learning_rate(config, step)
             view1, view2 = _batch(crops, transform, config, step)
             loss = model.loss(view1, view2, config.temperature)
+            loss_value = float(loss.detach())
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
             step += 1
-            append_jsonl(work_dir / LOG_FILE, {"step": step, "loss": round(float(loss), 5),
+            append_jsonl(work_dir / LOG_FILE, {"step": step, "loss": round(loss_value, 5),
                                                "lr": optimizer.param_groups[0]["lr"],
                                                "step_time_s": round(time.perf_counter() - started, 4)})
             bar.update(1)
-            bar.set_postfix(loss=f"{float(loss):.3f}")
+            bar.set_postfix(loss=f"{loss_value:.3f}")
             if step % config.checkpoint_every_steps == 0 or step == last:
                 _save_checkpoint(checkpoint_path, model, optimizer, step, config)
     if step < config.steps:

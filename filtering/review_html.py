@@ -158,6 +158,7 @@ render();
 
 
 def _page(title: str, help_html: str, cards_html: str, data: dict) -> str:
+    data_json = json.dumps(data).replace("</", "<\\/")  # no "</script>" inside the script element
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>{_STYLE}</style></head><body>
@@ -165,7 +166,7 @@ def _page(title: str, help_html: str, cards_html: str, data: dict) -> str:
 &middot; reviewer <input id="reviewer" type="text" size="10"> <button id="export">export (e)</button></header>
 <div id="cards">{cards_html}</div>
 <textarea id="exportbox" readonly placeholder="the exported JSON appears here"></textarea>
-<script type="application/json" id="page-data">{json.dumps(data).replace("</", "<\\/")}</script>
+<script type="application/json" id="page-data">{data_json}</script>
 <script>{_SCRIPT}</script></body></html>
 """
 

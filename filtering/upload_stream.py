@@ -9,12 +9,14 @@ such a collection at small scale:
 - near-duplicates: a drawing "photographed again": another perspective, light, crop and JPEG compression;
 - a few unreadable files (truncated JPEGs), which every stage must report and skip.
 
-Layout: ``OUT/images/NNNNNN.jpg`` and ``OUT/truth.json`` (one record per file, see :func:`plan_stream`). The file
+Layout: ``OUT/images/NNNNNN.jpg``, ``OUT/annotations.json`` (COCO: the box each uploader drew, as the demo asked
+for one; the paper embeds these box crops) and ``OUT/truth.json`` (one record per file, see :func:`plan_stream`). The file
 order is shuffled so duplicates are not neighbours. Deterministic per seed; an interrupted call resumes.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from pathlib import Path
@@ -30,6 +32,7 @@ from amateur_drawings.synth.photo import table_texture
 logger = logging.getLogger(__name__)
 
 TRUTH_FILE = "truth.json"
+ANNOTATIONS_FILE = "annotations.json"  # COCO, one uploader-drawn box per image (the paper embeds box crops)
 IMAGE_DIR = "images"
 OUT_OF_DOMAIN_KINDS = ("photo_texture", "text_page", "logo", "face")
 KINDS = ("drawing", "near_duplicate", *OUT_OF_DOMAIN_KINDS, "unreadable")
@@ -172,10 +175,11 @@ _OUT_OF_DOMAIN = {"photo_texture": photo_texture, "text_page": text_page, "logo"
 
 
 # --- near-duplicates --------------------------------------------------------------------------------------------
-def rephotograph(rng: np.random.Generator, image: np.ndarray, strength: float = 1.0) -> np.ndarray:
+def rephotograph(rng: np.random.Generator, image: np.ndarray, strength: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The same drawing photographed again: perspective, light (gain, gamma, colour cast, gradient), crop, JPEG.
 
-    ``strength`` scales every nuisance (1.0 is a casual second photo of the same sheet).
+    ``strength`` scales every nuisance (1.0 is a casual second photo of the same sheet). Returns the new image
+    and the ``(3, 3)`` homography from the old image's pixels to the new one's.
     """
     height, width = image.shape[:2]
     corners = np.float32([[0, 0], [width, 0], [width, height], [0, height]])
@@ -187,8 +191,11 @@ def rephotograph(rng: np.random.Generator, image: np.ndarray, strength: float = 
     y0, y1 = int(crop[2] * height), int(height - crop[3] * height)
     out = out[y0:y1, x0:x1]
     scale = rng.uniform(0.8, 1.2)
-    out = cv2.resize(out, (max(16, int(out.shape[1] * scale)), max(16, int(out.shape[0] * scale))),
-                     interpolation=cv2.INTER_AREA)
+    crop_h, crop_w = out.shape[:2]
+    new_w, new_h = max(16, int(crop_w * scale)), max(16, int(crop_h * scale))
+    out = cv2.resize(out, (new_w, new_h), interpolation=cv2.INTER_AREA)
+    homography = np.diag([new_w / crop_w, new_h / crop_h, 1.0]) @ np.array(
+        [[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], np.float64) @ warp
     light = out.astype(np.float32) / 255.0
     light = light ** rng.uniform(1 - 0.3 * strength, 1 + 0.3 * strength)
     light *= rng.uniform(1 - 0.2 * strength, 1 + 0.1 * strength) * rng.uniform(1 - 0.08 * strength,
@@ -198,7 +205,30 @@ def rephotograph(rng: np.random.Generator, image: np.ndarray, strength: float = 
     out = np.clip(light * 255, 0, 255).astype(np.uint8)
     quality = int(rng.integers(40, 86))
     _, encoded = cv2.imencode(".jpg", out[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
-    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1].copy()
+    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1].copy(), homography
+
+
+def _box_through(homography: np.ndarray, bbox_xywh: np.ndarray, width: int, height: int) -> np.ndarray:
+    x, y, w, h = bbox_xywh
+    corners = np.array([[x, y, 1], [x + w, y, 1], [x + w, y + h, 1], [x, y + h, 1]], np.float64) @ homography.T
+    corners = corners[:, :2] / corners[:, 2:]
+    x0, y0 = np.clip(corners.min(0), 0, [width, height])
+    x1, y1 = np.clip(corners.max(0), 0, [width, height])
+    return np.array([x0, y0, x1 - x0, y1 - y0])
+
+
+def user_box(rng: np.random.Generator, bbox_xywh: np.ndarray | None, width: int, height: int) -> list[float]:
+    """The box an uploader draws (the demo asks for one around the figure): the figure's box grown by a loose
+    5-15% margin per side, clipped; for an image without a figure, a box around most of the frame."""
+    if bbox_xywh is None:
+        w, h = width * rng.uniform(0.5, 0.95), height * rng.uniform(0.5, 0.95)
+        x, y = rng.uniform(0, width - w), rng.uniform(0, height - h)
+        return [round(float(v), 2) for v in (x, y, w, h)]
+    x, y, w, h = bbox_xywh
+    margins = rng.uniform(0.05, 0.15, 4)
+    x0, y0 = max(0.0, x - margins[0] * w), max(0.0, y - margins[1] * h)
+    x1, y1 = min(float(width), x + w + margins[2] * w), min(float(height), y + h + margins[3] * h)
+    return [round(float(v), 2) for v in (x0, y0, x1 - x0, y1 - y0)]
 
 
 def _jpeg(image: np.ndarray, quality: int = 92) -> bytes:
@@ -208,19 +238,25 @@ def _jpeg(image: np.ndarray, quality: int = 92) -> bytes:
     return encoded.tobytes()
 
 
-def render_record(record: dict, seed: int, synth_config: SynthConfig) -> bytes:
-    """The file bytes of one planned record."""
+def render_record(record: dict, seed: int, synth_config: SynthConfig) -> tuple[bytes, dict]:
+    """The file bytes of one planned record and its image entry (``width``, ``height``, the uploader's
+    ``bbox_xywh``)."""
     rng = np.random.default_rng([seed, 104729, record["variant"]])
     long_side = synth_config.photo.image_long_side_px
     kind = record["kind"]
+    figure_box = None
     if kind in ("drawing", "near_duplicate"):
-        image = generate_sample(record["drawing_index"], seed, synth_config).image
+        sample = generate_sample(record["drawing_index"], seed, synth_config)
+        image, figure_box = sample.image, np.asarray(sample.figures[0].bbox_xywh, np.float64)
         if kind == "near_duplicate":
-            image = rephotograph(rng, image)
-        return _jpeg(image)
-    if kind == "unreadable":
-        return _jpeg(photo_texture(rng, long_side))[:400]  # a truncated upload
-    return _jpeg(_OUT_OF_DOMAIN[kind](rng, long_side))
+            image, homography = rephotograph(rng, image)
+            figure_box = _box_through(homography, figure_box, image.shape[1], image.shape[0])
+    else:
+        image = photo_texture(rng, long_side) if kind == "unreadable" else _OUT_OF_DOMAIN[kind](rng, long_side)
+    height, width = image.shape[:2]
+    entry = {"width": int(width), "height": int(height), "bbox_xywh": user_box(rng, figure_box, width, height)}
+    data = _jpeg(image)
+    return (data[:400] if kind == "unreadable" else data), entry  # unreadable: a truncated upload
 
 
 def write_upload_stream(out_dir: str | os.PathLike, num_images: int, seed: int = 0,
@@ -235,10 +271,24 @@ def write_upload_stream(out_dir: str | os.PathLike, num_images: int, seed: int =
     out = Path(out_dir)
     (out / IMAGE_DIR).mkdir(parents=True, exist_ok=True)
     records = plan_stream(num_images, seed, out_of_domain_fraction, near_duplicate_fraction, num_unreadable)
+    entries = []
     for record in tqdm(records, desc="upload stream", unit="img", disable=not progress):
         path = out / record["file_name"]
-        if not path.exists():
-            atomic_write_bytes(path, render_record(record, seed, synth_config))
+        sidecar = path.with_suffix(".box.json")
+        if not sidecar.exists():
+            data, entry = render_record(record, seed, synth_config)
+            atomic_write_bytes(path, data)
+            atomic_write_json(sidecar, entry)  # written last: marks the file complete
+        with open(sidecar, encoding="utf-8") as handle:
+            entries.append(json.load(handle))
+    coco = {"info": {"description": "synthetic upload stream (filtering.upload_stream)", "seed": seed},
+            "images": [{"id": i + 1, "file_name": r["file_name"], "width": e["width"], "height": e["height"]}
+                       for i, (r, e) in enumerate(zip(records, entries))],
+            "annotations": [{"id": i + 1, "image_id": i + 1, "category_id": 1, "bbox": e["bbox_xywh"],
+                             "area": round(e["bbox_xywh"][2] * e["bbox_xywh"][3], 2), "iscrowd": 0}
+                            for i, e in enumerate(entries)],
+            "categories": [{"id": 1, "name": "human", "supercategory": "human"}]}
+    atomic_write_json(out / ANNOTATIONS_FILE, coco)
     truth = {
         "seed": seed, "num_images": num_images, "out_of_domain_fraction": out_of_domain_fraction,
         "near_duplicate_fraction": near_duplicate_fraction, "num_unreadable": num_unreadable,
@@ -251,7 +301,5 @@ def write_upload_stream(out_dir: str | os.PathLike, num_images: int, seed: int =
 
 def load_truth(stream_dir: str | os.PathLike) -> dict[str, dict]:
     """``file_name -> truth record`` of a stream written by :func:`write_upload_stream`."""
-    import json
-
     with open(Path(stream_dir) / TRUTH_FILE, encoding="utf-8") as handle:
         return {record["file_name"]: record for record in json.load(handle)["images"]}

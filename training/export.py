@@ -24,7 +24,10 @@ Pose (``export_pose``), opset 17, one file (no external ``.onnx.data``):
 Every export runs ``onnx.checker.check_model`` and a parity check of onnxruntime against torch on the given sample
 inputs, written beside the model as ``MODEL.onnx.parity.json``; export fails (:class:`ExportError`, the model file
 removed) when parity fails. Detector parity: the same number of detections per image and, matched one to one,
-boxes within 1 px and masks (at 0.5) with IoU > 0.99. Pose parity: heatmaps within 1e-4 (max abs).
+boxes within 1 px, masks (at 0.5) with IoU > 0.99 and mask probabilities within 0.05. The IoU leaves out pixels
+whose torch probability is within 0.01 of 0.5, where float rounding alone decides the side (random-weight mask
+heads put whole regions there); the strict IoU is reported too (``min_mask_iou``). Pose parity: heatmaps within
+1e-4 (max abs); the decoded keypoints' differences are reported.
 
 ``quantize_int8`` adds ``MODEL.int8.onnx`` (onnxruntime dynamic quantisation, int8 weights) and records its accuracy
 change against the float model in the parity JSON: it is reported, not required to pass.
@@ -33,9 +36,8 @@ change against the float model in the parity JSON: it is reported, not required 
 from __future__ import annotations
 
 import contextlib
-import json
+import copy
 import logging
-import math
 import tempfile
 import warnings
 from pathlib import Path
@@ -63,6 +65,11 @@ logger = logging.getLogger(__name__)
 OPSET = 17
 BOX_TOLERANCE_PX = 1.0
 MASK_IOU_MIN = 0.99
+#: Mask pixels whose torch probability lies within this of the 0.5 threshold are left out of the parity IoU: there a
+#: float-rounding difference between the runtimes decides the side (a random mask head puts whole regions there).
+#: ``MASK_PROB_TOLERANCE`` on the probabilities themselves still catches a misplaced paste.
+MASK_AMBIGUITY_BAND = 0.01
+MASK_PROB_TOLERANCE = 0.05
 HEATMAP_TOLERANCE = 1e-4
 
 
@@ -80,6 +87,13 @@ def int8_path(onnx_path: str | Path) -> Path:
 
 
 # --- Writing the file -----------------------------------------------------------------------------------------
+
+
+def _on_cpu_for_export(model: nn.Module) -> nn.Module:
+    """The model in eval mode on the CPU; a model elsewhere (a GPU) is copied, never moved under the caller."""
+    if any(t.device.type != "cpu" for t in [*model.parameters(), *model.buffers()]):
+        model = copy.deepcopy(model).cpu()
+    return model.eval()
 
 
 class _SingleImageDetector(nn.Module):
@@ -150,7 +164,9 @@ def _detector_outputs(model: nn.Module, image: Tensor) -> dict[str, np.ndarray]:
     return {key: out[key].cpu().numpy() for key in ("boxes", "labels", "scores", "masks")}
 
 
-def _mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+def _mask_iou(a: np.ndarray, b: np.ndarray, keep: np.ndarray | None = None) -> float:
+    if keep is not None:
+        a, b = a[keep], b[keep]
     union = np.logical_or(a, b).sum()
     return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)
 
@@ -159,12 +175,13 @@ def compare_detections(reference: dict[str, np.ndarray], candidate: dict[str, np
     """Match ``candidate`` detections one to one to ``reference`` ones (nearest box, greedily, by reference score).
 
     Returns counts, the worst box difference (px, max over coordinates), the worst and mean mask IoU at
-    :data:`MASK_THRESHOLD`, label disagreements and the largest mask-probability difference of matched pairs.
+    :data:`MASK_THRESHOLD` (and the worst over decisive pixels, see :data:`MASK_AMBIGUITY_BAND`), label
+    disagreements and the largest mask-probability difference of matched pairs.
     """
     ref_boxes, cand_boxes = reference["boxes"], candidate["boxes"]
     report: dict[str, Any] = {"count_reference": int(len(ref_boxes)), "count_candidate": int(len(cand_boxes))}
     free = list(range(len(cand_boxes)))
-    box_diffs, ious, mask_diffs, label_mismatches = [], [], [], 0
+    box_diffs, ious, decisive_ious, mask_diffs, label_mismatches = [], [], [], [], 0
     for i in range(len(ref_boxes)):
         if not free:
             break
@@ -173,13 +190,16 @@ def compare_detections(reference: dict[str, np.ndarray], candidate: dict[str, np
         box_diffs.append(float(diffs.min()))
         label_mismatches += int(reference["labels"][i] != candidate["labels"][j])
         ref_mask, cand_mask = reference["masks"][i, 0], candidate["masks"][j, 0]
-        ious.append(_mask_iou(ref_mask > MASK_THRESHOLD, cand_mask > MASK_THRESHOLD))
+        ref_in, cand_in = ref_mask > MASK_THRESHOLD, cand_mask > MASK_THRESHOLD
+        ious.append(_mask_iou(ref_in, cand_in))
+        decisive_ious.append(_mask_iou(ref_in, cand_in, np.abs(ref_mask - MASK_THRESHOLD) >= MASK_AMBIGUITY_BAND))
         mask_diffs.append(float(np.abs(ref_mask - cand_mask).max()))
     report.update(
         matched=len(box_diffs),
         max_box_diff_px=max(box_diffs, default=0.0),
         min_mask_iou=min(ious, default=1.0),
         mean_mask_iou=float(np.mean(ious)) if ious else 1.0,
+        min_decisive_mask_iou=min(decisive_ious, default=1.0),
         max_mask_prob_diff=max(mask_diffs, default=0.0),
         label_mismatches=label_mismatches,
         max_score_diff=float(np.abs(np.sort(reference["scores"])[::-1][: len(box_diffs)]
@@ -195,8 +215,12 @@ def _detector_failures(index: int, report: dict) -> list[str]:
         failures.append(f"image {index}: {report['count_candidate']} detections, torch {report['count_reference']}")
     if report["max_box_diff_px"] >= BOX_TOLERANCE_PX:
         failures.append(f"image {index}: box differs by {report['max_box_diff_px']:.3g} px (limit {BOX_TOLERANCE_PX})")
-    if report["min_mask_iou"] <= MASK_IOU_MIN:
-        failures.append(f"image {index}: mask IoU {report['min_mask_iou']:.4f} (limit > {MASK_IOU_MIN})")
+    if report["min_decisive_mask_iou"] <= MASK_IOU_MIN:
+        failures.append(f"image {index}: mask IoU {report['min_decisive_mask_iou']:.4f} over pixels not within "
+                        f"{MASK_AMBIGUITY_BAND} of the threshold (limit > {MASK_IOU_MIN})")
+    if report["max_mask_prob_diff"] >= MASK_PROB_TOLERANCE:
+        failures.append(f"image {index}: mask probabilities differ by {report['max_mask_prob_diff']:.3g} "
+                        f"(limit {MASK_PROB_TOLERANCE})")
     if report["label_mismatches"]:
         failures.append(f"image {index}: {report['label_mismatches']} labels differ")
     return failures
@@ -222,7 +246,8 @@ def _check_detector(model: nn.Module, path: Path, sample_images: Sequence[Tensor
     result = {
         "task": "detector", "passed": not failures, "failures": failures, "images": images,
         "total_detections": total,
-        "tolerances": {"box_px": BOX_TOLERANCE_PX, "mask_iou_min": MASK_IOU_MIN, "mask_threshold": MASK_THRESHOLD},
+        "tolerances": {"box_px": BOX_TOLERANCE_PX, "mask_iou_min": MASK_IOU_MIN, "mask_threshold": MASK_THRESHOLD,
+                       "mask_ambiguity_band": MASK_AMBIGUITY_BAND, "mask_prob_max_abs": MASK_PROB_TOLERANCE},
     }
     if total == 0:
         result["warning"] = "no detections on any sample image: parity covers only the empty output"
@@ -236,13 +261,15 @@ def export_detector(
     """Export a torchvision Mask R-CNN to ``out_path`` (contract: module docstring); returns the parity report.
 
     ``sample_images`` are float32 ``(3, H, W)`` RGB tensors in [0, 1]; the first is traced, all are checked (give
-    at least two sizes to exercise the dynamic height and width).
+    at least two sizes to exercise the dynamic height and width). A CPU model is left in eval mode; one on another
+    device is copied to the CPU first.
     """
     if opset != OPSET:
         raise ValueError(f"the contract is opset {OPSET}, got {opset}")
     if not sample_images:
         raise ValueError("export_detector needs at least one sample image for tracing and parity")
-    model = model.eval()
+    model = _on_cpu_for_export(model)
+    sample_images = [image.detach().cpu().float() for image in sample_images]
     metadata = detector_metadata(config_sha256, float(model.roi_heads.score_thresh))
     detections_axes = {0: "detections"}
 
@@ -280,11 +307,12 @@ def _check_pose(model: nn.Module, path: Path, sample_images: Tensor) -> dict:
 
 def _heatmap_agreement(reference: np.ndarray, candidate: np.ndarray, stride: float) -> dict:
     if reference.shape != candidate.shape:
-        return {"max_abs_heatmap_diff": math.inf, "max_keypoint_diff_px": math.inf}
+        return {"max_abs_heatmap_diff": None, "max_keypoint_diff_px": None}  # JSON has no infinity
     ref_coords, _ = heatmaps_to_keypoints(reference, stride=stride)
     cand_coords, _ = heatmaps_to_keypoints(candidate, stride=stride)
     distance = np.linalg.norm(ref_coords - cand_coords, axis=-1)
     return {"max_abs_heatmap_diff": float(np.abs(reference - candidate).max()),
+            "reference_heatmap_max_abs": float(np.abs(reference).max()),
             "max_keypoint_diff_px": float(distance.max()), "mean_keypoint_diff_px": float(distance.mean()),
             "keypoints_moved_fraction": float((distance > 0).mean())}
 
@@ -295,7 +323,8 @@ def export_pose(model: nn.Module, out_path: str | Path, sample_images: Tensor, c
     ``sample_images`` is a float32 ``(B, 3, h, w)`` batch of ImageNet-normalised crops (``B >= 2`` checks that the
     batch axis is dynamic: the trace uses one crop).
     """
-    model = model.eval()
+    model = _on_cpu_for_export(model)
+    sample_images = sample_images.detach().cpu().float()
     height, width = sample_images.shape[-2:]
     stride = getattr(model, "heatmap_stride", 4)
     metadata = pose_metadata(config_sha256, (int(width), int(height)), int(stride))
@@ -329,7 +358,8 @@ def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tens
             with tempfile.TemporaryDirectory() as scratch:
                 preprocessed = Path(scratch) / "model.onnx"
                 preprocessed.write_bytes(onnx_path.read_bytes())
-                quantize_dynamic(str(preprocessed), str(tmp), weight_type=QuantType.QInt8)
+                with _quiet_root_logger():  # the quantiser logs a warning per tensor it cannot type
+                    quantize_dynamic(str(preprocessed), str(tmp), weight_type=QuantType.QInt8)
             # quantize_dynamic does not promise to keep metadata_props: copy them over.
             source, quantized = onnx.load(str(onnx_path)), onnx.load(str(tmp))
             del quantized.metadata_props[:]
@@ -340,10 +370,12 @@ def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tens
                 feed = {"image": sample_inputs.numpy().astype(np.float32)}
                 reference = float_session.run(None, feed)[0]
                 candidate = int8_session.run(None, feed)[0]
-                report.update(_heatmap_agreement(reference, candidate, stride=sample_inputs.shape[-1] / reference.shape[-1]))
+                stride = sample_inputs.shape[-1] / reference.shape[-1]
+                report.update(_heatmap_agreement(reference, candidate, stride=stride))
             else:
                 report["images"] = [
-                    compare_detections(_run_detector_onnx(float_session, image), _run_detector_onnx(int8_session, image))
+                    compare_detections(_run_detector_onnx(float_session, image),
+                                       _run_detector_onnx(int8_session, image))
                     for image in sample_inputs
                 ]
         report["ok"] = True
@@ -355,6 +387,17 @@ def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tens
         with contextlib.suppress(FileNotFoundError):
             out.unlink()
     return report
+
+
+@contextlib.contextmanager
+def _quiet_root_logger():
+    root = logging.getLogger()
+    level = root.level
+    root.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        root.setLevel(level)
 
 
 # --- Sample inputs from synthetic drawings -------------------------------------------------------------------------
@@ -407,9 +450,9 @@ def export_checkpoint(checkpoint_path: str | Path, out_path: str | Path, *, quan
     else:
         samples = synthetic_pose_crops(num_samples, config.input_size_wh, seed=seed)
         report = export_pose(model, out_path, samples, payload_sha)
+    report["checkpoint"] = str(checkpoint_path)
     if quantize:
         report["int8"] = quantize_int8(out_path, task, samples)
-        atomic_write_json(parity_path(out_path), report, indent=2)
-    report["checkpoint"] = str(checkpoint_path)
+    atomic_write_json(parity_path(out_path), report, indent=2)
     return report
 

@@ -41,7 +41,7 @@ import time
 from dataclasses import dataclass, field
 from itertools import islice
 from pathlib import Path
-from typing import Any, Callable, Iterator, Protocol, Sequence
+from typing import Any, Callable, Iterator, Protocol
 
 import numpy as np
 import torch
@@ -389,6 +389,7 @@ def train(
         )
 
     def write_checkpoint() -> None:
+        epoch_now, in_epoch_now = divmod(state["iteration"], iterations_per_epoch)
         rng_states = distributed.all_gather_object(context, _rng_state())
         if context.is_main:
             save_checkpoint(checkpoint_path, {
@@ -401,6 +402,9 @@ def train(
                 "optimizer": optimizer.state_dict(),
                 "scheduler": scheduler.state_dict(),
                 "trainer": dict(state),
+                # Where the data stream stands: the epoch's order is DistributedSampler(seed).set_epoch(epoch).
+                "data_position": {"epoch": epoch_now, "batches_done_in_epoch": min(
+                    batches_per_epoch, in_epoch_now * data.accumulation_steps)},
                 "rng": rng_states,
             })
         distributed.barrier(context)

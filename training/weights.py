@@ -4,7 +4,8 @@ Nothing here downloads. A :class:`WeightsFile` names a torchvision state-dict ``
 torchvision's ``weights=...`` would have fetched; see the README, "Where the weights come from") and optionally its
 SHA-256. ``sha256`` may be the full 64 hex digits or a prefix of at least 8: torchvision's file names end in the
 first 8 hex digits of the file's SHA-256 (``resnet50-0676ba61.pth``), which is what ``torch.hub``'s ``check_hash``
-verifies, so the published name alone gives a usable check.
+verifies, so the published name alone gives a usable check. A relative ``path`` is relative to the working
+directory the command runs in (the configs in ``configs/models/`` expect a ``weights/`` folder there).
 """
 
 from __future__ import annotations
@@ -78,7 +79,9 @@ def load_state_dict(ref: WeightsFile, *, what: str) -> dict[str, Tensor]:
         loaded = loaded["model_state"]
     if not isinstance(loaded, Mapping) or not loaded:
         raise WeightsError(f"{what}: {path}: not a state dict (got {type(loaded).__name__})")
-    not_tensors = [str(key) for key, value in loaded.items() if not (isinstance(key, str) and isinstance(value, Tensor))]
+    not_tensors = [
+        str(key) for key, value in loaded.items() if not (isinstance(key, str) and isinstance(value, Tensor))
+    ]
     if not_tensors:
         raise WeightsError(
             f"{what}: {path}: not a state dict: {len(not_tensors)} entries are not name -> tensor, e.g. "
@@ -107,7 +110,9 @@ def apply_state_dict(
     """
     allow_missing, allow_unexpected = tuple(allow_missing), tuple(allow_unexpected)
     own = module.state_dict()
-    missing = [k for k in own if k not in state and not k.endswith("num_batches_tracked") and not _matches(k, allow_missing)]
+    missing = [
+        k for k in own if k not in state and not k.endswith("num_batches_tracked") and not _matches(k, allow_missing)
+    ]
     unexpected = [
         k for k in state if k not in own and not k.endswith("num_batches_tracked") and not _matches(k, allow_unexpected)
     ]

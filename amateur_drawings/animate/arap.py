@@ -52,7 +52,9 @@ class ArapDeformer:
             self._step1 = splu(self.step1_matrix)
             self._step2 = splu(self.step2_matrix)
         except RuntimeError as error:  # singular: a mesh piece without a handle
-            raise AnimationError(f"ARAP: the system is singular ({error}); is every mesh piece reached by a joint?") from None
+            raise AnimationError(
+                f"ARAP: the system is singular ({error}); is every mesh piece reached by a joint?"
+            ) from None
         # Step 1's right-hand side is linear in the handles alone, so its solution is too: back-substitute the 2H
         # handle columns once here and a frame's step 1 becomes one small dense product.
         self._step1_response = _column_solver(self._step1)(self._handle_matrix2_t.toarray())  # (2V, 2H)

@@ -7,7 +7,6 @@ A folder holds ``texture.png`` (RGBA, the cropped drawing), ``mask.png`` (8-bit,
 
 from __future__ import annotations
 
-import io
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -151,21 +150,27 @@ def character_from_keypoints(
     if image.ndim != 3 or image.shape[2] not in (3, 4) or image.dtype != np.uint8:
         raise CharacterError(f"image must be uint8 (H, W, 3) or (H, W, 4), got {image.dtype} {image.shape}")
     if mask.shape != image.shape[:2]:
-        raise CharacterError(f"mask is {mask.shape[1]}x{mask.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}")
+        raise CharacterError(
+            f"mask is {mask.shape[1]}x{mask.shape[0]} but the image is {image.shape[1]}x{image.shape[0]}"
+        )
     keypoints = np.array(keypoints, dtype=np.float64)
     if crop_xywh is not None:
         x, y, w, h = (float(v) for v in crop_xywh)
         x0, y0 = max(0, int(np.floor(x))), max(0, int(np.floor(y)))
         x1, y1 = min(image.shape[1], int(np.ceil(x + w))), min(image.shape[0], int(np.ceil(y + h)))
         if x1 - x0 < 2 or y1 - y0 < 2:
-            raise CharacterError(f"crop {tuple(crop_xywh)} leaves no image (image is {image.shape[1]}x{image.shape[0]})")
+            raise CharacterError(
+                f"crop {tuple(crop_xywh)} leaves no image (image is {image.shape[1]}x{image.shape[0]})"
+            )
         image, mask = image[y0:y1, x0:x1], mask[y0:y1, x0:x1]
         keypoints[:, :2] -= (x0, y0)
     mask = largest_region(mask)
     if mask is None:
         raise CharacterError("the mask has no figure pixels: nothing to animate")
-    texture = image if image.shape[2] == 4 else np.concatenate([image, np.full(image.shape[:2] + (1,), 255, np.uint8)], 2)
-    return Character(texture=np.ascontiguousarray(texture), mask=mask, skeleton=skeleton_from_keypoints(keypoints), name=name)
+    if image.shape[2] == 3:
+        image = np.concatenate([image, np.full(image.shape[:2] + (1,), 255, np.uint8)], axis=2)
+    return Character(texture=np.ascontiguousarray(image), mask=mask, skeleton=skeleton_from_keypoints(keypoints),
+                     name=name)
 
 
 def largest_region(mask: np.ndarray) -> np.ndarray | None:
@@ -194,7 +199,7 @@ def character_from_coco(
 
     rows = np.flatnonzero(dataset.annotations.ids == annotation_id)
     if rows.size == 0:
-        raise CharacterError(f"{dataset.source if hasattr(dataset, 'source') else 'dataset'}: no annotation id {annotation_id}")
+        raise CharacterError(f"{getattr(dataset, 'source', 'dataset')}: no annotation id {annotation_id}")
     annotation = dataset.annotation_at(int(rows[0]))
     if annotation.keypoints is None:
         raise CharacterError(f"annotation {annotation_id}: has no keypoints; a rig needs the 17 COCO keypoints")
@@ -208,10 +213,3 @@ def character_from_coco(
         mask = segment(image, bbox_xywh=annotation.bbox_xywh).mask
     return character_from_keypoints(image, mask, annotation.keypoints, crop_xywh=crop,
                                     name=f"{Path(record.file_name).stem}_{annotation_id}")
-
-
-def encode_png(array: np.ndarray) -> bytes:
-    """PNG bytes of an image array (used by tests and tools that embed frames)."""
-    buffer = io.BytesIO()
-    Image.fromarray(array).save(buffer, format="PNG")
-    return buffer.getvalue()

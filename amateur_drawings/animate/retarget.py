@@ -161,7 +161,8 @@ def auto_config(motion: BvhMotion) -> RetargetConfig:
     if missing:
         raise AnimationError(
             f"{motion.source}: cannot map the skeleton automatically: no joint found for {', '.join(missing)} "
-            f"(joints: {', '.join(motion.joint_names)}); write a retarget config (see amateur_drawings/animate/configs/)"
+            f"(joints: {', '.join(motion.joint_names)}); write a retarget config "
+            "(see amateur_drawings/animate/configs/)"
         )
     chest = _common_ancestor(motion, found["left_upper_arm"], found["right_upper_arm"])
     bones = {

@@ -134,4 +134,6 @@ def check_rig_joints(skeleton: Skeleton, source: str) -> None:
     """Raise :class:`CharacterError` unless ``skeleton`` has every joint the retargeting drives."""
     missing = [name for name in JOINT_NAMES if name not in skeleton.names]
     if missing:
-        raise CharacterError(f"{source}: skeleton lacks joints {', '.join(missing)} (expected {', '.join(JOINT_NAMES)})")
+        raise CharacterError(
+            f"{source}: skeleton lacks joints {', '.join(missing)} (expected {', '.join(JOINT_NAMES)})"
+        )

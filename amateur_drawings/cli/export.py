@@ -1,4 +1,4 @@
-"""``amateur-drawings export CHECKPOINT --out MODEL.onnx [--quantize-int8]``: a trained model to ONNX, parity-checked."""
+"""``amateur-drawings export CHECKPOINT --out MODEL.onnx [--quantize-int8]``: a checkpoint to a parity-checked ONNX."""
 
 from __future__ import annotations
 

@@ -8,6 +8,7 @@ task:
     freeze_trunk: false
     min_size: 128
     max_size: 192
+    box_detections_per_img: 20   # an untrained model fills all 100 slots; pasting their masks dominates CPU eval
   min_size: 128
   max_size: 192
 data:

@@ -177,11 +177,17 @@ def test_pose_loss_is_half_mean_weighted_squared_error():
 
 
 def _pose_model_with_positive_maps():
+    """A random pose model whose maps vary far above float32 resolution and all have a positive maximum."""
     torch.manual_seed(0)
-    model = build_pose_model(PoseConfig(backbone="resnet18", input_size_wh=(64, 96)))
+    model = build_pose_model(PoseConfig(backbone="resnet18", input_size_wh=(64, 96))).eval()
     with torch.no_grad():
-        model.final.bias.fill_(1.0)  # every map's maximum > 0, so no keypoint falls back to (0, 0)
-    return model
+        for module in [*model.deconv, model.final]:
+            if isinstance(module, (torch.nn.ConvTranspose2d, torch.nn.Conv2d)):
+                torch.nn.init.normal_(module.weight, std=0.05)  # SimpleBaseline's 0.001 gives near-flat maps: ties
+        # Shift each map so that its maximum is positive (a map whose maximum is <= 0 decodes to (0, 0)).
+        lowest_max = model(torch.randn(4, 3, 96, 64)).amax(dim=(2, 3)).min()
+        model.final.bias.fill_(float(-lowest_max) + 1.0)
+    return model.train()
 
 
 def test_flip_test_on_a_symmetric_input_mirrors_left_and_right():
@@ -191,8 +197,9 @@ def test_flip_test_on_a_symmetric_input_mirrors_left_and_right():
     coords, scores = predict_keypoints(model, image, flip_test=True)
     assert coords.shape == (1, 17, 2) and scores.shape == (1, 17)
     order = flip_index()
-    np.testing.assert_allclose(coords[0, order, 0], 63 - coords[0, :, 0], atol=1e-5)
-    np.testing.assert_allclose(coords[0, order, 1], coords[0, :, 1], atol=1e-5)
+    paired = [k for k in range(17) if order[k] != k]  # the nose's own map is symmetric: its argmax is a tie
+    np.testing.assert_allclose(coords[0, order, 0][paired], 63 - coords[0, paired, 0], atol=1e-5)
+    np.testing.assert_allclose(coords[0, order, 1][paired], coords[0, paired, 1], atol=1e-5)
     heatmaps = predict_heatmaps(model, image, flip_test=True)
     torch.testing.assert_close(heatmaps, torch.flip(heatmaps, dims=[3])[:, order])
 
@@ -222,3 +229,16 @@ def test_checkpoint_round_trip(tmp_path):
     torch.save({"model_state": {}, "task": "pose"}, tmp_path / "bad.pt")
     with pytest.raises(WeightsError, match="missing keys"):
         load_model_from_checkpoint(tmp_path / "bad.pt")
+
+
+@pytest.mark.parametrize("name", ["maskrcnn_r50_fpn_paper", "maskrcnn_r18_cpu", "pose_r50_paper", "pose_r18_cpu"])
+def test_model_configs_validate(name):
+    from amateur_drawings.config import load_config
+
+    root = Path(__file__).resolve().parents[2] / "configs" / "models"
+    model_cls = DetectorConfig if name.startswith("maskrcnn") else PoseConfig
+    config = load_config(root / f"{name}.yaml", model_cls).model
+    if name.endswith("_paper"):
+        assert config.backbone == "resnet50"
+    else:
+        assert config.backbone == "resnet18" and (model_cls is PoseConfig or not config.freeze_trunk)

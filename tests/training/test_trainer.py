@@ -13,7 +13,7 @@ import torch
 import yaml
 
 from amateur_drawings.config import load_config
-from toy_task import ToyTask, ToyTrainConfig, run, subprocess_env, toy_command
+from toy_task import ToyTrainConfig, run, subprocess_env, toy_command
 from training.trainer import CHECKPOINT_FILE, TrainingError, lr_factor, scaled_lr
 
 
@@ -155,3 +155,10 @@ def test_paper_configs_hold_the_papers_hyperparameters():
     assert pose.data.batch_size * pose.data.accumulation_steps == pose.optimizer.lr_reference_batch == 512
     assert pose.task.model.input_size_wh == (192, 256)
     assert yaml.safe_load((root / "pose_r50_paper.yaml").read_text()) is not None
+
+
+def test_loader_workers_do_not_change_the_weights(toy_config: Path, tmp_path: Path):
+    # Augmentation is seeded per (seed, epoch, sample), not per worker: 2 workers train exactly as 0 do.
+    run(str(toy_config), str(tmp_path / "main_process"))
+    run(str(toy_config), str(tmp_path / "workers"), ["data.num_workers=2"])
+    _assert_same_weights(_final_state(tmp_path / "workers")["model"], _final_state(tmp_path / "main_process")["model"])

@@ -31,7 +31,8 @@ CHECKPOINT_KEYS = ("model_state", "task", "model_config", "config_sha256")
 
 __all__ = [
     "CHECKPOINT_KEYS", "CLASS_NAMES", "CONFIG_CLASSES", "CheckpointError", "DetectorConfig", "PoseConfig", "TASKS",
-    "build_detector", "build_model", "build_pose_model", "load_model_from_checkpoint", "model_from_checkpoint", "pose_loss",
+    "build_detector", "build_model", "build_pose_model", "load_model_from_checkpoint", "model_from_checkpoint",
+    "pose_loss",
     "predict_heatmaps", "predict_keypoints", "read_model_checkpoint", "save_model_checkpoint",
 ]
 

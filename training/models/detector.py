@@ -48,7 +48,7 @@ class DetectorConfig(StrictModel):
     backbone: Literal["resnet50", "resnet18", "mobilenet_v3_large"] = "resnet50"
     #: A full Mask R-CNN state dict (torchvision ``maskrcnn_resnet50_fpn`` format, COCO's 91 classes or our 2).
     weights: WeightsFile | None = None
-    #: An ImageNet trunk state dict (torchvision ``resnet50`` / ``mobilenet_v3_large`` format); ignored with ``weights``.
+    #: An ImageNet trunk state dict (torchvision ``resnet50`` / ``mobilenet_v3_large`` format); unused with ``weights``.
     backbone_weights: WeightsFile | None = None
     #: Paper: backbone frozen (weights and BN statistics); FPN, RPN and heads train.
     freeze_trunk: bool = True

@@ -1,0 +1,149 @@
+"""Character + motion -> frames: the controller tying rig, mesh, ARAP, retargeting and rendering together."""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from amateur_drawings.animate.arap import ArapDeformer
+from amateur_drawings.animate.bvh import BvhMotion, load_bvh
+from amateur_drawings.animate.character import Character
+from amateur_drawings.animate.errors import AnimationError
+from amateur_drawings.animate.mesh import DEFAULT_TARGET_VERTICES, Mesh, build_mesh
+from amateur_drawings.animate.render import MeshRenderer, fit_canvas, gif_fps, side_by_side, write_gif, write_mp4
+from amateur_drawings.animate.retarget import (
+    Facing, Projection, Retargeted, config_for_motion, prepare_motion, resample_indices, retarget,
+)
+
+logger = logging.getLogger(__name__)
+
+MOTIONS_DIR = Path(__file__).with_name("motions")
+DEFAULT_FPS = 25.0
+
+
+def builtin_motions() -> dict[str, Path]:
+    """Shipped clips by name (``zombie``, ``jumping_jacks`` ...); their licence is ``motions/LICENSE``."""
+    return {path.stem: path for path in sorted(MOTIONS_DIR.rglob("*.bvh"))}
+
+
+def resolve_motion(name_or_path: str | os.PathLike) -> Path:
+    """A built-in clip's path from its name, or an existing BVH path."""
+    text = str(name_or_path)
+    motions = builtin_motions()
+    if text in motions:
+        return motions[text]
+    path = Path(text)
+    if path.is_file():
+        return path
+    raise AnimationError(f"motion {text!r}: neither a BVH file nor a built-in motion ({', '.join(motions)})")
+
+
+@dataclass(eq=False)
+class RiggedCharacter:
+    """A character with its mesh, ARAP deformer (factorised) and renderer: built once, animated many times."""
+
+    character: Character
+    mesh: Mesh
+    deformer: ArapDeformer
+    renderer: MeshRenderer
+    setup_s: float = 0.0
+
+    def deform(self, joint_positions: np.ndarray) -> np.ndarray:
+        return self.deformer.deform(joint_positions)
+
+
+def rig_character(character: Character, target_vertices: int = DEFAULT_TARGET_VERTICES) -> RiggedCharacter:
+    start = time.perf_counter()
+    mesh = build_mesh(character.mask, character.skeleton, target_vertices=target_vertices)
+    deformer = ArapDeformer(mesh.vertices, mesh.triangles, character.skeleton.positions)
+    renderer = MeshRenderer(mesh, character.texture, character.mask)
+    setup_s = time.perf_counter() - start
+    logger.debug("rig %s: %d vertices, %d triangles, %.3f s",
+                 character.name, mesh.num_vertices, len(mesh.triangles), setup_s)
+    return RiggedCharacter(character, mesh, deformer, renderer, setup_s)
+
+
+@dataclass(eq=False)
+class Clip:
+    """Rendered RGBA frames and the rate they play at."""
+
+    frames: list[np.ndarray]
+    fps: float
+    retargeted: list[Retargeted] = field(default_factory=list)
+    camera: str = "fixed"
+
+
+def animate(
+    rigged: RiggedCharacter,
+    motion: BvhMotion | str | os.PathLike,
+    fps: float = DEFAULT_FPS,
+    projection: Projection | str = "twisted",
+    facing: Facing = "auto",
+    retarget_config: str | os.PathLike | None = None,
+    max_frames: int | None = None,
+    max_size_px: int = 512,
+    camera: str = "auto",
+) -> Clip:
+    """Render ``motion`` on ``rigged`` at ``fps`` (frames resampled from the capture rate, so speed is kept).
+
+    ``projection``: "twisted" (the paper's), "single" (one PCA plane) or "compare" (both, side by side).
+    ``camera``: "fixed" (the whole path in view: the character crosses the frame), "follow" (the view pans with the
+    root horizontally, so a long walk keeps the figure large), or "auto": fixed unless the path is over twice as wide
+    as the figure.
+    """
+    if not isinstance(motion, BvhMotion):
+        motion = load_bvh(resolve_motion(motion))
+    config = config_for_motion(motion, retarget_config)
+    prepared = prepare_motion(motion, config)
+    indices = resample_indices(motion.num_frames, motion.frame_time_s, fps, max_frames)
+    modes = ["twisted", "single"] if projection == "compare" else [projection]
+    skeleton = rigged.character.skeleton
+    results = [retarget(prepared, skeleton, mode, facing, indices) for mode in modes]  # type: ignore[arg-type]
+    vertex_sets = [rigged.deform(result.joint_positions) for result in results]
+    if camera not in ("auto", "fixed", "follow"):
+        raise AnimationError(f"camera must be 'auto', 'fixed' or 'follow', got {camera!r}")
+    if camera == "auto":
+        figure_width = np.ptp(rigged.mesh.vertices[:, 0])
+        path_width = max(np.ptp(vertices[..., 0]) for vertices in vertex_sets)
+        camera = "follow" if path_width > 2.0 * figure_width else "fixed"
+    if camera == "follow":
+        root = skeleton.index("root")
+        vertex_sets = [vertices - np.stack([result.joint_positions[:, root, 0] - result.joint_positions[0, root, 0],
+                                            np.zeros(len(indices))], axis=1)[:, None, :]
+                       for vertices, result in zip(vertex_sets, results)]
+    canvas = fit_canvas(vertex_sets, max_size_px=max_size_px // len(modes))
+    renders = [[rigged.renderer.render(vertices[f], result.draw_order[f], canvas) for f in range(len(indices))]
+               for vertices, result in zip(vertex_sets, results)]
+    frames = renders[0] if len(renders) == 1 else side_by_side(renders[0], renders[1])
+    logger.debug("animate: %d frames at %.2f fps, planes %s", len(frames), fps, [r.planes for r in results])
+    return Clip(frames=frames, fps=fps, retargeted=results, camera=camera)
+
+
+def output_fps(outputs: Sequence[str | os.PathLike], fps: float) -> float:
+    """The rate to render at: a GIF's playable rate when any output is a GIF (the MP4 then matches it)."""
+    return gif_fps(fps) if any(Path(out).suffix.lower() == ".gif" for out in outputs) else fps
+
+
+def write_clip(clip: Clip, outputs: Sequence[str | os.PathLike], background: np.ndarray | None = None) -> list[Path]:
+    """Write ``clip`` to each output by extension: ``.gif`` (transparent) or ``.mp4`` (over ``background`` or white)."""
+    written = []
+    for out in outputs:
+        suffix = Path(out).suffix.lower()
+        if suffix == ".gif":
+            frames = clip.frames
+            if background is not None:
+                from amateur_drawings.animate.render import composite
+                frames = [np.dstack([composite(f, background), np.full(f.shape[:2], 255, np.uint8)]) for f in frames]
+            written.append(write_gif(out, frames, clip.fps))
+        elif suffix == ".mp4":
+            colour_or_image = background if background is not None else (255, 255, 255)
+            written.append(write_mp4(out, clip.frames, clip.fps, colour_or_image))
+        else:
+            raise AnimationError(f"{out}: output must end in .gif or .mp4")
+    return written

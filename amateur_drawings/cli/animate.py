@@ -1,0 +1,87 @@
+"""``amateur-drawings animate``: a character folder (or a photo and the exported ONNX models) + a motion -> GIF/MP4.
+
+    amateur-drawings animate --character ../shared/characters/char1 --motion zombie --out zombie.gif --out zombie.mp4
+    amateur-drawings animate PHOTO.jpg --detector detector.onnx --pose pose.onnx --motion zombie --out out.gif
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "animate",
+        help="animate a drawn figure with a motion clip (GIF / MP4)",
+        description="Rig a character (a character folder, or PHOTO through the detector and pose ONNX models), "
+                    "retarget a BVH motion with twisted perspective and write a transparent GIF and/or an MP4.",
+    )
+    parser.add_argument("photo", nargs="?", help="photo of a drawing (needs --detector and --pose)")
+    parser.add_argument("--character", metavar="DIR", help="character folder (texture.png, mask.png, char_cfg.yaml)")
+    parser.add_argument("--detector", metavar="ONNX", help="exported detector model (photo path)")
+    parser.add_argument("--pose", metavar="ONNX", help="exported pose model (photo path)")
+    parser.add_argument("--segmentation", choices=["image", "maskrcnn", "auto"], default="image",
+                        help="photo path: the paper's image-processing mask (default), the detector's mask, or "
+                             "auto: the detector's when the image-processing mask fails or lost much of the figure")
+    parser.add_argument("--save-character", metavar="DIR", help="photo path: also write the character folder")
+    parser.add_argument("--motion", default="zombie",
+                        help="built-in motion name (zombie, dab, jumping, wave_hello, jumping_jacks) or a BVH file")
+    parser.add_argument("--retarget", metavar="YAML", help="retarget config (default: shipped or derived from names)")
+    parser.add_argument("--out", action="append", metavar="FILE",
+                        help="output .gif or .mp4; repeat for both (default: MOTION.gif)")
+    parser.add_argument("--projection", choices=["twisted", "single", "compare"], default="twisted",
+                        help="twisted perspective (default), one PCA plane, or both side by side")
+    parser.add_argument("--facing", choices=["auto", "left", "right"], default="auto",
+                        help="direction the character moves (auto: the way the drawing faces; frontal -> right)")
+    parser.add_argument("--fps", type=float, default=25.0, help="output frame rate (GIFs: 100/n, at most 50)")
+    parser.add_argument("--max-frames", type=int, help="stop after this many output frames")
+    parser.add_argument("--max-size", type=int, default=512, help="longest output side in pixels (default 512)")
+    parser.add_argument("--camera", choices=["auto", "fixed", "follow"], default="auto",
+                        help="fixed view of the whole path, a view that pans with the figure, or auto (default: "
+                             "follow when the path is over twice the figure's width)")
+    parser.add_argument("--background", metavar="IMAGE", help="draw over this image instead of transparency/white")
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from amateur_drawings.animate import AnimationError, load_character, rig_character, save_character
+    from amateur_drawings.animate.animation import animate, output_fps, write_clip
+    from amateur_drawings.images import load_image
+
+    start = time.perf_counter()
+    if (args.photo is None) == (args.character is None):
+        raise AnimationError("animate: give either PHOTO (with --detector and --pose) or --character DIR")
+    summary: dict = {}
+    if args.photo is not None:
+        if not (args.detector and args.pose):
+            raise AnimationError("animate PHOTO needs --detector DET.onnx and --pose POSE.onnx")
+        from amateur_drawings.animate.pipeline import character_from_photo_file
+
+        result = character_from_photo_file(args.photo, args.detector, args.pose, args.segmentation)
+        character = result.character
+        summary.update(detections=result.num_detections, bbox_xywh=[round(float(v), 1) for v in result.bbox_xywh])
+        if args.save_character:
+            save_character(character, args.save_character)
+            summary["character"] = args.save_character
+    else:
+        character = load_character(args.character)
+    outputs = args.out or [f"{Path(args.motion).stem}.gif"]
+    rigged = rig_character(character)
+    fps = output_fps(outputs, args.fps)
+    clip = animate(rigged, args.motion, fps=fps, projection=args.projection, facing=args.facing,
+                   retarget_config=args.retarget, max_frames=args.max_frames, max_size_px=args.max_size,
+                   camera=args.camera)
+    background = load_image(args.background, mode="RGB") if args.background else None
+    written = write_clip(clip, outputs, background)
+    summary.update(
+        outputs=[str(p) for p in written], frames=len(clip.frames), fps=round(clip.fps, 3),
+        size_wh=[int(clip.frames[0].shape[1]), int(clip.frames[0].shape[0])],
+        vertices=rigged.mesh.num_vertices, setup_s=round(rigged.setup_s, 3),
+        planes=clip.retargeted[0].planes, facing=clip.retargeted[0].facing, camera=clip.camera,
+        seconds=round(time.perf_counter() - start, 2),
+    )
+    print(json.dumps(summary))
+    return 0

@@ -1,0 +1,48 @@
+"""``amateur-drawings sweep CONFIG [--sweep-dir DIR] [--set KEY=VALUE ...]``: the training-set-size experiment.
+
+Runs sizes x seeds x {detector, pose} (and the noisy row) as ordinary training runs, skipping finished ones and
+resuming half-done ones, then writes results.csv, results.md (paper, Table 1) and map_vs_size.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+DEFAULT_WORK_ROOT = "work_dirs"
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "sweep",
+        help="train over nested training set sizes and seeds; gather Table 1 (resumable)",
+        description="Each run trains in SWEEP_DIR/<task>/size_<n>/seed_<s>/ (noisy row: SWEEP_DIR/<task>/noisy/"
+        "seed_<s>/). Finished runs are skipped and half-done ones resume, so the command can simply be repeated. "
+        "--gather-only rewrites the result files from the runs finished so far.",
+    )
+    parser.add_argument("config", help="sweep config (configs/sweep/*.yaml)")
+    parser.add_argument("--sweep-dir", help="output folder (default: work_dirs/sweep_<config stem>)")
+    parser.add_argument("--gather-only", action="store_true", help="only gather the results of finished runs")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--set", dest="overrides", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
+        help="override sweep config values, e.g. --set seeds=[0,1,2] sizes=[10,100]",
+    )
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from amateur_drawings.config import load_config
+    from training.sweep import SweepConfig, gather, plan, run_sweep
+
+    logging.getLogger("training").setLevel(logging.DEBUG if args.verbose else logging.INFO)
+    resolved = load_config(args.config, SweepConfig, args.overrides)
+    sweep_dir = Path(args.sweep_dir) if args.sweep_dir else Path(DEFAULT_WORK_ROOT) / f"sweep_{Path(args.config).stem}"
+    if args.gather_only:
+        files = gather(sweep_dir, plan(resolved.model, sweep_dir))
+    else:
+        files = run_sweep(resolved, sweep_dir, progress=not args.no_progress)
+    print(f"sweep {sweep_dir}: {files['markdown']}, {files['csv']}, {files['plot']}")
+    print(files["markdown"].read_text(encoding="utf-8"), end="")
+    return 0

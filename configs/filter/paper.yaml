@@ -1,0 +1,17 @@
+# The paper's funnel (Amateur Drawing Dataset): self-supervised ResNet-50 (2048-d), k = 100, dedup at Euclidean
+# distance < 0.5 on L2-normalised features, clusters reviewed by hand in cluster/gallery.html.
+# Point input.images_dir (and input.coco_file for bbox crops) at your uploads:
+#   amateur-drawings filter run configs/filter/paper.yaml --set input.images_dir=UPLOADS work_dir=runs/curate
+input:
+  images_dir: uploads
+work_dir: runs/curate
+embed:
+  model: {trunk: resnet50}
+  augment: {resolution_px: 224}
+  moco: {enabled: true, queue_size: 65536, momentum: 0.99}
+  steps: 20000
+  batch_size: 256
+extract: {l2_normalize: true}
+cluster: {num_clusters: 100, max_points_per_centroid: 256, neighbour_clusters: 3}
+dedup: {threshold: 0.5, method: clusters}
+cluster_review: {source: file}

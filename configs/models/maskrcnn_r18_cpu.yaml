@@ -1,0 +1,10 @@
+# CPU-scale detector for smoke runs and the training-size sweeps on this machine: ResNet-18 + FPN from random
+# initialisation, small images. No weights file, so the trunk must train (freeze_trunk: false; a trunk frozen at
+# random initialisation gives non-finite losses). BN in the trunk is then ordinary BatchNorm2d.
+_base_: maskrcnn_r50_fpn_paper.yaml
+backbone: resnet18
+weights: null
+backbone_weights: null
+freeze_trunk: false
+min_size: 128
+max_size: 192

@@ -1,0 +1,436 @@
+"""The curation funnel end to end (paper, Amateur Drawing Dataset): embed -> cluster -> apply cluster decisions ->
+near-duplicates -> manual review, with a report of counts per stage and, on a synthetic upload stream, precision
+and recall of the out-of-domain filter and of duplicate removal against the stream's truth.
+
+Work directory layout (nothing outside it is written; images are only read):
+
+- ``config.resolved.yaml``;
+- ``embed/train/`` (checkpoint, ``embedding_model.pt``), ``embed/features/`` (shards + ``manifest.json``);
+- ``cluster/``: arrays, ``clustering.json``, ``gallery.html``, ``decisions.jsonl``, ``retained.json``;
+- ``dedup/``: ``pairs.npy``, ``groups.json``, ``histogram.png``, ``groups.png``, ``retained.json``;
+- ``review/``: ``batch_NNN.html``, ``review.json``, ``decisions.jsonl``, ``final.json``, ``exclusions.json``;
+- ``report.json`` and ``report.md``.
+
+Every ``retained.json`` / ``final.json`` is a manifest: the embedding rows kept and their files and boxes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from amateur_drawings.errors import ConfigError, ImageLoadError
+from amateur_drawings.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.visualize import make_gallery, save_png
+from filtering import cluster as clustering
+from filtering import dedup as duplicates
+from filtering.config import FilterRunConfig
+from filtering.embed_train import train_embedding
+from filtering.extract import extract_embeddings, load_embeddings
+from filtering.items import Item, list_items, load_crop
+from filtering.review_html import (REASONS, DecisionError, import_cluster_decisions, import_review_decisions,
+                                   read_decision_log, thumbnail_data_uri, write_cluster_gallery, write_review_batch)
+
+logger = logging.getLogger(__name__)
+
+
+class Paths:
+    def __init__(self, work_dir: str | Path):
+        root = Path(work_dir)
+        self.root = root
+        self.train = root / "embed" / "train"
+        self.features = root / "embed" / "features"
+        self.cluster = root / "cluster"
+        self.dedup = root / "dedup"
+        self.review = root / "review"
+
+
+def _read_json(path: Path, what: str) -> dict:
+    if not path.exists():
+        raise ConfigError(f"{path}: no {what} yet; run the earlier stage first")
+    with open(path, encoding="utf-8") as handle:
+        return json.load(handle)
+
+
+def _retained_manifest(stage: str, rows: np.ndarray, manifest: dict, **extra) -> dict:
+    rows = np.asarray(rows, dtype=np.int64)
+    return {"kind": "retained", "stage": stage, "embedding_id": manifest["embedding_id"], **extra,
+            "num_rows": int(len(rows)), "rows": rows.tolist(),
+            "entries": [manifest["entries"][int(r)] for r in rows]}
+
+
+def _tile(images_dir: str, entry: dict, size_px: int) -> str:
+    try:
+        crop, _ = load_crop(images_dir, Item.from_dict(entry))
+    except ImageLoadError:
+        crop = np.full((size_px, size_px, 3), 128, np.uint8)
+    return thumbnail_data_uri(crop, size_px)
+
+
+# --- stages -----------------------------------------------------------------------------------------------------
+def stage_embed(config: FilterRunConfig, progress: bool = True) -> Path:
+    """Train the embedding (unless ``config.checkpoint``) and extract features; returns the manifest path."""
+    paths = Paths(config.work_dir)
+    items = list_items(config.input.images_dir, config.input.coco_file)
+    if not items:
+        raise ConfigError(f"{config.input.images_dir}: no images found")
+    model_path = Path(config.checkpoint) if config.checkpoint else None
+    if model_path is None:
+        model_path = train_embedding(config.embed, config.input.images_dir, items, paths.train,
+                                     bbox_margin=config.extract.bbox_margin, progress=progress)
+    return extract_embeddings(model_path, config.input.images_dir, items, paths.features, config.extract,
+                              progress=progress)
+
+
+def stage_cluster(config: FilterRunConfig, progress: bool = True) -> dict:
+    """k-means and the keep/discard gallery (``cluster/gallery.html``); returns the clustering record."""
+    paths = Paths(config.work_dir)
+    embeddings, manifest = load_embeddings(paths.features)
+    record = clustering.cluster_embeddings(embeddings, manifest, paths.cluster, config.cluster)
+    arrays = clustering.load_cluster_arrays(paths.cluster)
+    gallery = config.cluster.gallery
+    cards = []
+    for cluster in tqdm(range(record["num_clusters"]), desc="cluster gallery", unit="cluster", disable=not progress):
+        members = clustering.gallery_members(arrays["assignments"], arrays["distances"], cluster, gallery.nearest,
+                                             gallery.median, gallery.farthest)
+        rows = arrays["assignments"] == cluster
+        groups = {name: [(f"row {r} · d={arrays['distances'][r]:.3f} · {manifest['entries'][r]['file_name']}",
+                          _tile(config.input.images_dir, manifest["entries"][r], gallery.thumbnail_px))
+                         for r in member_rows] for name, member_rows in members.items()}
+        cards.append({"cluster": cluster, "size": int(rows.sum()),
+                      "mean_distance": float(arrays["distances"][rows].mean()) if rows.any() else 0.0,
+                      "groups": groups})
+    write_cluster_gallery(paths.cluster / "gallery.html", record["clustering_id"], cards)
+    return record
+
+
+def simulated_cluster_decisions(config: FilterRunConfig, out_path: Path) -> Path:
+    """A reviewer who sees exactly the gallery's members of each cluster and discards the cluster when more than
+    half of them are out of domain (truth file). For scoring the method on a synthetic stream only."""
+    from filtering.upload_stream import load_truth
+
+    paths = Paths(config.work_dir)
+    truth = load_truth(Path(config.input.truth_file).parent)
+    _, manifest = load_embeddings(paths.features)
+    record = clustering.load_clustering(paths.cluster)
+    arrays = clustering.load_cluster_arrays(paths.cluster)
+    gallery = config.cluster.gallery
+    decisions = []
+    for cluster in range(record["num_clusters"]):
+        members = clustering.gallery_members(arrays["assignments"], arrays["distances"], cluster, gallery.nearest,
+                                             gallery.median, gallery.farthest)
+        shown = [r for group in members.values() for r in group]
+        if not shown:
+            continue
+        out_of_domain = np.mean([not truth[manifest["entries"][r]["file_name"]]["in_domain"] for r in shown])
+        decisions.append({"cluster": cluster, "decision": "discard" if out_of_domain > 0.5 else "keep"})
+    export = {"kind": "cluster_decisions", "run_id": record["clustering_id"], "batch": 0,
+              "reviewer": "simulated (truth of the gallery members)", "decisions": decisions}
+    return atomic_write_json(out_path, export, indent=1)
+
+
+def stage_apply_clusters(config: FilterRunConfig, decisions_files: list[str] | None = None) -> dict:
+    """Import cluster decisions (refused if made for another clustering) and write ``cluster/retained.json``."""
+    paths = Paths(config.work_dir)
+    record = clustering.load_clustering(paths.cluster)
+    log = paths.cluster / "decisions.jsonl"
+    files = list(decisions_files or [])
+    if not files and config.cluster_review.source == "simulated":
+        files = [str(simulated_cluster_decisions(config, paths.cluster / "simulated_decisions.json"))]
+    elif not files and config.cluster_review.decisions_file:
+        files = [config.cluster_review.decisions_file]
+    for path in files:
+        import_cluster_decisions(path, record, log)
+    latest = read_decision_log(log, "clustering_id", record["clustering_id"], "cluster")
+    sizes = record["cluster_sizes"]
+    undecided = [c for c in range(record["num_clusters"]) if c not in latest and sizes[c] > 0]
+    if undecided and config.cluster_review.undecided == "error":
+        raise DecisionError(f"{paths.cluster / 'gallery.html'}: {len(undecided)} of {record['num_clusters']} "
+                            f"clusters have no decision yet (e.g. {undecided[:5]}); review them and export, or set "
+                            f"cluster_review.undecided to keep or discard")
+    discard_default = config.cluster_review.undecided == "discard"
+    discarded = sorted(c for c in range(record["num_clusters"])
+                       if (latest[c]["decision"] == "discard" if c in latest else discard_default))
+    _, manifest = load_embeddings(paths.features)
+    assignments = clustering.load_cluster_arrays(paths.cluster)["assignments"]
+    rows = np.flatnonzero(~np.isin(assignments, discarded))
+    retained = _retained_manifest("cluster", rows, manifest, clustering_id=record["clustering_id"],
+                                  discarded_clusters=discarded, undecided_clusters=undecided)
+    atomic_write_json(paths.cluster / "retained.json", retained)
+    return retained
+
+
+def stage_dedup(config: FilterRunConfig) -> dict:
+    """Near-duplicates among the cluster stage's retained rows; writes ``dedup/``."""
+    paths = Paths(config.work_dir)
+    embeddings, manifest = load_embeddings(paths.features)
+    kept_clusters = _read_json(paths.cluster / "retained.json", "cluster decisions applied")
+    record = clustering.load_clustering(paths.cluster)
+    if kept_clusters["clustering_id"] != record["clustering_id"]:
+        raise DecisionError(f"{paths.cluster / 'retained.json'}: made for another clustering; run `filter apply`")
+    arrays = clustering.load_cluster_arrays(paths.cluster)
+    sizes = np.array([[e["width"], e["height"]] for e in manifest["entries"]], np.int64).reshape(-1, 2)
+    if config.dedup.threads:
+        import faiss
+
+        faiss.omp_set_num_threads(config.dedup.threads)
+    result = duplicates.find_duplicates(
+        embeddings, np.array(kept_clusters["rows"], np.int64), sizes, config.dedup.threshold, config.dedup.method,
+        arrays["assignments"], arrays["neighbours"], config.dedup.keep_rule, config.dedup.ivf_lists,
+        config.dedup.ivf_probes, config.dedup.query_batch_size)
+    paths.dedup.mkdir(parents=True, exist_ok=True)
+    duplicates.write_pairs(paths.dedup / "pairs.npy", result["pairs"])
+    groups = [{"kept": int(k), "members": g.tolist()} for g, k in zip(result["groups"], result["kept"])]
+    atomic_write_json(paths.dedup / "groups.json", {"threshold": config.dedup.threshold, "method": config.dedup.method,
+                                                    "keep_rule": config.dedup.keep_rule,
+                                                    "l2_normalized": manifest["l2_normalized"], "groups": groups})
+    histogram, counts = duplicates.distance_histogram(result["nearest"], config.dedup.threshold,
+                                                      config.dedup.histogram_bins)
+    save_png(paths.dedup / "histogram.png", histogram)
+    atomic_write_json(paths.dedup / "histogram.json", counts)
+    _groups_gallery(config, manifest, groups, paths.dedup / "groups.png")
+    retained = _retained_manifest("dedup", result["retained"], manifest, clustering_id=record["clustering_id"],
+                                  threshold=config.dedup.threshold, method=config.dedup.method,
+                                  num_pairs=int(len(result["pairs"])), num_groups=len(groups),
+                                  removed_rows=result["removed"].tolist())
+    atomic_write_json(paths.dedup / "retained.json", retained)
+    return retained
+
+
+def _groups_gallery(config: FilterRunConfig, manifest: dict, groups: list[dict], path: Path, per_row: int = 6) -> None:
+    from amateur_drawings.images import load_image
+
+    tiles, captions = [], []
+    blank = np.full((8, 8, 3), 90, np.uint8)
+    for number, group in enumerate(groups[:config.dedup.gallery_groups]):
+        members = sorted(group["members"], key=lambda r: r != group["kept"])[:per_row]
+        for row in members:
+            entry = manifest["entries"][row]
+            try:
+                tiles.append(load_image(Path(config.input.images_dir) / entry["file_name"]))
+            except ImageLoadError:
+                tiles.append(blank)
+            captions.append(f"group {number} {'KEEP' if row == group['kept'] else 'dup'}\nrow {row}")
+        tiles += [blank] * (per_row - len(members))
+        captions += [""] * (per_row - len(members))
+    if tiles:
+        save_png(path, make_gallery(tiles, captions, columns=per_row, tile_size=128, max_caption_lines=2))
+
+
+def stage_review_export(config: FilterRunConfig) -> dict:
+    """Manual-review batches (``review/batch_NNN.html``) over the dedup stage's retained rows."""
+    paths = Paths(config.work_dir)
+    retained = _read_json(paths.dedup / "retained.json", "dedup result")
+    review_id = hashlib.sha256(json.dumps([retained["embedding_id"], retained["clustering_id"],
+                                           retained["rows"]]).encode()).hexdigest()[:16]
+    rows = retained["rows"]
+    size = config.review.batch_size
+    batches = []
+    for batch, start in enumerate(range(0, len(rows), size)):
+        entries = retained["entries"][start:start + size]
+        items = [{"index": e["index"], "caption": f"row {e['index']} · {e['file_name']}",
+                  "uri": _tile(config.input.images_dir, e, config.review.thumbnail_px)} for e in entries]
+        page = paths.review / f"batch_{batch:03d}.html"
+        write_review_batch(page, review_id, batch, items)
+        batches.append({"batch": batch, "page": page.name, "rows": [e["index"] for e in entries]})
+    record = {"review_id": review_id, "embedding_id": retained["embedding_id"],
+              "clustering_id": retained["clustering_id"], "num_rows": len(rows), "batches": batches}
+    atomic_write_json(paths.review / "review.json", record, indent=1)
+    return record
+
+
+def review_import(config: FilterRunConfig, files: list[str]) -> int:
+    paths = Paths(config.work_dir)
+    record = _read_json(paths.review / "review.json", "review export")
+    valid = {row for batch in record["batches"] for row in batch["rows"]}
+    return sum(import_review_decisions(path, record["review_id"], valid, paths.review / "decisions.jsonl")
+               for path in files)
+
+
+def review_finalize(config: FilterRunConfig) -> dict:
+    """The final manifest (accepted rows) and the exclusion-reason table in the paper's form."""
+    paths = Paths(config.work_dir)
+    record = _read_json(paths.review / "review.json", "review export")
+    latest = read_decision_log(paths.review / "decisions.jsonl", "review_id", record["review_id"], "index")
+    _, manifest = load_embeddings(paths.features)
+    rows = [row for batch in record["batches"] for row in batch["rows"]]
+    accepted = [r for r in rows if r in latest and latest[r]["decision"] == "keep"]
+    excluded = [r for r in rows if r in latest and latest[r]["decision"] == "exclude"]
+    pending = [r for r in rows if r not in latest]
+    mentions = {name: 0 for name, _, _ in REASONS}
+    for row in excluded:
+        for reason in latest[row]["reasons"]:
+            mentions[reason] += 1
+    total = max(1, sum(mentions.values()))
+    table = [{"reason": name, "label": label, "count": mentions[name], "share": round(mentions[name] / total, 4),
+              "paper_share": paper} for name, label, paper in REASONS]
+    atomic_write_json(paths.review / "exclusions.json", {"review_id": record["review_id"], "excluded": len(excluded),
+                                                         "reasons": table}, indent=1)
+    final = _retained_manifest("review", np.array(accepted, np.int64), manifest, review_id=record["review_id"],
+                               clustering_id=record["clustering_id"], num_excluded=len(excluded),
+                               num_pending=len(pending))
+    atomic_write_json(paths.review / "final.json", final)
+    return {"accepted": len(accepted), "excluded": len(excluded), "pending": len(pending), "reasons": table}
+
+
+# --- report -----------------------------------------------------------------------------------------------------
+def _precision_recall(true_positive: int, predicted: int, actual: int) -> dict:
+    return {"true_positive": true_positive, "predicted": predicted, "actual": actual,
+            "precision": round(true_positive / predicted, 4) if predicted else None,
+            "recall": round(true_positive / actual, 4) if actual else None}
+
+
+def score_against_truth(config: FilterRunConfig) -> dict:
+    """Precision/recall of the out-of-domain filter (positives: out-of-domain images among the embedded ones;
+    predicted: rows of discarded clusters) and of duplicate removal (a removal is correct while it removes at most
+    ``n - 1`` of a true group of ``n`` re-uploads; pairs are scored too)."""
+    from filtering.upload_stream import load_truth
+
+    paths = Paths(config.work_dir)
+    truth = load_truth(Path(config.input.truth_file).parent)
+    _, manifest = load_embeddings(paths.features)
+    entries = manifest["entries"]
+    labels = [truth[e["file_name"]] for e in entries]
+    unreadable_truth = [f for f, t in truth.items() if t["kind"] == "unreadable"]
+    failed = {f["file_name"] for f in manifest["failures"]}
+    scores: dict = {"unreadable": {"truth": len(unreadable_truth), "reported": len(failed),
+                                   "matched": len(failed & set(unreadable_truth))}}
+    if not (paths.cluster / "retained.json").exists():
+        return scores  # cluster decisions not applied yet: nothing else to score
+    kept_clusters = set(_read_json(paths.cluster / "retained.json", "cluster stage")["rows"])
+    out_of_domain = np.array([not t["in_domain"] for t in labels])
+    discarded = np.array([i not in kept_clusters for i in range(len(entries))])
+    scores["out_of_domain"] = _precision_recall(int((out_of_domain & discarded).sum()), int(discarded.sum()),
+                                                int(out_of_domain.sum()))
+    per_kind = {}
+    for kind in sorted({t["kind"] for t in labels}):
+        mask = np.array([t["kind"] == kind for t in labels])
+        per_kind[kind] = {"count": int(mask.sum()), "discarded": int((mask & discarded).sum())}
+    scores["discarded_by_kind"] = per_kind
+    dedup_path = paths.dedup / "retained.json"
+    if dedup_path.exists():
+        dedup = _read_json(dedup_path, "dedup")
+        removed = set(dedup["removed_rows"])
+        candidates = sorted(kept_clusters)
+        groups: dict[int, list[int]] = {}
+        for row in candidates:
+            group = labels[row]["duplicate_group"]
+            if group is not None:
+                groups.setdefault(group, []).append(row)
+        correct = sum(min(sum(r in removed for r in members), len(members) - 1) for members in groups.values())
+        should = sum(len(members) - 1 for members in groups.values())
+        scores["near_duplicates"] = _precision_recall(int(correct), len(removed), int(should))
+        pairs = np.load(paths.dedup / "pairs.npy")
+        true_pairs = sum(len(m) * (len(m) - 1) // 2 for m in groups.values())
+        hit = sum(1 for i, j, _ in pairs if labels[int(i)]["duplicate_group"] is not None
+                  and labels[int(i)]["duplicate_group"] == labels[int(j)]["duplicate_group"])
+        scores["near_duplicate_pairs"] = _precision_recall(int(hit), int(len(pairs)), int(true_pairs))
+        scores["near_duplicate_threshold_sweep"] = _threshold_sweep(config, labels, sorted(kept_clusters), groups)
+        final_rows = dedup["rows"]
+        scores["final_out_of_domain_fraction"] = round(float(np.mean([not labels[r]["in_domain"]
+                                                                      for r in final_rows])), 4) if final_rows else None
+    return scores
+
+
+def _threshold_sweep(config: FilterRunConfig, labels: list[dict], rows: list[int], groups: dict[int, list[int]],
+                     fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)) -> list[dict]:
+    """Duplicate-removal precision/recall at thresholds around the configured one (to choose it with the truth)."""
+    paths = Paths(config.work_dir)
+    embeddings, manifest = load_embeddings(paths.features)
+    arrays = clustering.load_cluster_arrays(paths.cluster)
+    sizes = np.array([[e["width"], e["height"]] for e in manifest["entries"]], np.int64).reshape(-1, 2)
+    should = sum(len(members) - 1 for members in groups.values())
+    sweep = []
+    for fraction in fractions:
+        threshold = round(config.dedup.threshold * fraction, 4)
+        result = duplicates.find_duplicates(embeddings, np.array(rows, np.int64), sizes, threshold,
+                                            config.dedup.method, arrays["assignments"], arrays["neighbours"],
+                                            config.dedup.keep_rule, config.dedup.ivf_lists, config.dedup.ivf_probes)
+        removed = set(result["removed"].tolist())
+        correct = sum(min(sum(r in removed for r in members), len(members) - 1) for members in groups.values())
+        sweep.append({"threshold": threshold, **_precision_recall(int(correct), len(removed), int(should))})
+    return sweep
+
+
+def funnel(config: FilterRunConfig) -> dict:
+    paths = Paths(config.work_dir)
+    _, manifest = load_embeddings(paths.features)
+    stages = [("uploads listed", manifest["num_items"]), ("readable (embedded)", manifest["num_embedded"])]
+    if (paths.cluster / "retained.json").exists():
+        cluster_kept = _read_json(paths.cluster / "retained.json", "cluster stage")
+        record = clustering.load_clustering(paths.cluster)
+        stages.append((f"after cluster review ({len(cluster_kept['discarded_clusters'])} of "
+                       f"{record['num_clusters']} clusters discarded)", cluster_kept["num_rows"]))
+    if (paths.dedup / "retained.json").exists():
+        dedup = _read_json(paths.dedup / "retained.json", "dedup")
+        stages.append((f"after near-duplicate removal (distance < {dedup['threshold']:g}, {dedup['num_groups']} "
+                       f"groups)", dedup["num_rows"]))
+    if (paths.review / "final.json").exists():
+        final = _read_json(paths.review / "final.json", "review")
+        stages.append((f"after manual review ({final['num_excluded']} excluded, {final['num_pending']} pending)",
+                       final["num_rows"]))
+    return {"stages": [{"stage": name, "count": int(count)} for name, count in stages],
+            "paper": [{"stage": "uploads", "count": 1_700_000}, {"stage": "after cluster review + dedup",
+                                                                 "count": 471_405},
+                      {"stage": "after manual review", "count": 178_166}]}
+
+
+def write_report(config: FilterRunConfig) -> dict:
+    paths = Paths(config.work_dir)
+    report = {"funnel": funnel(config)}
+    if config.input.truth_file:
+        report["scores"] = score_against_truth(config)
+    atomic_write_json(paths.root / "report.json", report, indent=1)
+    atomic_write_text(paths.root / "report.md", format_report(report))
+    return report
+
+
+def format_report(report: dict) -> str:
+    lines = ["# Curation funnel", "", "| stage | images | of uploads |", "|---|---:|---:|"]
+    stages = report["funnel"]["stages"]
+    first = max(1, stages[0]["count"])
+    for stage in stages:
+        lines.append(f"| {stage['stage']} | {stage['count']:,} | {stage['count'] / first:.1%} |")
+    lines += ["", "Paper: 1.7M uploads -> 471,405 after cluster review and dedup -> 178,166 after manual review.", ""]
+    scores = report.get("scores")
+    if scores:
+        lines += ["## Against the stream's truth", "", "| filter | precision | recall | TP / predicted / actual |",
+                  "|---|---:|---:|---|"]
+        for name in ("out_of_domain", "near_duplicates", "near_duplicate_pairs"):
+            if name in scores:
+                s = scores[name]
+                lines.append(f"| {name} | {s['precision']} | {s['recall']} | {s['true_positive']} / {s['predicted']}"
+                             f" / {s['actual']} |")
+        if scores.get("near_duplicate_threshold_sweep"):
+            lines += ["", "Near-duplicate removal at other thresholds: " + "; ".join(
+                f"{s['threshold']:g}: P {s['precision']} R {s['recall']} ({s['predicted']} removed)"
+                for s in scores["near_duplicate_threshold_sweep"])]
+        if "discarded_by_kind" in scores:
+            lines += ["", "Discarded by kind: " + ", ".join(f"{k} {v['discarded']}/{v['count']}"
+                                                          for k, v in scores["discarded_by_kind"].items())]
+        lines += [f"Unreadable: {scores['unreadable']['reported']} reported and skipped "
+                  f"({scores['unreadable']['matched']} of {scores['unreadable']['truth']} planted)."]
+        if scores.get("final_out_of_domain_fraction") is not None:
+            lines.append(f"Out-of-domain fraction left after dedup: {scores['final_out_of_domain_fraction']:.2%}")
+    return "\n".join(lines) + "\n"
+
+
+def run_all(config: FilterRunConfig, progress: bool = True) -> dict:
+    """embed -> cluster -> apply -> dedup -> review export -> report. Stops (with a report) after clustering when
+    cluster decisions are still to be made in ``cluster/gallery.html``."""
+    stage_embed(config, progress)
+    stage_cluster(config, progress)
+    try:
+        stage_apply_clusters(config)
+    except DecisionError as error:
+        report = write_report(config)
+        report["stopped"] = str(error)
+        return report
+    stage_dedup(config)
+    stage_review_export(config)
+    return write_report(config)

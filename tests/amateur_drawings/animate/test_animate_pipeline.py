@@ -1,0 +1,189 @@
+"""Photo -> character through stand-in ONNX graphs that honour the exporter's contract; the CLI; no torch."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper, numpy_helper
+from PIL import Image
+
+from amateur_drawings.animate.character import load_character
+from amateur_drawings.animate.errors import AnimationError
+from amateur_drawings.animate.pipeline import OnnxDetector, OnnxPoseEstimator, character_from_photo
+from amateur_drawings.cli.main import main
+from amateur_drawings.coco.schema import KEYPOINT_NAMES
+from amateur_drawings.datasets.heatmaps import apply_affine, box_to_center_scale, crop_affine, keypoints_to_heatmaps
+from amateur_drawings.errors import SegmentationError
+
+OFFSET = np.array([60, 50])
+PHOTO_HW = (720, 640)
+
+
+def constant_model(path, outputs: dict[str, np.ndarray], input_shape: list, metadata: dict) -> str:
+    """An ONNX graph with input ``image`` whose outputs are the given constants."""
+    nodes = [helper.make_node("Constant", [], [name], value=numpy_helper.from_array(value, name=f"{name}_value"))
+             for name, value in outputs.items()]
+    dtype = {np.dtype(np.float32): TensorProto.FLOAT, np.dtype(np.int64): TensorProto.INT64}
+    graph = helper.make_graph(
+        nodes, "stand_in",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, input_shape)],
+        [helper.make_tensor_value_info(name, dtype[value.dtype], list(value.shape)) for name, value in outputs.items()],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    helper.set_model_props(model, metadata)
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    return str(path)
+
+
+def detector_model(path, boxes_xyxy, scores, masks) -> str:
+    n = len(scores)
+    return constant_model(path, {
+        "boxes": np.asarray(boxes_xyxy, np.float32).reshape(n, 4),
+        "labels": np.ones(n, np.int64),
+        "scores": np.asarray(scores, np.float32),
+        "masks": np.asarray(masks, np.float32).reshape(n, 1, *PHOTO_HW),
+    }, [3, "height", "width"], {"amateur_drawings.task": "detector", "score_threshold": "0.5", "mask_threshold": "0.5"})
+
+
+def pose_model(path, keypoints_xy: np.ndarray, bbox_xywh) -> str:
+    """Heatmaps peaking where ``keypoints_xy`` (photo pixels) fall in the crop of ``bbox_xywh``."""
+    center, scale = box_to_center_scale(np.asarray(bbox_xywh, float), 0.75, 1.25)
+    affine = crop_affine(center, scale, (192, 256))
+    crop_points = apply_affine(keypoints_xy, affine)
+    heatmaps, _ = keypoints_to_heatmaps(np.concatenate([crop_points, np.full((17, 1), 2.0)], 1), (192, 256), 4, 2.0)
+    return constant_model(path, {"heatmaps": heatmaps[None].astype(np.float32)}, ["batch", 3, 256, 192], {
+        "amateur_drawings.task": "pose", "input_size_wh": "[192, 256]",
+        "normalization_mean": "[0.485, 0.456, 0.406]", "normalization_std": "[0.229, 0.224, 0.225]",
+        "heatmap_stride": "4", "bbox_padding": "1.25", "aspect_ratio_wh": "0.75",
+        "keypoint_names": json.dumps(list(KEYPOINT_NAMES)),
+    })
+
+
+@pytest.fixture(scope="module")
+def photo(shared_dir):
+    """char1's drawing on a larger sheet of white paper, its mask and its COCO keypoints in photo pixels."""
+    character = load_character(shared_dir / "characters" / "char1")
+    image = np.full((*PHOTO_HW, 3), 255, np.uint8)
+    h, w = character.mask.shape
+    image[OFFSET[1]:OFFSET[1] + h, OFFSET[0]:OFFSET[0] + w] = character.texture[..., :3]
+    mask = np.zeros(PHOTO_HW, bool)
+    mask[OFFSET[1]:OFFSET[1] + h, OFFSET[0]:OFFSET[0] + w] = character.mask
+    s = character.skeleton
+    joint_of = {"nose": "neck", "left_eye": "neck", "right_eye": "neck", "left_ear": "neck", "right_ear": "neck",
+                "left_wrist": "left_hand", "right_wrist": "right_hand", "left_ankle": "left_foot", "right_ankle": "right_foot"}
+    keypoints = np.array([s.position(joint_of.get(name, name)) for name in KEYPOINT_NAMES]) + OFFSET
+    return image, mask, keypoints, character
+
+
+def figure_box(mask: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    return np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)
+
+
+def test_several_detections_become_one_box_and_the_rig_follows_the_keypoints(photo, tmp_path):
+    image, mask, keypoints, character = photo
+    x0, y0, x1, y1 = figure_box(mask)
+    middle = (y0 + y1) / 2
+    boxes = [[x0, y0, x1, middle + 10], [x0 + 20, middle - 10, x1 - 20, y1], [0, 0, 30, 30]]
+    masks = np.stack([mask, mask, np.zeros_like(mask)])
+    detector = OnnxDetector(detector_model(tmp_path / "det.onnx", boxes, [0.9, 0.8, 0.1], masks))
+    union_xywh = [x0, y0, x1 - x0, y1 - y0]
+    pose = OnnxPoseEstimator(pose_model(tmp_path / "pose.onnx", keypoints, union_xywh))
+    result = character_from_photo(image, detector, pose)
+    assert result.num_detections == 2  # the 0.1-score box is under the model's threshold
+    np.testing.assert_allclose(result.bbox_xywh, union_xywh)
+    assert np.abs(result.keypoints[:, :2] - keypoints).max() < 8.0
+    crop_origin = np.floor(result.bbox_xywh[:2])
+    rig = result.character.skeleton.positions + crop_origin
+    assert np.abs(rig - (character.skeleton.positions + OFFSET)).max() < 8.0
+    # The image-processing segmentation (default) finds the drawn figure.
+    crop_mask = np.zeros(PHOTO_HW, bool)
+    cx, cy = crop_origin.astype(int)
+    crop_mask[cy:cy + result.character.height, cx:cx + result.character.width] = result.character.mask
+    iou = (crop_mask & mask).sum() / (crop_mask | mask).sum()
+    assert iou > 0.8
+    # With "maskrcnn" the detector's mask is used as it is.
+    masked = character_from_photo(image, detector, pose, segmentation="maskrcnn")
+    crop_mask[:] = False
+    crop_mask[cy:cy + masked.character.height, cx:cx + masked.character.width] = masked.character.mask
+    assert (crop_mask & mask).sum() / (crop_mask | mask).sum() > 0.99
+
+
+def test_no_detection_uses_the_whole_image_and_a_blank_photo_fails_clearly(photo, tmp_path):
+    image, mask, keypoints, _ = photo
+    detector = OnnxDetector(detector_model(tmp_path / "none.onnx", np.zeros((0, 4)), np.zeros(0), np.zeros((0, *PHOTO_HW))))
+    whole = [0, 0, PHOTO_HW[1], PHOTO_HW[0]]
+    pose = OnnxPoseEstimator(pose_model(tmp_path / "pose.onnx", keypoints, whole))
+    result = character_from_photo(image, detector, pose)
+    np.testing.assert_allclose(result.bbox_xywh, whole)
+    assert np.abs(result.keypoints[:, :2] - keypoints).max() < 12.0
+    blank = np.full_like(image, 255)
+    with pytest.raises(SegmentationError, match="no figure"):
+        character_from_photo(blank, detector, pose)
+    with pytest.raises(SegmentationError, match="no figure"):
+        character_from_photo(image, detector, pose, segmentation="maskrcnn")
+
+
+def test_wrong_model_role_is_refused(photo, tmp_path):
+    _, _, keypoints, _ = photo
+    path = pose_model(tmp_path / "pose.onnx", keypoints, [0, 0, 100, 100])
+    with pytest.raises(AnimationError, match="expected 'detector'"):
+        OnnxDetector(path)
+
+
+def test_cli_photo_and_character_paths(photo, tmp_path, shared_dir, capsys):
+    image, mask, keypoints, _ = photo
+    Image.fromarray(image).save(tmp_path / "photo.png")
+    det = detector_model(tmp_path / "det.onnx", [figure_box(mask)], [0.9], mask[None])
+    x0, y0, x1, y1 = figure_box(mask)
+    pose = pose_model(tmp_path / "pose.onnx", keypoints, [x0, y0, x1 - x0, y1 - y0])
+    code = main(["animate", str(tmp_path / "photo.png"), "--detector", det, "--pose", pose, "--motion", "zombie",
+                 "--out", str(tmp_path / "out.gif"), "--max-frames", "3", "--max-size", "160",
+                 "--save-character", str(tmp_path / "char")])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["frames"] == 3 and summary["detections"] == 1
+    assert (tmp_path / "out.gif").is_file()
+    code = main(["animate", "--character", str(tmp_path / "char"), "--motion", "jumping_jacks", "--out",
+                 str(tmp_path / "again.mp4"), "--max-frames", "2", "--max-size", "120", "--projection", "compare"])
+    assert code == 0 and (tmp_path / "again.mp4").stat().st_size > 0
+    capsys.readouterr()
+    assert main(["animate", "--character", str(shared_dir / "characters" / "char1"), "--motion", "moonwalk",
+                 "--out", str(tmp_path / "x.gif")]) == 1
+    assert "neither a BVH file nor a built-in motion" in capsys.readouterr().err
+
+
+def test_importing_the_animation_path_does_not_import_torch():
+    code = ("import sys, amateur_drawings.animate, amateur_drawings.animate.pipeline, amateur_drawings.cli.animate; "
+            "assert 'torch' not in sys.modules, 'torch was imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_per_image_selector_falls_back_to_the_detector_mask(photo):
+    from amateur_drawings.animate.pipeline import Detections, select_mask
+
+    image, mask, _, _ = photo
+    box_xyxy = figure_box(mask)
+    x0, y0, x1, y1 = box_xyxy
+    box = np.array([x0, y0, x1 - x0, y1 - y0])
+
+    def detections(masks):
+        return Detections(boxes_xyxy=box_xyxy[None], scores=np.ones(1), masks=masks[None].astype(np.float32))
+
+    chosen, which = select_mask(image, detections(mask), 0.5, box)
+    assert which == "image" and (chosen & mask).sum() / (chosen | mask).sum() > 0.8
+    # The detector sees a figure twice as large as the image-processing mask: the outline must have been open.
+    rectangle = np.zeros_like(mask)
+    rectangle[int(y0):int(y1), int(x0):int(x1)] = True
+    assert select_mask(image, detections(rectangle), 0.5, box)[1] == "maskrcnn"
+    # Blank paper: the image-processing method finds nothing, the detector's mask is used.
+    blank = np.full_like(image, 255)
+    chosen, which = select_mask(blank, detections(mask), 0.5, box)
+    assert which == "maskrcnn" and (chosen == mask).all()

@@ -1,0 +1,71 @@
+import numpy as np
+import pytest
+
+from filtering.cluster import assign, neighbour_clusters, train_kmeans
+from filtering.dedup import choose_kept, distance_histogram, find_duplicates, range_pairs
+
+
+def planted_duplicates(num_unique=300, dim=32, seed=0):
+    """Unit vectors far apart (~1.4) plus planted groups of 2-4 copies within ~0.1 of their original."""
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(num_unique, dim))
+    points /= np.linalg.norm(points, axis=1, keepdims=True)
+    groups, extra = [], []
+    for original in range(0, 60, 3):
+        copies = int(rng.integers(1, 4))
+        members = [original]
+        for _ in range(copies):
+            copy = points[original] + rng.normal(scale=0.1 / np.sqrt(dim), size=dim)
+            extra.append(copy / np.linalg.norm(copy))
+            members.append(num_unique + len(extra) - 1)
+        groups.append(sorted(members))
+    points = np.concatenate([points, np.array(extra)]).astype(np.float32)
+    return points, sorted(groups)
+
+
+@pytest.mark.parametrize("method", ["exact", "clusters", "ivf"])
+def test_planted_duplicate_groups_are_found(method):
+    points, groups = planted_duplicates()
+    centroids, _ = train_kmeans(points, 8, seed=0)
+    assignments, _ = assign(points, centroids)
+    neighbours = neighbour_clusters(centroids, 7)  # all other clusters: must equal exact
+    sizes = np.full((len(points), 2), 100)
+    result = find_duplicates(points, np.arange(len(points)), sizes, 0.5, method, assignments, neighbours,
+                             ivf_lists=4, ivf_probes=4)
+    assert sorted(g.tolist() for g in result["groups"]) == groups
+    assert len(result["removed"]) == sum(len(g) - 1 for g in groups)
+    assert len(result["retained"]) == len(points) - len(result["removed"])
+    assert np.isfinite(result["nearest"]).all()
+
+
+def test_threshold_is_a_euclidean_distance_not_a_squared_one():
+    import faiss
+
+    base = np.zeros((3, 2), np.float32)
+    base[1, 0], base[2, 0] = 0.45, 0.6  # squared: 0.2025 and 0.36, both under 0.5
+    index = faiss.IndexFlatL2(2)
+    index.add(base)
+    query, ids, distances = range_pairs(index, base[:1], 0.5)
+    assert sorted(ids.tolist()) == [0, 1]  # 0.6 is not a duplicate at threshold 0.5
+    np.testing.assert_allclose(sorted(distances), [0.0, 0.45], atol=1e-6)
+
+
+def test_keep_rule_prefers_the_largest_image_then_the_first_upload():
+    sizes = np.array([[100, 100], [200, 100], [200, 100], [50, 50]])
+    assert choose_kept(np.array([0, 1, 2, 3]), sizes) == 1
+    assert choose_kept(np.array([0, 3]), sizes) == 0
+    assert choose_kept(np.array([1, 2, 3]), sizes, "first") == 1
+
+
+def test_dedup_only_searches_the_rows_it_is_given():
+    points, groups = planted_duplicates()
+    rows = np.array([r for r in range(len(points)) if r not in groups[0][1:]])
+    result = find_duplicates(points, rows, np.ones((len(points), 2)), 0.5, "exact")
+    assert groups[0] not in [g.tolist() for g in result["groups"]]
+    assert set(result["retained"].tolist()) <= set(rows.tolist())
+
+
+def test_histogram_marks_the_threshold():
+    image, counts = distance_histogram(np.array([0.1, 0.2, 0.9, 1.3, np.inf]), 0.5, bins=10)
+    assert image.dtype == np.uint8 and image.ndim == 3
+    assert sum(counts["counts"]) == 4

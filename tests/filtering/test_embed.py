@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from filtering.config import EmbedModelConfig, MocoConfig
+from filtering.embed_model import ContrastiveModel, TwoViewTransform, moco_loss, nt_xent_loss
+from filtering.embed_train import CHECKPOINT_FILE, FAILURES_FILE, train_embedding
+from filtering.items import list_items
+from tests.filtering.conftest import tiny_train_config
+
+
+def naive_nt_xent(z1, z2, temperature):
+    z = [F.normalize(v, dim=0) for v in torch.cat([z1, z2])]
+    n, batch = len(z), len(z1)
+    total = 0.0
+    for i in range(n):
+        positive = (i + batch) % n
+        denominator = sum(torch.exp(torch.dot(z[i], z[k]) / temperature) for k in range(n) if k != i)
+        total += -torch.log(torch.exp(torch.dot(z[i], z[positive]) / temperature) / denominator)
+    return total / n
+
+
+def test_nt_xent_matches_a_direct_loop():
+    generator = torch.Generator().manual_seed(0)
+    z1, z2 = torch.randn(4, 8, generator=generator), torch.randn(4, 8, generator=generator)
+    for temperature in (0.1, 0.5, 1.0):
+        assert torch.allclose(nt_xent_loss(z1, z2, temperature), naive_nt_xent(z1, z2, temperature), atol=1e-5)
+
+
+def test_nt_xent_is_low_when_views_agree():
+    z = torch.randn(6, 8)
+    assert nt_xent_loss(z, z, 0.1) < nt_xent_loss(z, torch.randn(6, 8), 0.1)
+
+
+def test_moco_loss_matches_a_direct_loop():
+    q, k, queue = torch.randn(3, 5), torch.randn(3, 5), F.normalize(torch.randn(7, 5), dim=1)
+    expected = 0.0
+    for i in range(3):
+        qi, ki = F.normalize(q[i], dim=0), F.normalize(k[i], dim=0)
+        logits = torch.cat([torch.dot(qi, ki)[None], queue @ qi]) / 0.2
+        expected += -torch.log_softmax(logits, 0)[0]
+    assert torch.allclose(moco_loss(q, k, queue, 0.2), expected / 3, atol=1e-5)
+
+
+def test_moco_model_fills_its_queue_and_extracts_trunk_features():
+    model = ContrastiveModel(EmbedModelConfig(trunk="tiny", projection_hidden_dim=16, projection_dim=8),
+                             MocoConfig(enabled=True, queue_size=16))
+    views = torch.randn(4, 3, 32, 32), torch.randn(4, 3, 32, 32)
+    before = model.queue.clone()
+    loss = model.loss(*views, temperature=0.2)
+    assert torch.isfinite(loss)
+    assert int(model.queue_pointer) == 8 and not torch.equal(before[:8], model.queue[:8])
+    assert model.features(views[0]).shape == (4, 128)  # pooled trunk features, not the projection
+
+
+def test_two_views_differ_and_have_the_training_resolution():
+    from filtering.config import AugmentConfig
+
+    image = (np.random.default_rng(0).random((50, 40, 3)) * 255).astype(np.uint8)
+    first, second = TwoViewTransform(AugmentConfig(resolution_px=24, perspective_prob=1.0))(image)
+    assert first.shape == second.shape == (3, 24, 24) and not torch.equal(first, second)
+
+
+def test_training_resumes_after_an_interruption_to_the_same_model(tiny_stream, tmp_path):
+    items = list_items(tiny_stream)
+    config = tiny_train_config()
+    whole = train_embedding(config, tiny_stream, items, tmp_path / "whole", progress=False)
+    assert train_embedding(config, tiny_stream, items, tmp_path / "split", max_steps_this_call=2,
+                           progress=False) is None
+    assert torch.load(tmp_path / "split" / CHECKPOINT_FILE, weights_only=False)["step"] == 2
+    resumed = train_embedding(config, tiny_stream, items, tmp_path / "split", progress=False)
+    first, second = torch.load(whole, weights_only=False), torch.load(resumed, weights_only=False)
+    for key, value in first["trunk_state"].items():
+        assert torch.allclose(value.float(), second["trunk_state"][key].float(), atol=1e-5), key
+    assert first["fingerprint"] == second["fingerprint"]
+
+
+def test_training_reports_unreadable_images_and_refuses_another_config(tiny_stream, tmp_path):
+    import json
+
+    from amateur_drawings.errors import ConfigError
+
+    items = list_items(tiny_stream)
+    train_embedding(tiny_train_config(steps=1), tiny_stream, items, tmp_path, progress=False)
+    failures = json.loads((tmp_path / FAILURES_FILE).read_text())
+    assert len(failures) == 2 and all("truncated" in f["error"] or "corrupt" in f["error"] or f["error"]
+                                      for f in failures)
+    with pytest.raises(ConfigError, match="another embed config"):
+        train_embedding(tiny_train_config(steps=1, temperature=0.5), tiny_stream, items, tmp_path, progress=False)

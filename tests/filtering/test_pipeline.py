@@ -1,0 +1,109 @@
+import json
+
+import pytest
+
+from amateur_drawings.cli.main import main
+from amateur_drawings.config import load_config
+from filtering import pipeline
+from filtering.config import FilterRunConfig
+from filtering.review_html import DecisionError
+
+
+def write_config(tmp_path, stream, source="simulated"):
+    text = f"""
+input: {{images_dir: {stream}, coco_file: {stream / 'annotations.json'}, truth_file: {stream / 'truth.json'}}}
+work_dir: {tmp_path / 'work'}
+embed:
+  model: {{trunk: tiny, projection_hidden_dim: 32, projection_dim: 16}}
+  augment: {{resolution_px: 32}}
+  steps: 2
+  batch_size: 4
+  cache_long_side_px: 40
+  threads: 1
+extract: {{batch_size: 8, shard_size: 10, threads: 1}}
+cluster: {{num_clusters: 3, neighbour_clusters: 1, gallery: {{nearest: 2, median: 1, farthest: 2, thumbnail_px: 32}}}}
+dedup: {{threshold: 0.5}}
+cluster_review: {{source: {source}}}
+review: {{batch_size: 8, thumbnail_px: 32}}
+"""
+    path = tmp_path / "filter.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, capsys):
+    config_path = write_config(tmp_path, tiny_stream)
+    assert main(["filter", "run", str(config_path)]) == 0
+    out = capsys.readouterr().out
+    assert "after near-duplicate removal" in out and "out_of_domain" in out
+    work = tmp_path / "work"
+    report = json.loads((work / "report.json").read_text())
+    counts = [stage["count"] for stage in report["funnel"]["stages"]]
+    assert counts[0] == 24 and counts[1] == 22 and counts == sorted(counts, reverse=True)
+    assert report["scores"]["unreadable"] == {"truth": 2, "reported": 2, "matched": 2}
+    assert {"out_of_domain", "near_duplicates", "near_duplicate_pairs"} <= set(report["scores"])
+    for name in ("cluster/gallery.html", "dedup/histogram.png", "dedup/groups.json", "review/batch_000.html",
+                 "config.resolved.yaml", "cluster/retained.json", "dedup/retained.json"):
+        assert (work / name).exists(), name
+    # the manual review round trip: accept everything on the first page, then finalize
+    config = load_config(config_path, FilterRunConfig).model
+    record = json.loads((work / "review" / "review.json").read_text())
+    rows = record["batches"][0]["rows"]
+    export = tmp_path / "review_export.json"
+    decisions = [{"index": rows[0], "decision": "exclude", "reasons": ["no_full_figure"]}] + [
+        {"index": r, "decision": "keep"} for r in rows[1:]]
+    export.write_text(json.dumps({"kind": "review_decisions", "run_id": record["review_id"], "batch": 0,
+                                  "decisions": decisions}))
+    assert main(["filter", "review", "import", str(config_path), "--decisions", str(export)]) == 0
+    summary = pipeline.review_finalize(config)
+    assert summary["accepted"] == len(rows) - 1 and summary["excluded"] == 1
+    assert summary["pending"] == record["num_rows"] - len(rows)
+    table = {r["reason"]: r["count"] for r in summary["reasons"]}
+    assert table["no_full_figure"] == 1 and sum(table.values()) == 1
+    final = json.loads((work / "review" / "final.json").read_text())
+    assert final["num_rows"] == len(rows) - 1
+
+
+def test_run_stops_for_cluster_review_and_refuses_other_decisions(tiny_stream, tmp_path, capsys):
+    config_path = write_config(tmp_path, tiny_stream, source="file")
+    assert main(["filter", "run", str(config_path)]) == 2  # stopped: the gallery awaits a reviewer
+    assert "clusters have no decision yet" in capsys.readouterr().out
+    foreign = tmp_path / "foreign.json"
+    foreign.write_text(json.dumps({"kind": "cluster_decisions", "run_id": "0123456789abcdef", "decisions": []}))
+    assert main(["filter", "apply", str(config_path), "--decisions", str(foreign)]) == 1
+    assert "cannot be applied to another run" in capsys.readouterr().err
+    config = load_config(config_path, FilterRunConfig).model
+    with pytest.raises(DecisionError):
+        pipeline.stage_apply_clusters(config, [str(foreign)])
+
+
+def test_embed_stage_resumes_after_sigkill(tiny_stream, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import torch
+
+    config_path = write_config(tmp_path, tiny_stream)
+    command = [sys.executable, "-m", "amateur_drawings.cli.main", "filter", "embed", str(config_path),
+               "--set", "embed.steps=80", "embed.checkpoint_every_steps=1"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    checkpoint = tmp_path / "work" / "embed" / "train" / "checkpoint.pt"
+    deadline = time.monotonic() + 120
+    while not checkpoint.exists() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    time.sleep(0.5)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert checkpoint.exists(), "no checkpoint before the kill"
+    killed_at = torch.load(checkpoint, weights_only=False)["step"]
+    assert 0 < killed_at < 80
+    finished = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert finished.returncode == 0, finished.stderr[-2000:]
+    steps = [json.loads(line)["step"] for line in (checkpoint.parent / "train_log.jsonl").read_text().splitlines()]
+    assert steps[-1] == 80 and killed_at + 1 in steps
+    assert steps.count(1) == 1  # it never started over
+    assert (tmp_path / "work" / "embed" / "features" / "manifest.json").exists()

@@ -1,0 +1,134 @@
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from filtering.review_html import (DecisionError, import_cluster_decisions, import_review_decisions,
+                                   read_decision_log, thumbnail_data_uri, write_cluster_gallery, write_review_batch)
+
+CLUSTERING = {"clustering_id": "aaaa000011112222", "num_clusters": 3}
+
+
+def cluster_export(tmp_path, run_id, decisions, name="export.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps({"kind": "cluster_decisions", "run_id": run_id, "batch": 0, "reviewer": "r",
+                                "decisions": decisions}))
+    return path
+
+
+def test_decisions_for_another_clustering_are_refused(tmp_path):
+    export = cluster_export(tmp_path, "ffff999988887777", [{"cluster": 0, "decision": "discard"}])
+    with pytest.raises(DecisionError, match="made for clustering 'ffff999988887777', not for 'aaaa000011112222'"):
+        import_cluster_decisions(export, CLUSTERING, tmp_path / "decisions.jsonl")
+    assert not (tmp_path / "decisions.jsonl").exists()  # nothing appended
+
+
+def test_cluster_decisions_append_and_the_latest_wins(tmp_path):
+    log = tmp_path / "decisions.jsonl"
+    first = cluster_export(tmp_path, CLUSTERING["clustering_id"],
+                           [{"cluster": 0, "decision": "discard"}, {"cluster": 1, "decision": "keep"}], "a.json")
+    second = cluster_export(tmp_path, CLUSTERING["clustering_id"], [{"cluster": 0, "decision": "keep"}], "b.json")
+    assert import_cluster_decisions(first, CLUSTERING, log) == 2
+    assert import_cluster_decisions(second, CLUSTERING, log) == 1
+    assert len(log.read_text().splitlines()) == 3
+    latest = read_decision_log(log, "clustering_id", CLUSTERING["clustering_id"], "cluster")
+    assert {c: r["decision"] for c, r in latest.items()} == {0: "keep", 1: "keep"}
+    with pytest.raises(DecisionError, match="not a cluster of"):
+        import_cluster_decisions(cluster_export(tmp_path, CLUSTERING["clustering_id"],
+                                                [{"cluster": 7, "decision": "keep"}]), CLUSTERING, log)
+
+
+def test_review_decisions_need_known_reasons(tmp_path):
+    path = tmp_path / "review.json"
+    good = {"kind": "review_decisions", "run_id": "r1", "batch": 0, "decisions": [
+        {"index": 4, "decision": "exclude", "reasons": ["vulgar", "not_freehand"], "note": "x"},
+        {"index": 5, "decision": "keep", "reasons": []}]}
+    path.write_text(json.dumps(good))
+    assert import_review_decisions(path, "r1", {4, 5}, tmp_path / "log.jsonl") == 2
+    with pytest.raises(DecisionError, match="review run"):
+        import_review_decisions(path, "r2", {4, 5}, tmp_path / "log.jsonl")
+    bad = dict(good, decisions=[{"index": 4, "decision": "exclude", "reasons": ["ugly"]}])
+    path.write_text(json.dumps(bad))
+    with pytest.raises(DecisionError, match="reasons"):
+        import_review_decisions(path, "r1", {4, 5}, tmp_path / "log.jsonl")
+
+
+def _pages(tmp_path):
+    uri = thumbnail_data_uri(np.full((40, 30, 3), 200, np.uint8), 32)
+    cards = [{"cluster": c, "size": 10 + c, "mean_distance": 0.5,
+              "groups": {"nearest": [("row 1", uri)], "median": [], "farthest": [("row 2", uri)]}} for c in range(3)]
+    gallery = write_cluster_gallery(tmp_path / "gallery.html", CLUSTERING["clustering_id"], cards)
+    review = write_review_batch(tmp_path / "batch_000.html", "r1", 0,
+                                [{"index": i, "caption": f"row {i}", "uri": uri} for i in (4, 5, 6)])
+    return gallery, review
+
+
+def test_pages_are_self_contained(tmp_path):
+    for page in _pages(tmp_path):
+        text = page.read_text()
+        assert "data:image/jpeg;base64," in text and "http://" not in text and "https://" not in text
+        assert "src=\"/" not in text and "<script src" not in text
+
+
+def _browser():
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("no chromium on this machine (apt-get install chromium)")
+    return playwright_api, chromium
+
+
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def _download(page, keys, tmp_path, name):
+    for key in keys:
+        page.keyboard.press(key)
+    with page.expect_download() as info:
+        page.keyboard.press("e")
+    target = tmp_path / name
+    info.value.save_as(target)
+    return target
+
+
+def test_pages_work_in_headless_chromium(tmp_path):
+    playwright_api, chromium = _browser()
+    gallery, review = _pages(tmp_path)
+    with playwright_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=chromium, args=ARGS)
+        context = browser.new_context(accept_downloads=True)
+        page = context.new_page()
+        errors = []
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto(gallery.as_uri())
+        assert page.locator(".card").count() == 3
+        # cluster 0 discard, cluster 1 keep (marking moves on), then back to 0 and forward again
+        exported = _download(page, ["d", "k", "ArrowLeft", "ArrowLeft", "ArrowRight"], tmp_path, "clusters.json")
+        assert page.locator(".card.discard").count() == 1 and page.locator(".card.keep").count() == 1
+        assert page.locator("#progress").inner_text() == "2 / 3 decided"
+        log = tmp_path / "cluster_log.jsonl"
+        assert import_cluster_decisions(exported, CLUSTERING, log) == 2
+        latest = read_decision_log(log, "clustering_id", CLUSTERING["clustering_id"], "cluster")
+        assert {c: r["decision"] for c, r in latest.items()} == {0: "discard", 1: "keep"}
+        page.reload()  # marks survive a reload
+        assert page.locator(".card.discard").count() == 1
+
+        page.goto(review.as_uri())
+        page.keyboard.press("1")
+        page.keyboard.press("3")  # first image: two reasons
+        page.keyboard.press("t")
+        page.keyboard.type("name on the back")
+        page.keyboard.press("Escape")
+        exported = _download(page, ["ArrowRight", "a"], tmp_path, "review.json")
+        assert page.locator("#exportbox").input_value().startswith("{")
+        review_log = tmp_path / "review_log.jsonl"
+        assert import_review_decisions(exported, "r1", {4, 5, 6}, review_log) == 2
+        latest = read_decision_log(review_log, "review_id", "r1", "index")
+        assert latest[4]["decision"] == "exclude"
+        assert latest[4]["reasons"] == ["not_freehand", "personal_information"]
+        assert latest[4]["note"] == "name on the back"
+        assert latest[5]["decision"] == "keep" and 6 not in latest
+        browser.close()
+    assert errors == []

@@ -1,0 +1,170 @@
+"""ONNX export: the contract's names, shapes and metadata, parity with torch on synthetic drawings, the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import onnx
+import onnxruntime
+import pytest
+import torch
+
+from amateur_drawings.cli.main import main
+from amateur_drawings.onnx_metadata import ModelMetadataError, read_metadata
+from training import export as export_module
+from training.export import (
+    ExportError,
+    compare_detections,
+    export_detector,
+    export_pose,
+    int8_path,
+    parity_path,
+    quantize_int8,
+    synthetic_detector_images,
+    synthetic_pose_crops,
+)
+from training.models import DetectorConfig, PoseConfig, build_detector, build_pose_model, save_model_checkpoint
+
+POSE = PoseConfig(backbone="resnet18", input_size_wh=(64, 96))
+
+
+@pytest.fixture(scope="module")
+def pose_crops() -> torch.Tensor:
+    return synthetic_pose_crops(2, POSE.input_size_wh)
+
+
+def _session(path):
+    return onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+
+
+def test_pose_export_contract_parity_and_int8(tmp_path, pose_crops):
+    model = build_pose_model(POSE)
+    out = tmp_path / "pose.onnx"
+    report = export_pose(model, out, pose_crops, config_sha256="c0ffee")
+    assert report["passed"] and report["max_abs_heatmap_diff"] < 1e-4
+    assert json.loads(parity_path(out).read_text())["passed"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pose.onnx", "pose.onnx.parity.json"]  # one file
+
+    onnx.checker.check_model(str(out))
+    session = _session(out)
+    assert [(i.name, i.shape[1:]) for i in session.get_inputs()] == [("image", [3, 96, 64])]
+    assert [o.name for o in session.get_outputs()] == ["heatmaps"]
+    batch = torch.cat([pose_crops, pose_crops[:1]])  # batch 3: the axis is dynamic (the trace used 1)
+    heatmaps = session.run(None, {"image": batch.numpy()})[0]
+    with torch.no_grad():
+        np.testing.assert_allclose(heatmaps, model.eval()(batch).numpy(), atol=1e-4)
+    assert heatmaps.shape == (3, 17, 24, 16)
+
+    metadata = read_metadata(out)
+    assert metadata["amateur_drawings.task"] == "pose"
+    assert metadata["input_size_wh"] == [64, 96] and metadata["heatmap_stride"] == 4
+    assert metadata["normalization_mean"] == [0.485, 0.456, 0.406]
+    assert metadata["input_format"] == "RGB float32 NCHW ImageNet-normalised"
+    assert metadata["flip_index"][1:3] == [2, 1] and len(metadata["keypoint_names"]) == 17
+    assert metadata["bbox_padding"] == 1.25 and metadata["aspect_ratio_wh"] == 0.75
+    assert metadata["config_sha256"] == "c0ffee"
+    assert {p.key: p.value for p in onnx.load(str(out)).metadata_props}["heatmap_stride"] == "4"  # strings
+
+    int8 = quantize_int8(out, "pose", pose_crops)
+    assert int8["ok"], int8
+    assert {"max_abs_heatmap_diff", "max_keypoint_diff_px"} <= set(int8)
+    assert read_metadata(int8_path(out))["amateur_drawings.task"] == "pose"
+
+
+def test_failed_parity_raises_and_leaves_no_model(tmp_path, pose_crops, monkeypatch):
+    monkeypatch.setattr(export_module, "HEATMAP_TOLERANCE", -1.0)
+    out = tmp_path / "pose.onnx"
+    with pytest.raises(ExportError, match="disagrees"):
+        export_pose(build_pose_model(POSE), out, pose_crops, config_sha256="x")
+    assert not out.exists()
+    assert not json.loads(parity_path(out).read_text())["passed"]  # the evidence stays
+
+
+def test_detector_export_contract_and_parity(tmp_path):
+    # A random detector scores its boxes around 0.5: threshold 0 keeps detections for the parity check to compare.
+    config = DetectorConfig(backbone="resnet18", freeze_trunk=False, min_size=128, max_size=160,
+                            box_score_threshold=0.0, box_detections_per_img=10)
+    torch.manual_seed(0)
+    model = build_detector(config)
+    images = synthetic_detector_images(2, long_side_px=128)
+    assert images[0].shape[1:] != images[1].shape[1:]  # parity runs a size other than the traced one
+    out = tmp_path / "detector.onnx"
+    report = export_detector(model, out, images, config_sha256="feed")
+    assert report["passed"] and report["total_detections"] == 20
+    for image_report in report["images"]:
+        assert image_report["max_box_diff_px"] < 1.0 and image_report["min_decisive_mask_iou"] > 0.99
+        assert image_report["max_mask_prob_diff"] < 0.05
+
+    session = _session(out)
+    assert [i.name for i in session.get_inputs()] == ["image"]
+    assert [o.name for o in session.get_outputs()] == ["boxes", "labels", "scores", "masks"]
+    boxes, labels, scores, masks = session.run(None, {"image": torch.rand(3, 100, 140).numpy()})
+    assert boxes.shape == (10, 4) and labels.dtype == np.int64 and scores.shape == (10,)
+    assert masks.shape == (10, 1, 100, 140) and masks.dtype == np.float32
+    assert np.all(boxes[:, 2] <= 140) and np.all(np.diff(scores) <= 0)
+
+    metadata = read_metadata(out)
+    assert metadata["amateur_drawings.task"] == "detector"
+    assert metadata["class_names"] == ["background", "human figure"]
+    assert metadata["score_threshold"] == 0.0 and metadata["mask_threshold"] == 0.5
+    assert metadata["input_format"] == "RGB float32 CHW in [0,1]"
+
+
+def _detections(masks: np.ndarray, shift_px: int = 0) -> dict:
+    masks = np.roll(masks, shift_px, axis=-1)
+    count = len(masks)
+    return {"boxes": np.tile(np.array([[10.0, 10.0, 30.0, 30.0]], np.float32), (count, 1)),
+            "labels": np.ones(count, np.int64), "scores": np.linspace(0.9, 0.5, count, dtype=np.float32),
+            "masks": masks}
+
+
+def test_detection_comparison_ignores_threshold_ties_but_not_a_misplaced_mask():
+    masks = np.zeros((2, 1, 40, 40), np.float32)
+    masks[:, :, 10:30, 10:30] = 0.95
+    masks[1, :, 30:32, 10:30] = 0.5  # a band sitting on the threshold, where rounding decides
+    nudged = masks.copy()
+    nudged[1, :, 30:32, 10:30] = 0.5 + 1e-6
+    report = compare_detections(_detections(masks), _detections(nudged))
+    assert report["min_mask_iou"] < 0.99 and report["min_decisive_mask_iou"] == 1.0
+    assert not export_module._detector_failures(0, report)
+
+    shifted = compare_detections(_detections(masks), _detections(masks, shift_px=2))
+    failures = export_module._detector_failures(0, shifted)
+    assert any("mask IoU" in f for f in failures) and any("probabilities differ" in f for f in failures)
+
+
+def test_export_cli_on_a_checkpoint(tmp_path, capsys):
+    checkpoint = save_model_checkpoint(tmp_path / "pose.pt", build_pose_model(POSE), "pose", POSE, "beef")
+    out = tmp_path / "exported" / "pose.onnx"
+    assert main(["export", str(checkpoint), "--out", str(out), "--quantize-int8"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["parity"] == "passed" and summary["int8"] == str(int8_path(out))
+    report = json.loads(parity_path(out).read_text())
+    assert report["int8"]["ok"] and report["checkpoint"] == str(checkpoint)
+    assert read_metadata(out)["config_sha256"] == "beef"
+
+
+def test_export_cli_reports_a_bad_checkpoint_in_one_line(tmp_path, capsys):
+    torch.save({"task": "pose"}, tmp_path / "bad.pt")
+    assert main(["export", str(tmp_path / "bad.pt"), "--out", str(tmp_path / "m.onnx")]) == 1
+    assert "missing keys" in capsys.readouterr().err
+
+
+def test_read_metadata_rejects_foreign_models(tmp_path):
+    graph = onnx.helper.make_graph(
+        [onnx.helper.make_node("Identity", ["x"], ["y"])], "g",
+        [onnx.helper.make_tensor_value_info("x", onnx.TensorProto.FLOAT, [1])],
+        [onnx.helper.make_tensor_value_info("y", onnx.TensorProto.FLOAT, [1])],
+    )
+    path = tmp_path / "foreign.onnx"
+    onnx.save(onnx.helper.make_model(graph), str(path))
+    with pytest.raises(ModelMetadataError, match="amateur_drawings.task"):
+        read_metadata(path)
+
+
+def test_metadata_reader_does_not_import_torch():
+    code = "import sys, amateur_drawings.onnx_metadata; sys.exit('torch' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

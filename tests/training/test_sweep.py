@@ -1,0 +1,101 @@
+"""The training-set-size sweep: planning, skipping finished runs, the noisy row, and Table 1 / the plot."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import pytest
+
+from amateur_drawings.cli.main import main
+from amateur_drawings.config import load_config
+from amateur_drawings.config.loader import parse_override
+from training.sweep import SweepConfig, run_sweep
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _sweep_yaml(tmp_path: Path, synthetic_data: dict, extra: str = "") -> Path:
+    path = tmp_path / "sweep.yaml"
+    path.write_text(
+        f"annotations: {json.dumps(str(synthetic_data['annotations']))}\n"
+        f"images_dir: {json.dumps(str(synthetic_data['images_dir']))}\n"
+        f"noisy_annotations: {json.dumps(str(synthetic_data['noisy_annotations']))}\n"
+        "splits: {val_size: 3, pool_size: 5}\n"
+        "sizes: [2, 5]\n"
+        "seeds: [0, 1]\n"
+        "tasks:\n"
+        f"  detector: {{config: {json.dumps(str(REPO / 'configs/train/maskrcnn_r18_synthetic.yaml'))}}}\n"
+        f"  pose: {{config: {json.dumps(str(REPO / 'configs/train/pose_r18_synthetic.yaml'))}, "
+        "overrides: ['schedule.max_iterations=1', 'data.batch_size=2', 'data.accumulation_steps=1']}\n" + extra
+    )
+    return path
+
+
+class FakeTraining:
+    """Writes a results.json whose metrics encode the run (size + seed / 100), and records each call."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, train_config: Path, overrides: list[str], work_dir: Path, progress: bool):
+        values = dict(parse_override(text) for text in overrides)
+        self.calls.append((train_config.name, values))
+        size = values.get(("data", "train_size"), 100)
+        value = size / 10 + values[("seed",)] / 100
+        metrics = {"bbox_mAP": value, "segm_mAP": value / 2} if "maskrcnn" in train_config.name else {"keypoints_mAP": value}
+        work_dir.mkdir(parents=True, exist_ok=True)
+        (work_dir / "results.json").write_text(json.dumps({"best_metrics": metrics}))
+
+
+def test_sweep_trains_each_run_once_and_gathers_table_1(tmp_path, synthetic_data):
+    resolved = load_config(_sweep_yaml(tmp_path, synthetic_data), SweepConfig)
+    fake = FakeTraining()
+    sweep_dir = tmp_path / "sweep"
+    files = run_sweep(resolved, sweep_dir, train_one=fake)
+    assert len(fake.calls) == 2 * 3 * 2  # tasks x (2 sizes + noisy) x seeds
+    assert (sweep_dir / "splits" / "train_5.json").is_file() and (sweep_dir / "pose/size_2/seed_1/results.json").is_file()
+    noisy = [values for name, values in fake.calls if ("data", "train_split") in values]
+    assert len(noisy) == 4
+    assert all(v[("data", "annotations")] == str(synthetic_data["noisy_annotations"])
+               and v[("data", "val_annotations")] == str(synthetic_data["annotations"])
+               and v[("data", "train_split")].endswith("noisy_pool.json") for v in noisy)
+
+    with open(files["csv"]) as handle:
+        rows = list(csv.DictReader(handle))
+    assert [(row["train_set"], row["seed"]) for row in rows] == [
+        ("2", "0"), ("2", "1"), ("5", "0"), ("5", "1"), ("noisy", "0"), ("noisy", "1")]
+    assert float(rows[1]["bbox_mAP"]) == pytest.approx(0.21) and float(rows[1]["segm_mAP"]) == pytest.approx(0.105)
+    table = files["markdown"].read_text()
+    assert "| 5 | 0.505 ± 0.007 (n=2) | 0.253 ± 0.004 (n=2) | 0.505 ± 0.007 (n=2) |" in table
+    assert "(noisy)" in table
+    plot = cv2.imread(str(files["plot"]))
+    assert plot is not None and plot.shape == (480, 720, 3) and (plot != 255).any()
+
+    assert run_sweep(resolved, sweep_dir, train_one=fake) and len(fake.calls) == 12  # all finished: nothing runs
+    (sweep_dir / "detector/size_5/seed_0/results.json").unlink()
+    run_sweep(resolved, sweep_dir, train_one=fake)
+    assert len(fake.calls) == 13 and fake.calls[-1][1][("data", "train_size")] == 5
+
+
+def test_sweep_through_the_cli_trains_the_pose_model(tmp_path, synthetic_data, capsys):
+    config = _sweep_yaml(tmp_path, synthetic_data)
+    sweep_dir = tmp_path / "sweep"
+    assert main(["sweep", str(config), "--sweep-dir", str(sweep_dir), "--no-progress", "--set", "sizes=[2]",
+                 "seeds=[0]", "tasks={_delete_: true, pose: {config: "
+                 + json.dumps(str(REPO / "configs/train/pose_r18_synthetic.yaml"))
+                 + ", overrides: ['schedule.max_iterations=1', 'data.batch_size=2', 'data.accumulation_steps=1']}}"]) == 0
+    out = capsys.readouterr().out
+    assert "| 2 | — | — | 0." in out and "| (noisy) all but val | — | — | 0." in out
+    results = json.loads((sweep_dir / "pose/noisy/seed_0/results.json").read_text())
+    assert results["iteration"] == 1
+    assert (sweep_dir / "config.resolved.yaml").is_file()
+
+
+def test_sweep_configs_in_the_repository_load():
+    for path in sorted((REPO / "configs/sweep").glob("*.yaml")):
+        config = load_config(path, SweepConfig).model
+        for task in config.tasks.values():
+            assert (REPO / task.config).is_file(), task.config
