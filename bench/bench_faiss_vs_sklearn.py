@@ -58,7 +58,7 @@ def faiss_radius(radius: float, threads: int):
 
     faiss.omp_set_num_threads(threads)
     x = DATA["xr"]
-    pairs, _ = pairs_exact(x, np.arange(len(x)), radius)
+    pairs, _ = pairs_exact(x, np.arange(len(x)), radius, with_nearest=False)  # pairs only, like sklearn
     return int(len(pairs))
 
 

@@ -1,8 +1,9 @@
 # CPU-scale run on a synthetic upload stream (filtering.upload_stream), scored against its truth:
 #   amateur-drawings filter stream runs/stream3k --num 3000 --seed 0
 #   amateur-drawings filter run configs/filter/stream_cpu.yaml
-# A tiny trunk at 64 px and MoCo (many negatives with small CPU batches); the cluster decisions come from a
-# simulated reviewer who sees exactly the gallery members (truth), so the score is that of the method.
+# A tiny trunk at 64 px on the uploaders' box crops, SimCLR (NT-Xent, in-batch negatives; set embed.moco.enabled
+# for the MoCo queue); the cluster decisions come from a simulated reviewer who sees exactly the gallery members
+# (truth), so the score is that of the method. About 20 min on 2 shared cores.
 input:
   images_dir: runs/stream3k
   coco_file: runs/stream3k/annotations.json   # the uploaders' boxes: embed box crops, as the paper does
@@ -10,12 +11,13 @@ input:
 work_dir: runs/filter_stream3k
 embed:
   model: {trunk: tiny, projection_hidden_dim: 256, projection_dim: 64}
-  # SimCLR's full-strength colour jitter: the table and paper colours must not be what the embedding learns
-  augment: {resolution_px: 64, perspective_prob: 0.5, min_crop_scale: 0.35, color_jitter: [0.8, 0.8, 0.8, 0.2]}
-  moco: {enabled: true, queue_size: 2048, momentum: 0.99}
+  # re-photos differ by perspective and mild crops; full-strength jitter (0.8) did not train in 300 steps
+  augment: {resolution_px: 64, perspective_prob: 0.5, min_crop_scale: 0.5, color_jitter: [0.4, 0.4, 0.4, 0.1]}
+  moco: {enabled: false, queue_size: 2048, momentum: 0.99}
   steps: 300
   batch_size: 64
-  learning_rate: 0.06
+  learning_rate: 0.1
+  temperature: 0.1
   cache_long_side_px: 80
   checkpoint_every_steps: 25
   threads: 1

@@ -3,7 +3,8 @@
 # Splits: `amateur-drawings data split` writes them (or leave splits_dir out to have the sweep draw them).
 annotations: data/amateur_drawings/amateur_drawings_annotations.json
 images_dir: data/amateur_drawings
-noisy_annotations: data/amateur_drawings/amateur_drawings_annotations_noisy.json
+# The released labels ARE the user-accepted (noisy) ones: the noisy row trains on the same file, every image but val.
+noisy_annotations: data/amateur_drawings/amateur_drawings_annotations.json
 splits_dir: data/amateur_drawings/splits
 sizes: [10, 100, 250, 500, 1000, 1500, 2000]
 seeds: [0, 1, 2]

@@ -107,3 +107,10 @@ def test_embed_stage_resumes_after_sigkill(tiny_stream, tmp_path):
     assert steps[-1] == 80 and killed_at + 1 in steps
     assert steps.count(1) == 1  # it never started over
     assert (tmp_path / "work" / "embed" / "features" / "manifest.json").exists()
+
+
+def test_shipped_filter_configs_validate():
+    from pathlib import Path
+
+    for path in sorted((Path(__file__).resolve().parents[2] / "configs" / "filter").glob("*.yaml")):
+        load_config(path, FilterRunConfig)
