@@ -84,6 +84,7 @@ def main() -> None:
     parser.add_argument("--radius", type=float, default=0.5, help="Euclidean (faiss is given its square)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--skip-sklearn-kmeans", action="store_true")
+    parser.add_argument("--skip-radius", action="store_true")
     args = parser.parse_args()
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = str(args.threads)
@@ -106,8 +107,10 @@ def main() -> None:
         runs += [("k-means: sklearn KMeans (lloyd)", sklearn_kmeans, (args.clusters, args.iterations, args.threads)),
                  ("k-means: sklearn MiniBatchKMeans", sklearn_minibatch,
                   (args.clusters, args.iterations, args.threads))]
-    runs += [(f"radius {args.radius} @ {args.radius_num:,}: faiss", faiss_radius, (args.radius, args.threads)),
-             (f"radius {args.radius} @ {args.radius_num:,}: sklearn", sklearn_radius, (args.radius, args.threads))]
+    if not args.skip_radius:
+        runs += [(f"radius {args.radius} @ {args.radius_num:,}: faiss", faiss_radius, (args.radius, args.threads)),
+                 (f"radius {args.radius} @ {args.radius_num:,}: sklearn", sklearn_radius,
+                  (args.radius, args.threads))]
     for name, function, fargs in runs:
         seconds, peak, result = measure(function, *fargs)
         rows[name] = (seconds, peak)
@@ -122,11 +125,12 @@ def main() -> None:
             print(f"baseline {name}: {base[0]:.2f} s, {base[1]:.0f} MiB; ours faiss: {ours[0]:.2f} s, "
                   f"{ours[1]:.0f} MiB; time ratio {base[0] / ours[0]:.1f}x, memory ratio "
                   f"{base[1] / max(ours[1], 1):.1f}x")
-    base = rows[f"radius {args.radius} @ {args.radius_num:,}: sklearn"]
-    ours = rows[f"radius {args.radius} @ {args.radius_num:,}: faiss"]
-    print(f"baseline sklearn radius_neighbors: {base[0]:.2f} s, {base[1]:.0f} MiB; ours faiss range_search: "
-          f"{ours[0]:.2f} s, {ours[1]:.0f} MiB; time ratio {base[0] / ours[0]:.1f}x, memory ratio "
-          f"{base[1] / max(ours[1], 1):.1f}x")
+    radius_rows = [f"radius {args.radius} @ {args.radius_num:,}: {library}" for library in ("sklearn", "faiss")]
+    if all(name in rows for name in radius_rows):
+        base, ours = rows[radius_rows[0]], rows[radius_rows[1]]
+        print(f"baseline sklearn radius_neighbors: {base[0]:.2f} s, {base[1]:.0f} MiB; ours faiss range_search: "
+              f"{ours[0]:.2f} s, {ours[1]:.0f} MiB; time ratio {base[0] / ours[0]:.1f}x, memory ratio "
+              f"{base[1] / max(ours[1], 1):.1f}x")
     print(machine_line(args.threads))
 
 

@@ -72,10 +72,14 @@ def test_pages_are_self_contained(tmp_path):
 
 
 def _browser():
-    playwright_api = pytest.importorskip("playwright.sync_api")
+    # The review pages are for people: they are tested in a real browser, never skipped. `.ci/run` installs both.
+    try:
+        import playwright.sync_api as playwright_api
+    except ImportError:
+        pytest.fail("playwright is missing: pip install -e '.[test]'")
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
-        pytest.skip("no chromium on this machine (apt-get install chromium)")
+        pytest.fail("no chromium on this machine: apt-get install -y chromium (Debian's package)")
     return playwright_api, chromium
 
 
