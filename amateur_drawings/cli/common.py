@@ -5,12 +5,17 @@ from __future__ import annotations
 import argparse
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="YAML", help="config file (mmdetection style, `_base_` inheritance)")
+def add_overrides_argument(parser: argparse.ArgumentParser, example: str) -> None:
+    """``--set KEY=VALUE ...``: dotted-key config overrides (see amateur_drawings.config)."""
     parser.add_argument(
         "--set", dest="overrides", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
-        help="override config values, e.g. --set synth.photo.image_long_side_px=256 splits.val_size=50 (quickstart) or photo.image_long_side_px=256 (synth)",
+        help=f"override config values, e.g. --set {example}",
     )
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, example: str = "seed=1") -> None:
+    parser.add_argument("--config", metavar="YAML", help="config file (mmdetection style, `_base_` inheritance)")
+    add_overrides_argument(parser, example)
 
 
 def parse_bbox(text: str) -> tuple[float, float, float, float]:

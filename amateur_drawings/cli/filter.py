@@ -9,11 +9,12 @@ from __future__ import annotations
 import argparse
 import json
 
+from amateur_drawings.cli.common import add_overrides_argument
+
 
 def _add_config(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", help="filter config YAML (see configs/filter/)")
-    parser.add_argument("--set", dest="overrides", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
-                        help="override config values, e.g. --set work_dir=runs/x dedup.threshold=0.4")
+    add_overrides_argument(parser, "work_dir=runs/x dedup.threshold=0.4")
 
 
 def register(subparsers) -> None:

@@ -16,7 +16,7 @@ def register(subparsers) -> None:
     parser.add_argument("--out", default="quickstart_out", help="output folder (default: ./quickstart_out)")
     parser.add_argument("--num", type=int, help="number of synthetic images (default from the config: 200)")
     parser.add_argument("--workers", type=int, help="processes for generation (default 2)")
-    add_config_arguments(parser)
+    add_config_arguments(parser, "synth.photo.image_long_side_px=256 splits.val_size=50")
     parser.set_defaults(handler=run)
 
 

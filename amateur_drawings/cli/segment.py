@@ -21,7 +21,7 @@ def register(subparsers) -> None:
     parser.add_argument("--preset", choices=["reference", "paper"], default="reference",
                         help="reference implementation's parameters (default) or the paper text's")
     parser.add_argument("--polygon-out", help="also write the outline polygon as JSON [[x, y], ...]")
-    add_config_arguments(parser)
+    add_config_arguments(parser, "threshold_offset_c=10 resize_width_px=400")
     parser.set_defaults(handler=run)
 
 

@@ -10,6 +10,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from amateur_drawings.cli.common import add_overrides_argument
+
 DEFAULT_WORK_ROOT = "work_dirs"
 
 
@@ -25,10 +27,7 @@ def register(subparsers) -> None:
     parser.add_argument("--sweep-dir", help="output folder (default: work_dirs/sweep_<config stem>)")
     parser.add_argument("--gather-only", action="store_true", help="only gather the results of finished runs")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument(
-        "--set", dest="overrides", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
-        help="override sweep config values, e.g. --set seeds=[0,1,2] sizes=[10,100]",
-    )
+    add_overrides_argument(parser, "seeds=[0,1,2] sizes=[10,100]")
     parser.set_defaults(handler=run)
 
 

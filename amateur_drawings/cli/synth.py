@@ -20,7 +20,7 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="processes (output is identical for any count)")
     parser.add_argument("--no-noise", action="store_true", help="do not write the noisy annotation copy")
-    add_config_arguments(parser)
+    add_config_arguments(parser, "photo.image_long_side_px=256 label_noise.bbox_rate=0.5")
     parser.set_defaults(handler=run)
 
 

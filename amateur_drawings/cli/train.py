@@ -13,6 +13,8 @@ import os
 import sys
 from pathlib import Path
 
+from amateur_drawings.cli.common import add_overrides_argument
+
 DEFAULT_WORK_ROOT = "work_dirs"
 
 
@@ -30,10 +32,7 @@ def register(subparsers) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="require a checkpoint to resume from (without it, one is used when present)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument(
-        "--set", dest="overrides", metavar="KEY=VALUE", nargs="+", action="extend", default=[],
-        help="override config values, e.g. --set data.train_size=100 schedule.epochs=24 seed=1",
-    )
+    add_overrides_argument(parser, "data.train_size=100 schedule.epochs=24 seed=1")
     parser.set_defaults(handler=run)
 
 
