@@ -4,7 +4,8 @@ Per frame the actor's root X and Z are removed and the skeleton is turned about 
 vector (perpendicular to the average of the shoulder and hip vectors) faces +X. Joint positions are projected onto
 the frontal or the sagittal plane, chosen per body-part group by PCA over the whole clip (the plane whose normal has
 the larger |cosine| with the third principal component): upper limbs and lower limbs independently, the trunk always
-frontal. That mix is the twisted perspective; ``projection="single"`` uses one PCA plane for every bone. Each
+frontal. A group's point cloud is each limb's joints relative to the limb's root (shoulder, hip), so that the plane
+follows how the limbs move and point, not where the shoulders sit or how the trunk sways (see :func:`limb_plane`). That mix is the twisted perspective; ``projection="single"`` uses one PCA plane for every bone. Each
 character bone takes the global 2D orientation of its motion bone and keeps the drawing's length (no foreshortening);
 the root moves by the actor's root offset scaled by the ratio of leg lengths.
 
@@ -20,11 +21,11 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal, Sequence
 
 import numpy as np
 import yaml
-from pydantic import ValidationError
+from pydantic import Field, ValidationError
 
 from amateur_drawings.animate.bvh import BvhMotion
 from amateur_drawings.animate.errors import AnimationError
@@ -36,6 +37,8 @@ CONFIG_DIR = Path(__file__).with_name("configs")
 Projection = Literal["twisted", "single"]
 Facing = Literal["auto", "left", "right"]
 Plane = Literal["frontal", "sagittal"]
+#: BVH joints of one limb, root first (shoulder, elbow, wrist).
+LimbChain = Annotated[tuple[str, ...], Field(min_length=2)]
 
 #: Bones (named by their child joint) that always take the frontal projection: in a side view the shoulder and hip
 #: girdles have almost no length to orient.
@@ -61,9 +64,10 @@ class RetargetConfig(StrictModel):
     hips: tuple[str, str]
     #: BVH joints [left hip, left knee, left ankle, right hip, right knee, right ankle] for the leg-length ratio.
     legs: tuple[str, str, str, str, str, str]
-    #: BVH joints whose point cloud decides the plane of the arms, and of the legs.
-    upper_limbs: tuple[str, ...]
-    lower_limbs: tuple[str, ...]
+    #: The limbs whose point clouds decide the plane of the arms, and of the legs: one chain per limb, root first
+    #: (e.g. [[LeftArm, LeftForeArm, LeftHand], [RightArm, RightForeArm, RightHand]]).
+    upper_limbs: tuple[LimbChain, ...] = Field(min_length=1)
+    lower_limbs: tuple[LimbChain, ...] = Field(min_length=1)
 
 
 def load_retarget_config(path: str | os.PathLike) -> RetargetConfig:
@@ -99,7 +103,9 @@ def config_for_motion(motion: BvhMotion, path: str | os.PathLike | None = None) 
 
 
 def _config_joints(config: RetargetConfig) -> set[str]:
-    joints = {config.root, *config.shoulders, *config.hips, *config.legs, *config.upper_limbs, *config.lower_limbs}
+    joints = {config.root, *config.shoulders, *config.hips, *config.legs}
+    for chain in (*config.upper_limbs, *config.lower_limbs):
+        joints |= set(chain)
     for start, end in config.bones.values():
         joints |= {start, end}
     return joints
@@ -176,13 +182,13 @@ def auto_config(motion: BvhMotion) -> RetargetConfig:
         bones[f"{side}_hip"] = (hips, found[f"{side}_upper_leg"])
         bones[f"{side}_knee"] = (found[f"{side}_upper_leg"], found[f"{side}_lower_leg"])
         bones[f"{side}_foot"] = (found[f"{side}_lower_leg"], found[f"{side}_foot"])
-    arm = [found[f"{s}_{r}"] for s in ("left", "right") for r in ("upper_arm", "lower_arm", "hand")]
-    leg = [found[f"{s}_{r}"] for s in ("left", "right") for r in ("upper_leg", "lower_leg", "foot")]
+    arms = tuple(tuple(found[f"{s}_{r}"] for r in ("upper_arm", "lower_arm", "hand")) for s in ("left", "right"))
+    legs = tuple(tuple(found[f"{s}_{r}"] for r in ("upper_leg", "lower_leg", "foot")) for s in ("left", "right"))
     return RetargetConfig(
         name=f"auto:{Path(motion.source).stem}", root=hips, bones=bones,
         shoulders=(found["left_upper_arm"], found["right_upper_arm"]),
         hips=(found["left_upper_leg"], found["right_upper_leg"]),
-        legs=tuple(leg), upper_limbs=tuple(arm), lower_limbs=tuple(leg),
+        legs=legs[0] + legs[1], upper_limbs=arms, lower_limbs=legs,
     )
 
 
@@ -268,13 +274,30 @@ def prepare_motion(motion: BvhMotion, config: RetargetConfig) -> PreparedMotion:
                           leg_length=leg_length, frame_time_s=motion.frame_time_s, config=config, motion=motion)
 
 
-def choose_plane(points: np.ndarray) -> Plane:
-    """PCA of ``(N, 3)`` points: frontal (normal +X) or sagittal (normal +Z), whichever normal is closer to the
-    third principal component."""
-    centered = points.reshape(-1, 3) - points.reshape(-1, 3).mean(axis=0)
-    _, vectors = np.linalg.eigh(centered.T @ centered)
+def choose_plane(clouds: Sequence[np.ndarray]) -> Plane:
+    """PCA of point clouds ``(..., 3)``: frontal (normal +X) or sagittal (normal +Z), whichever normal is closer to
+    the third principal component (paper, Animation). Each cloud is centred on its own mean and their scatter
+    matrices summed, so the offset between clouds (left and right limb) is not taken for motion."""
+    scatter = np.zeros((3, 3))
+    for cloud in clouds:
+        centered = cloud.reshape(-1, 3) - cloud.reshape(-1, 3).mean(axis=0)
+        scatter += centered.T @ centered
+    _, vectors = np.linalg.eigh(scatter)
     third = vectors[:, 0]  # eigh: ascending eigenvalues
     return "frontal" if abs(third[0]) >= abs(third[2]) else "sagittal"
+
+
+def limb_plane(prepared: PreparedMotion, limbs: Sequence[Sequence[str]]) -> Plane:
+    """The plane of a limb group: PCA over each limb's joints relative to its root joint, every frame.
+
+    Relative to the shoulder, an arm's cloud spans the directions the arm points and swings in; absolute positions
+    of both arms would also span the shoulder width, so arms reaching forward (zombie: forward and lateral spread,
+    vertical least) picked the frontal plane and foreshortened to short, unstable 2D bones."""
+    clouds = []
+    for chain in limbs:
+        joints = prepared.positions[:, prepared.joints(chain)]
+        clouds.append(joints[:, 1:] - joints[:, :1])  # the root itself is always at the origin
+    return choose_plane(clouds)
 
 
 def choose_planes(prepared: PreparedMotion, projection: Projection = "twisted") -> dict[str, Plane]:
@@ -282,14 +305,14 @@ def choose_planes(prepared: PreparedMotion, projection: Projection = "twisted") 
     config = prepared.config
     if projection == "single":
         every = sorted(_config_joints(config))
-        plane = choose_plane(prepared.positions[:, prepared.joints(every)])
+        plane = choose_plane([prepared.positions[:, prepared.joints(every)]])
         return {"trunk": plane, "arms": plane, "legs": plane, "girdle": "frontal"}
     if projection != "twisted":
         raise AnimationError(f"projection must be 'twisted' or 'single', got {projection!r}")
     return {
         "trunk": "frontal",
-        "arms": choose_plane(prepared.positions[:, prepared.joints(config.upper_limbs)]),
-        "legs": choose_plane(prepared.positions[:, prepared.joints(config.lower_limbs)]),
+        "arms": limb_plane(prepared, config.upper_limbs),
+        "legs": limb_plane(prepared, config.lower_limbs),
         "girdle": "frontal",
     }
 

@@ -21,5 +21,6 @@ bones:
 shoulders: [LeftShoulder, RightShoulder]
 hips: [LeftHip, RightHip]
 legs: [LeftHip, LeftKnee, LeftAnkle, RightHip, RightKnee, RightAnkle]
-upper_limbs: [LeftShoulder, LeftElbow, LeftWrist, RightShoulder, RightElbow, RightWrist]
-lower_limbs: [LeftHip, LeftKnee, LeftAnkle, RightHip, RightKnee, RightAnkle]
+# One chain per limb, root first: the plane of each group is chosen by PCA of the limbs relative to their roots.
+upper_limbs: [[LeftShoulder, LeftElbow, LeftWrist], [RightShoulder, RightElbow, RightWrist]]
+lower_limbs: [[LeftHip, LeftKnee, LeftAnkle], [RightHip, RightKnee, RightAnkle]]

@@ -21,5 +21,6 @@ bones:
 shoulders: [LeftArm, RightArm]
 hips: [LeftUpLeg, RightUpLeg]
 legs: [LeftUpLeg, LeftLeg, LeftFoot, RightUpLeg, RightLeg, RightFoot]
-upper_limbs: [LeftArm, LeftForeArm, LeftHand, RightArm, RightForeArm, RightHand]
-lower_limbs: [LeftUpLeg, LeftLeg, LeftFoot, RightUpLeg, RightLeg, RightFoot]
+# One chain per limb, root first: the plane of each group is chosen by PCA of the limbs relative to their roots.
+upper_limbs: [[LeftArm, LeftForeArm, LeftHand], [RightArm, RightForeArm, RightHand]]
+lower_limbs: [[LeftUpLeg, LeftLeg, LeftFoot], [RightUpLeg, RightLeg, RightFoot]]

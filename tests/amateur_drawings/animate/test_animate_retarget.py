@@ -10,7 +10,7 @@ from amateur_drawings.animate.bvh import load_bvh, parse_bvh
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.retarget import (
-    auto_config, builtin_configs, config_for_motion, prepare_motion, resample_indices, retarget,
+    auto_config, builtin_configs, config_for_motion, prepare_motion, project, resample_indices, retarget,
 )
 
 # A Y-up actor facing +Z (its left is +X), in Rokoko-style names (Thigh / Shin).
@@ -107,11 +107,28 @@ def test_walk_projects_legs_sagittal_and_jumping_jacks_frontal(char1):
     assert single.planes["legs"] == single.planes["arms"] == single.planes["trunk"]
 
 
-def test_shared_jumping_jacks_are_frontal_and_zombie_legs_sagittal(char1):
-    for name, expected in (("jumping_jacks", ("frontal", "frontal")), ("zombie", ("frontal", "sagittal"))):
-        motion = load_bvh(builtin_motions()[name])
-        result = retarget(prepare_motion(motion, config_for_motion(motion)), char1.skeleton)
-        assert (result.planes["arms"], result.planes["legs"]) == expected, name
+@pytest.mark.parametrize("name, arms, legs", [
+    # Zombie arms reach forward at the viewer: frontal foreshortened them into short bones folding over the chest.
+    ("zombie", "sagittal", "sagittal"),
+    ("jumping_jacks", "frontal", "frontal"),
+    ("dab", "frontal", "frontal"),
+    ("wave_hello", "frontal", "frontal"),
+])
+def test_shared_clips_choose_the_plane_their_limbs_move_in(char1, name, arms, legs):
+    motion = load_bvh(builtin_motions()[name])
+    result = retarget(prepare_motion(motion, config_for_motion(motion)), char1.skeleton)
+    assert (result.planes["arms"], result.planes["legs"]) == (arms, legs)
+
+
+def test_zombie_arms_keep_their_length_on_screen(char1):
+    # Sagittal arms reaching forward project almost at full length; frontal ones shrank to a fraction.
+    motion = load_bvh(builtin_motions()["zombie"])
+    prepared = prepare_motion(motion, config_for_motion(motion))
+    planes = retarget(prepared, char1.skeleton).planes
+    for start, end in (prepared.config.bones[joint] for joint in ("left_hand", "right_hand")):
+        segment = prepared.positions[:, prepared.joints([end])[0]] - prepared.positions[:, prepared.joints([start])[0]]
+        on_screen = np.linalg.norm(project(segment, planes["arms"], 1.0), axis=1) / np.linalg.norm(segment, axis=1)
+        assert np.median(on_screen) > 0.9
 
 
 def test_retargeting_keeps_the_drawings_bone_lengths(char1):
@@ -176,3 +193,16 @@ def test_a_profile_drawing_moves_the_way_it_faces(char1):
     prepared = planes_of(synthetic_bvh("walk"))
     root = retarget(prepared, profile).joint_positions[:, profile.index("root"), 0]
     assert root[-1] < root[0] - 20
+
+
+def test_limb_groups_are_chains_and_a_flat_joint_list_fails_at_load(tmp_path):
+    from amateur_drawings.animate.retarget import CONFIG_DIR, load_retarget_config
+
+    shipped = load_retarget_config(CONFIG_DIR / "fair1.yaml")
+    assert shipped.upper_limbs[0] == ("LeftArm", "LeftForeArm", "LeftHand")  # root (shoulder) first
+    flat = (CONFIG_DIR / "fair1.yaml").read_text().replace(
+        "upper_limbs: [[LeftArm, LeftForeArm, LeftHand], [RightArm, RightForeArm, RightHand]]",
+        "upper_limbs: [LeftArm, LeftForeArm, LeftHand, RightArm, RightForeArm, RightHand]")
+    (tmp_path / "flat.yaml").write_text(flat)
+    with pytest.raises(AnimationError, match="flat.yaml.*upper_limbs"):
+        load_retarget_config(tmp_path / "flat.yaml")
