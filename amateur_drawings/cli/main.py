@@ -7,10 +7,10 @@ import logging
 import sys
 
 from amateur_drawings import __version__
-from amateur_drawings.cli import animate, data, export, filter, quickstart, segment, sweep, synth, train
+from amateur_drawings.cli import animate, data, evaluate, export, filter, quickstart, segment, sweep, synth, train
 from amateur_drawings.errors import AmateurDrawingsError
 
-COMMANDS = (quickstart, synth, data, segment, train, sweep, export, filter, animate)
+COMMANDS = (quickstart, synth, data, segment, train, sweep, export, filter, animate, evaluate)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,14 +7,10 @@ what both tasks share: reading the annotations and splits named by ``data``, and
 
 from __future__ import annotations
 
-import contextlib
-import io
 import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
-
-import numpy as np
 
 from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.errors import SplitError
@@ -75,38 +71,18 @@ def annotated_image_ids(dataset: CocoDataset, image_ids: Sequence[int], what: st
 
 
 def coco_ground_truth(dataset: CocoDataset, image_ids: Sequence[int]):
-    """A pycocotools ``COCO`` index of ``image_ids`` and their annotations (the COCO edge: dicts only here)."""
-    from pycocotools.coco import COCO
+    """A pycocotools ``COCO`` index of ``image_ids`` and their annotations (:func:`eval.coco_map.ground_truth_index`)."""
+    from eval.coco_map import ground_truth_index
 
-    subset = dataset.subset(list(image_ids)).to_dict()
-    for record in subset["annotations"]:
-        record.setdefault("num_keypoints", 0)
-        segmentation = record.get("segmentation")
-        if isinstance(segmentation, dict) and isinstance(segmentation.get("counts"), str):
-            segmentation["counts"] = segmentation["counts"].encode("ascii")
-    ground_truth = COCO()
-    ground_truth.dataset = subset
-    with contextlib.redirect_stdout(io.StringIO()):
-        ground_truth.createIndex()
-    return ground_truth
+    return ground_truth_index(dataset, image_ids)
 
 
 def coco_map(ground_truth, results: list[dict], iou_type: str, keypoint_sigmas: Sequence[float] | None = None) -> dict:
-    """``COCOeval`` of ``results``: ``{"mAP": AP@[.5:.95], "AP50": ..., "AP75": ...}`` (0 when nothing was found)."""
-    from pycocotools.cocoeval import COCOeval
+    """``COCOeval`` of ``results``: ``{"mAP": AP@[.5:.95], "AP50": ..., "AP75": ..., "AR": ...}`` (0 when nothing
+    was found); the runner is :func:`eval.coco_map.cocoeval_metrics`, the one ``amateur-drawings eval map`` uses."""
+    from eval.coco_map import cocoeval_metrics
 
-    if not results:
-        return {"mAP": 0.0, "AP50": 0.0, "AP75": 0.0}
-    with contextlib.redirect_stdout(io.StringIO()):  # COCOeval reports by printing
-        detections = ground_truth.loadRes(results)
-        evaluation = COCOeval(ground_truth, detections, iou_type)
-        if keypoint_sigmas is not None:
-            evaluation.params.kpt_oks_sigmas = np.asarray(keypoint_sigmas, dtype=np.float64)
-        evaluation.evaluate()
-        evaluation.accumulate()
-        evaluation.summarize()
-    stats = [max(0.0, float(value)) for value in evaluation.stats[:3]]  # -1 means "no ground truth": report 0
-    return {"mAP": stats[0], "AP50": stats[1], "AP75": stats[2]}
+    return cocoeval_metrics(ground_truth, results, iou_type, keypoint_sigmas)
 
 
 def build_task(config: TrainConfig, config_sha256: str = ""):
