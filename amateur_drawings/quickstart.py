@@ -64,7 +64,8 @@ def run_quickstart(out_dir: str | os.PathLike, resolved: ResolvedConfig) -> Quic
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     stamp_path = out_dir / "done.json"
-    done = _read_stamp(stamp_path, resolved.sha256)
+    results_key = _results_key(resolved)
+    done = _read_stamp(stamp_path, results_key)
     reused = []
 
     def step(name: str) -> bool:
@@ -76,7 +77,7 @@ def run_quickstart(out_dir: str | os.PathLike, resolved: ResolvedConfig) -> Quic
 
     def finish(name: str) -> None:
         done.add(name)
-        atomic_write_json(stamp_path, {"config_sha256": resolved.sha256, "done": sorted(done)})
+        atomic_write_json(stamp_path, {"results_sha256": results_key, "done": sorted(done)})
 
     dump_resolved(resolved, out_dir)
     data_dir = out_dir / "data"
@@ -130,12 +131,23 @@ def run_quickstart(out_dir: str | os.PathLike, resolved: ResolvedConfig) -> Quic
                             report, tuple(reused))
 
 
+def _results_key(resolved: ResolvedConfig) -> str:
+    """Hash of the settings that change results: the resolved tree without ``workers`` (output is identical for
+    any worker count), so a rerun with another ``--workers`` reuses finished steps."""
+    import hashlib
+
+    from amateur_drawings.config import canonical_json
+
+    tree = {key: value for key, value in resolved.tree.items() if key != "workers"}
+    return hashlib.sha256(canonical_json(tree).encode("utf-8")).hexdigest()
+
+
 def _read_stamp(path: Path, config_sha256: str) -> set[str]:
     try:
         stamp = json.loads(path.read_text())
     except (FileNotFoundError, json.JSONDecodeError):
         return set()
-    if stamp.get("config_sha256") != config_sha256:
+    if stamp.get("results_sha256") != config_sha256:
         log.warning("%s: config changed since the last run; recomputing every step", path)
         return set()
     return set(stamp.get("done", []))

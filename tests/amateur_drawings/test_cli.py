@@ -137,8 +137,10 @@ def test_quickstart_runs_and_reuses(tmp_path):
                  "config.resolved.yaml", "data/annotations.json"):
         assert (out / name).is_file(), name
     stamp = (out / "data" / "annotations.json").stat().st_mtime_ns
-    completed = subprocess.run([sys.executable, "-m", "amateur_drawings.cli.main", *argv], capture_output=True,
-                               text=True, cwd=tmp_path)
+    # another worker count gives identical output, so it reuses the finished steps too
+    argv_two_workers = [a if a != "1" else "2" for a in argv]
+    completed = subprocess.run([sys.executable, "-m", "amateur_drawings.cli.main", *argv_two_workers],
+                               capture_output=True, text=True, cwd=tmp_path)
     assert completed.returncode == 0, completed.stderr
     assert "reused finished steps: synth" in completed.stdout
     assert (out / "data" / "annotations.json").stat().st_mtime_ns == stamp
