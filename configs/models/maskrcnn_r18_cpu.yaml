@@ -8,3 +8,9 @@ backbone_weights: null
 freeze_trunk: false
 min_size: 128
 max_size: 192
+# Fewer proposals and sampled RoIs than COCO's defaults: small images with one or two figures.
+rpn_pre_nms_top_n_train: 300
+rpn_post_nms_top_n_train: 300
+rpn_pre_nms_top_n_test: 150
+rpn_post_nms_top_n_test: 150
+box_batch_size_per_image: 64

@@ -9,6 +9,13 @@ task:
     min_size: 128
     max_size: 192
     box_detections_per_img: 20   # an untrained model fills all 100 slots; pasting their masks dominates CPU eval
+    # One or two figures per 128-px image: far fewer proposals and sampled RoIs than COCO's defaults (2000 / 512),
+    # which dominate a CPU step.
+    rpn_pre_nms_top_n_train: 300
+    rpn_post_nms_top_n_train: 300
+    rpn_pre_nms_top_n_test: 150
+    rpn_post_nms_top_n_test: 150
+    box_batch_size_per_image: 64
   min_size: 128
   max_size: 192
 data:

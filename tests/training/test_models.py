@@ -242,3 +242,14 @@ def test_model_configs_validate(name):
         assert config.backbone == "resnet50"
     else:
         assert config.backbone == "resnet18" and (model_cls is PoseConfig or not config.freeze_trunk)
+
+
+def test_detector_sampling_counts_come_from_the_config():
+    from training.models.detector import DetectorConfig, build_detector
+
+    model = build_detector(DetectorConfig(backbone="resnet18", freeze_trunk=False, min_size=64, max_size=96,
+                                          box_batch_size_per_image=16, rpn_post_nms_top_n_train=64,
+                                          rpn_batch_size_per_image=32))
+    assert model.roi_heads.fg_bg_sampler.batch_size_per_image == 16
+    assert model.rpn.fg_bg_sampler.batch_size_per_image == 32
+    assert model.rpn._post_nms_top_n["training"] == 64

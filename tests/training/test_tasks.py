@@ -129,21 +129,15 @@ def test_pose_training_through_the_cli(data_overrides, tmp_path, capsys):
     assert str(work_dir / "metrics.jsonl") in capsys.readouterr().err
 
 
-def test_detector_training_through_the_cli(data_overrides, tmp_path, monkeypatch):
-    build = DetectionTask.build_model
-
-    def fewer_rois(self):  # CPU time: the box head runs on 512 sampled RoIs per image by default
-        model = build(self)
-        model.roi_heads.fg_bg_sampler.batch_size_per_image = 16
-        model.rpn._pre_nms_top_n = model.rpn._post_nms_top_n = {"training": 64, "testing": 32}
-        model.roi_heads.detections_per_img = 10
-        return model
-
-    monkeypatch.setattr(DetectionTask, "build_model", fewer_rois)
+def test_detector_training_through_the_cli(data_overrides, tmp_path):
     work_dir = tmp_path / "detector"
+    # CPU time: the box head runs on 512 sampled RoIs per image by default; the config lowers the counts.
+    fewer_rois = ["task.model.box_batch_size_per_image=16", "task.model.rpn_pre_nms_top_n_train=64",
+                  "task.model.rpn_post_nms_top_n_train=64", "task.model.rpn_pre_nms_top_n_test=32",
+                  "task.model.rpn_post_nms_top_n_test=32", "task.model.box_detections_per_img=10"]
     args = ["train", str(DETECTOR), "--work-dir", str(work_dir), "--no-progress", "--set", *data_overrides,
             "schedule.max_iterations=1", "task.min_size=64", "task.max_size=96", "task.model.min_size=64",
-            "task.model.max_size=96"]
+            "task.model.max_size=96", *fewer_rois]
     assert main(args) == 0
     results = json.loads((work_dir / "results.json").read_text())
     assert results["iteration"] == 1 and {"bbox_mAP", "segm_mAP"} <= results["best_metrics"].keys()

@@ -21,7 +21,7 @@ from functools import partial
 from typing import Literal
 
 import torch
-from pydantic import model_validator
+from pydantic import Field, model_validator
 from torch import nn
 from torchvision.models.detection import MaskRCNN
 from torchvision.models.detection.anchor_utils import AnchorGenerator
@@ -56,6 +56,14 @@ class DetectorConfig(StrictModel):
     max_size: int = 1333
     box_score_threshold: float = 0.05
     box_detections_per_img: int = 100
+    #: Sampling and proposal counts (torchvision's and mmdetection's defaults). CPU-scale configs lower them: the
+    #: box head on 512 sampled RoIs per image dominates a CPU training step.
+    rpn_pre_nms_top_n_train: int = Field(2000, ge=1)
+    rpn_post_nms_top_n_train: int = Field(2000, ge=1)
+    rpn_pre_nms_top_n_test: int = Field(1000, ge=1)
+    rpn_post_nms_top_n_test: int = Field(1000, ge=1)
+    rpn_batch_size_per_image: int = Field(256, ge=1)
+    box_batch_size_per_image: int = Field(512, ge=1)
 
     @model_validator(mode="after")
     def _frozen_needs_weights(self) -> "DetectorConfig":
@@ -110,6 +118,12 @@ def build_detector(config: DetectorConfig, *, load_weights: bool = True) -> Mask
         max_size=config.max_size,
         box_score_thresh=config.box_score_threshold,
         box_detections_per_img=config.box_detections_per_img,
+        rpn_pre_nms_top_n_train=config.rpn_pre_nms_top_n_train,
+        rpn_post_nms_top_n_train=config.rpn_post_nms_top_n_train,
+        rpn_pre_nms_top_n_test=config.rpn_pre_nms_top_n_test,
+        rpn_post_nms_top_n_test=config.rpn_post_nms_top_n_test,
+        rpn_batch_size_per_image=config.rpn_batch_size_per_image,
+        box_batch_size_per_image=config.box_batch_size_per_image,
         **extra,
     )
     # MaskRCNN builds these already for NUM_CLASSES; named here so a reader sees which layers are class-specific.
