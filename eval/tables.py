@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from amateur_drawings.fileio import atomic_path, atomic_write_text
+from amateur_drawings.plots import BLACK, FONT, draw_log_size_axes
 from eval.coco_map import EvaluationError
 from training.sweep import NOISY, TABLE_COLUMNS, TASKS, Run, collect, summarize
 
@@ -252,8 +253,7 @@ def write_tables(sweep_dir: str | os.PathLike, out_dir: str | os.PathLike | None
 
 # --- Figure (OpenCV: matplotlib is not a dependency) ---------------------------------------------------------------
 
-_FONT = cv2.FONT_HERSHEY_SIMPLEX
-_BLACK, _GREY = (0, 0, 0), (210, 210, 210)
+_FONT, _BLACK = FONT, BLACK
 _COLORS = [(200, 80, 0), (0, 140, 0), (0, 0, 220), (150, 0, 150), (0, 140, 200), (90, 90, 90)]  # BGR
 
 
@@ -263,27 +263,7 @@ def _draw_panel(image: np.ndarray, box: tuple[int, int, int, int], title: str, y
     """One log-x panel in ``box`` (x0, y0, x1, y1): per series ours (solid, ±std bars), the paper's (thin, hollow)."""
     x0, y0, x1, y1 = box
     left, top, right, bottom = x0 + 55, y0 + 35, x1 - 10, y1 - 150
-    low, high = math.log10(min(sizes)), math.log10(max(sizes))
-    if high - low < 1e-9:
-        low, high = low - 0.5, high + 0.5
-
-    def to_px(size: float, value: float) -> tuple[int, int]:
-        x = left + (math.log10(size) - low) / (high - low) * (right - left)
-        y = bottom - min(max(value / y_max, 0.0), 1.0) * (bottom - top)
-        return int(round(x)), int(round(y))
-
-    for tick in np.linspace(0, y_max, 6):
-        _, y = to_px(10**low, tick)
-        cv2.line(image, (left, y), (right, y), _GREY, 1)
-        cv2.putText(image, f"{tick:g}", (left - 45, y + 5), _FONT, 0.4, _BLACK, 1, cv2.LINE_AA)
-    for exponent in range(math.floor(low), math.ceil(high) + 1):
-        for mantissa in (1, 2, 5):
-            size = mantissa * 10**exponent
-            if 10**low - 1e-9 <= size <= 10**high + 1e-9:
-                x, _ = to_px(size, 0)
-                cv2.line(image, (x, top), (x, bottom), _GREY, 1)
-                cv2.putText(image, f"{size:g}", (x - 12, bottom + 18), _FONT, 0.4, _BLACK, 1, cv2.LINE_AA)
-    cv2.rectangle(image, (left, top), (right, bottom), _BLACK, 1)
+    to_px = draw_log_size_axes(image, (left, top, right, bottom), sizes, y_max=y_max, font_scale=0.4)
     cv2.putText(image, title, (left, y0 + 20), _FONT, 0.5, _BLACK, 1, cv2.LINE_AA)
     cv2.putText(image, "training set size (log)", (left + 40, bottom + 38), _FONT, 0.45, _BLACK, 1, cv2.LINE_AA)
     cv2.putText(image, y_label, (x0 + 5, top - 8), _FONT, 0.4, _BLACK, 1, cv2.LINE_AA)

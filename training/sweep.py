@@ -20,7 +20,6 @@ import csv
 import io
 import json
 import logging
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from pydantic import Field, field_validator
 from amateur_drawings.config import ResolvedConfig, StrictModel, dump_resolved, load_config
 from amateur_drawings.errors import ConfigError
 from amateur_drawings.fileio import atomic_path, atomic_write_text
+from amateur_drawings.plots import BLACK, FONT, draw_log_size_axes
 from amateur_drawings.splits import SplitConfig
 
 logger = logging.getLogger(__name__)
@@ -241,28 +241,8 @@ def plot_map_vs_size(summary: list[dict], path: Path, size_px: tuple[int, int] =
     image = np.full((height, width, 3), 255, np.uint8)
     points = [(int(e["train_set"]), e) for e in summary if e["train_set"] != NOISY]
     sizes = [size for size, _ in points] or [1, 10]
-    low, high = math.log10(min(sizes)), math.log10(max(sizes))
-    if high - low < 1e-9:
-        low, high = low - 0.5, high + 0.5
-
-    def to_px(size: float, value: float) -> tuple[int, int]:
-        x = left + (math.log10(size) - low) / (high - low) * (width - left - right)
-        y = top + (1.0 - value) * (height - top - bottom)
-        return int(round(x)), int(round(y))
-
-    font, black, grey = cv2.FONT_HERSHEY_SIMPLEX, (0, 0, 0), (200, 200, 200)
-    for tick in np.linspace(0, 1, 6):
-        _, y = to_px(10 ** low, tick)
-        cv2.line(image, (left, y), (width - right, y), grey, 1)
-        cv2.putText(image, f"{tick:.1f}", (left - 40, y + 5), font, 0.45, black, 1, cv2.LINE_AA)
-    for exponent in range(math.floor(low), math.ceil(high) + 1):
-        for mantissa in (1, 2, 5):
-            size = mantissa * 10**exponent
-            if 10**low - 1e-9 <= size <= 10**high + 1e-9:
-                x, _ = to_px(size, 0)
-                cv2.line(image, (x, top), (x, height - bottom), grey, 1)
-                cv2.putText(image, f"{size:g}", (x - 12, height - bottom + 20), font, 0.45, black, 1, cv2.LINE_AA)
-    cv2.rectangle(image, (left, top), (width - right, height - bottom), black, 1)
+    to_px = draw_log_size_axes(image, (left, top, width - right, height - bottom), sizes)
+    font, black = FONT, BLACK
     cv2.putText(image, "fine-tuning training set size (log)", (left + 60, height - 15), font, 0.5, black, 1, cv2.LINE_AA)
     cv2.putText(image, "mAP", (left - 45, top - 12), font, 0.5, black, 1, cv2.LINE_AA)
     colors = {"bbox_mAP": (200, 80, 0), "segm_mAP": (0, 140, 0), "keypoints_mAP": (0, 0, 220)}  # BGR
