@@ -213,3 +213,46 @@ def shared_dir() -> Path:
     if found is None:
         pytest.fail("shared data not found: set AMATEUR_DRAWINGS_SHARED to the folder holding characters/ and motions/")
     return found
+
+
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+@pytest.fixture
+def browser_page():
+    """A Playwright page in Debian's headless Chromium, with page errors collected in ``page.errors``.
+
+    Review pages are for people: they are tested in a real browser, never skipped (`.ci/run` installs both)."""
+    import shutil
+    try:
+        import playwright.sync_api as playwright_api
+    except ImportError:
+        pytest.fail("playwright is missing: pip install -e '.[test]'")
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.fail("no chromium on this machine: apt-get install -y chromium (Debian's package)")
+    with playwright_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
+        context = browser.new_context(accept_downloads=True)
+        page = context.new_page()
+        page.errors = []
+        page.on("pageerror", lambda error: page.errors.append(str(error)))
+        yield page
+        browser.close()
+
+
+def _download_export(page, keys, target: Path) -> Path:
+    for key in keys:
+        page.keyboard.press(key)
+    with page.expect_download() as info:
+        page.keyboard.press("e")
+    info.value.save_as(target)
+    return target
+
+
+@pytest.fixture
+def download_export():
+    """``download_export(page, keys, target)``: press ``keys`` on a review page, then ``e``, and save the
+    downloaded export at ``target``."""
+    return _download_export

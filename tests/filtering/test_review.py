@@ -1,5 +1,4 @@
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -71,68 +70,35 @@ def test_pages_are_self_contained(tmp_path):
         assert "src=\"/" not in text and "<script src" not in text
 
 
-def _browser():
-    # The review pages are for people: they are tested in a real browser, never skipped. `.ci/run` installs both.
-    try:
-        import playwright.sync_api as playwright_api
-    except ImportError:
-        pytest.fail("playwright is missing: pip install -e '.[test]'")
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    if chromium is None:
-        pytest.fail("no chromium on this machine: apt-get install -y chromium (Debian's package)")
-    return playwright_api, chromium
-
-
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
-
-
-def _download(page, keys, tmp_path, name):
-    for key in keys:
-        page.keyboard.press(key)
-    with page.expect_download() as info:
-        page.keyboard.press("e")
-    target = tmp_path / name
-    info.value.save_as(target)
-    return target
-
-
-def test_pages_work_in_headless_chromium(tmp_path):
-    playwright_api, chromium = _browser()
+def test_pages_work_in_headless_chromium(tmp_path, browser_page, download_export):
     gallery, review = _pages(tmp_path)
-    with playwright_api.sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=chromium, args=ARGS)
-        context = browser.new_context(accept_downloads=True)
-        page = context.new_page()
-        errors = []
-        page.on("pageerror", lambda error: errors.append(str(error)))
-        page.goto(gallery.as_uri())
-        assert page.locator(".card").count() == 3
-        # cluster 0 discard, cluster 1 keep (marking moves on), then back to 0 and forward again
-        exported = _download(page, ["d", "k", "ArrowLeft", "ArrowLeft", "ArrowRight"], tmp_path, "clusters.json")
-        assert page.locator(".card.discard").count() == 1 and page.locator(".card.keep").count() == 1
-        assert page.locator("#progress").inner_text() == "2 / 3 decided"
-        log = tmp_path / "cluster_log.jsonl"
-        assert import_cluster_decisions(exported, CLUSTERING, log) == 2
-        latest = read_decision_log(log, "clustering_id", CLUSTERING["clustering_id"], "cluster")
-        assert {c: r["decision"] for c, r in latest.items()} == {0: "discard", 1: "keep"}
-        page.reload()  # marks survive a reload
-        assert page.locator(".card.discard").count() == 1
+    page = browser_page
+    page.goto(gallery.as_uri())
+    assert page.locator(".card").count() == 3
+    # cluster 0 discard, cluster 1 keep (marking moves on), then back to 0 and forward again
+    exported = download_export(page, ["d", "k", "ArrowLeft", "ArrowLeft", "ArrowRight"], tmp_path / "clusters.json")
+    assert page.locator(".card.discard").count() == 1 and page.locator(".card.keep").count() == 1
+    assert page.locator("#progress").inner_text() == "2 / 3 decided"
+    log = tmp_path / "cluster_log.jsonl"
+    assert import_cluster_decisions(exported, CLUSTERING, log) == 2
+    latest = read_decision_log(log, "clustering_id", CLUSTERING["clustering_id"], "cluster")
+    assert {c: r["decision"] for c, r in latest.items()} == {0: "discard", 1: "keep"}
+    page.reload()  # marks survive a reload
+    assert page.locator(".card.discard").count() == 1
 
-        page.goto(review.as_uri())
-        page.keyboard.press("1")
-        page.keyboard.press("3")  # first image: two reasons
-        page.keyboard.press("t")
-        page.keyboard.type("name on the back")
-        page.keyboard.press("Escape")
-        exported = _download(page, ["ArrowRight", "a"], tmp_path, "review.json")
-        assert page.locator("#exportbox").input_value().startswith("{")
-        review_log = tmp_path / "review_log.jsonl"
-        assert import_review_decisions(exported, "r1", {4, 5, 6}, review_log) == 2
-        latest = read_decision_log(review_log, "review_id", "r1", "index")
-        assert latest[4]["decision"] == "exclude"
-        assert latest[4]["reasons"] == ["not_freehand", "personal_information"]
-        assert latest[4]["note"] == "name on the back"
-        assert latest[5]["decision"] == "keep" and 6 not in latest
-        browser.close()
-    assert errors == []
+    page.goto(review.as_uri())
+    page.keyboard.press("1")
+    page.keyboard.press("3")  # first image: two reasons
+    page.keyboard.press("t")
+    page.keyboard.type("name on the back")
+    page.keyboard.press("Escape")
+    exported = download_export(page, ["ArrowRight", "a"], tmp_path / "review.json")
+    assert page.locator("#exportbox").input_value().startswith("{")
+    review_log = tmp_path / "review_log.jsonl"
+    assert import_review_decisions(exported, "r1", {4, 5, 6}, review_log) == 2
+    latest = read_decision_log(review_log, "review_id", "r1", "index")
+    assert latest[4]["decision"] == "exclude"
+    assert latest[4]["reasons"] == ["not_freehand", "personal_information"]
+    assert latest[4]["note"] == "name on the back"
+    assert latest[5]["decision"] == "keep" and 6 not in latest
+    assert page.errors == []
