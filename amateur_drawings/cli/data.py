@@ -1,4 +1,5 @@
-"""``amateur-drawings data {validate,stats,split,show}``: inspect and prepare an annotation file."""
+"""``amateur-drawings data {validate,stats,split,show,clean-review,clean-import}``: inspect and prepare an
+annotation file, and review the clean pool the splits draw from."""
 
 from __future__ import annotations
 
@@ -48,6 +49,24 @@ def register(subparsers) -> None:
     split.add_argument("--seed", type=int, default=0)
     split.add_argument("--clean-ids", help="JSON list (or split manifest) of reviewed 'clean' image ids")
     split.set_defaults(handler=run_split)
+
+    clean = commands.add_parser(
+        "clean-review", help="write clean-pool review pages (accept/reject each image's annotation)",
+        description="Self-contained, keyboard-driven pages showing each image with its mask, box and joints: "
+        "a accept, 1-4 the paper's rejection reasons, t note, e export. Import the exports with clean-import.")
+    clean.add_argument("annotations")
+    clean.add_argument("--images", required=True, help="image folder")
+    clean.add_argument("--out", required=True, help="review folder (pages, review.json, later the decisions)")
+    clean.add_argument("--ids", help="JSON list or split manifest of the image ids to review (default: all)")
+    clean.add_argument("--batch-size", type=int, default=100, help="images per page")
+    clean.add_argument("--tile-size", type=int, default=320)
+    clean.set_defaults(handler=run_clean_review)
+
+    clean_import = commands.add_parser(
+        "clean-import", help="import clean-review exports; write clean_pool.json and the rejection summary")
+    clean_import.add_argument("review_dir")
+    clean_import.add_argument("exports", nargs="*", help="exported decisions JSON files (none: just summarise)")
+    clean_import.set_defaults(handler=run_clean_import)
 
     show = commands.add_parser("show", help="gallery PNG of images with their ground truth overlaid")
     show.add_argument("annotations")
@@ -155,4 +174,28 @@ def run_show(args: argparse.Namespace) -> int:
     out = render_dataset_gallery(dataset, args.images, args.out, num=args.num, seed=args.seed,
                                  columns=args.columns, tile_size=args.tile_size, image_ids=ids)
     print(f"wrote {out}")
+    return 0
+
+
+def run_clean_review(args: argparse.Namespace) -> int:
+    from amateur_drawings.clean_pool import write_clean_review
+    from amateur_drawings.coco import load_coco
+
+    dataset = load_coco(args.annotations)
+    ids = _read_ids(args.ids) if args.ids else None
+    record = write_clean_review(dataset, args.images, args.out, ids, batch_size=args.batch_size,
+                                tile_size=args.tile_size, progress=sys.stderr.isatty())
+    print(f"{record['num_images']} images on {len(record['batches'])} page(s) in {args.out} "
+          f"(review {record['review_id']}); open {Path(args.out) / record['batches'][0]['file']}")
+    return 0
+
+
+def run_clean_import(args: argparse.Namespace) -> int:
+    from amateur_drawings.clean_pool import CLEAN_POOL_FILE, finalize_clean_pool, import_clean_decisions
+
+    appended = import_clean_decisions(args.review_dir, args.exports)
+    summary = finalize_clean_pool(args.review_dir)
+    print(f"{appended} decision(s) imported; {summary['accepted']} accepted, {summary['rejected']} rejected, "
+          f"{summary['undecided']} undecided -> {Path(args.review_dir) / CLEAN_POOL_FILE} "
+          f"(use with `data split --clean-ids`)")
     return 0
