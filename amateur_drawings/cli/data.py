@@ -68,6 +68,16 @@ def register(subparsers) -> None:
     clean_import.add_argument("exports", nargs="*", help="exported decisions JSON files (none: just summarise)")
     clean_import.set_defaults(handler=run_clean_import)
 
+    merge = commands.add_parser(
+        "merge", help="concatenate annotation files (ids renumbered, file names prefixed per input)",
+        description="Merge COCO files with the same categories into one; image and annotation ids are renumbered "
+        "1..N. --prefix (once per input, e.g. its image folder) keeps file names distinct; the same file name "
+        "from two inputs is refused.")
+    merge.add_argument("annotations", nargs="+")
+    merge.add_argument("--out", required=True, help="merged annotation file")
+    merge.add_argument("--prefix", action="append", help="prefix for the file names of each input, in order")
+    merge.set_defaults(handler=run_merge)
+
     show = commands.add_parser("show", help="gallery PNG of images with their ground truth overlaid")
     show.add_argument("annotations")
     show.add_argument("--images", required=True, help="image folder")
@@ -198,4 +208,14 @@ def run_clean_import(args: argparse.Namespace) -> int:
     print(f"{appended} decision(s) imported; {summary['accepted']} accepted, {summary['rejected']} rejected, "
           f"{summary['undecided']} undecided -> {Path(args.review_dir) / CLEAN_POOL_FILE} "
           f"(use with `data split --clean-ids`)")
+    return 0
+
+
+def run_merge(args: argparse.Namespace) -> int:
+    from amateur_drawings.coco import load_coco, merge, save_coco
+
+    merged = merge([load_coco(path) for path in args.annotations], file_name_prefixes=args.prefix)
+    save_coco(merged, args.out)
+    print(f"{args.out}: {len(merged)} images, {merged.num_annotations} annotations from "
+          f"{len(args.annotations)} files")
     return 0

@@ -36,14 +36,31 @@ def subset(dataset: CocoDataset, image_ids: Sequence[int]) -> CocoDataset:
     )
 
 
-def merge(datasets: Sequence[CocoDataset], renumber: bool = True) -> CocoDataset:
+def _check_unique_file_names(datasets: Sequence[CocoDataset], tables: Sequence) -> None:
+    owner: dict[str, int] = {}
+    for position, table in enumerate(tables):
+        for name in table.file_names:
+            first = owner.setdefault(name, position)
+            if first != position:
+                raise AnnotationError(
+                    f"merge: images[].file_name {name!r} is in both {datasets[first].source or f'input {first}'} "
+                    f"and {datasets[position].source or f'input {position}'}; give file_name_prefixes (e.g. each "
+                    "input's image folder) so the merged file names distinct files")
+
+
+def merge(datasets: Sequence[CocoDataset], renumber: bool = True,
+          file_name_prefixes: Sequence[str] | None = None) -> CocoDataset:
     """Concatenate datasets that share the same categories.
 
     With ``renumber`` (default) image and annotation ids are renumbered 1..N in merge order (annotations follow
-    their images); without it, ids must already be unique across the inputs.
+    their images); without it, ids must already be unique across the inputs. ``file_name_prefixes`` (one per
+    input, e.g. its image folder relative to the merged file) are prepended to the inputs' ``file_name`` values.
+    Two images with the same resulting ``file_name`` would be one file on disk: that is refused, naming both inputs.
     """
     if not datasets:
         raise AnnotationError("merge: no datasets given")
+    if file_name_prefixes is not None and len(file_name_prefixes) != len(datasets):
+        raise AnnotationError(f"merge: {len(file_name_prefixes)} file_name_prefixes for {len(datasets)} datasets")
     # Annotations keep their category ids, so the category entries (ids, names, keypoint order) must be equal.
     reference = _sorted_categories(datasets[0].categories)
     for dataset in datasets[1:]:
@@ -66,8 +83,11 @@ def merge(datasets: Sequence[CocoDataset], renumber: bool = True) -> CocoDataset
             annotations.ids = np.arange(next_annotation_id, next_annotation_id + len(annotations), dtype=np.int64)
             next_image_id += len(images)
             next_annotation_id += len(annotations)
+        if file_name_prefixes is not None:
+            images.file_names = [file_name_prefixes[len(image_tables)] + name for name in images.file_names]
         image_tables.append(images)
         annotation_tables.append(annotations)
+    _check_unique_file_names(datasets, image_tables)
     merged_images = _concat_images(image_tables)
     merged_annotations = _concat_annotations(annotation_tables)
     for label, ids in (("image", merged_images.ids), ("annotation", merged_annotations.ids)):

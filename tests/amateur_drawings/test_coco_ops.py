@@ -129,13 +129,16 @@ def test_merge_keeps_masks(tiny_coco_dict):
 
 
 def test_merge_of_the_same_dataset_twice_with_renumbering(tiny_coco_dict, tmp_path):
-    dataset = CocoDataset.from_dict(tiny_coco_dict())
+    dataset = CocoDataset.from_dict(tiny_coco_dict(), source="tiny.json")
     with pytest.raises(AnnotationError, match="duplicate image ids"):
-        merge([dataset, dataset], renumber=False)
-    merged = merge([dataset, dataset])
+        merge([dataset, dataset], renumber=False, file_name_prefixes=["a/", "b/"])
+    with pytest.raises(AnnotationError, match=r"file_name '.+' is in both tiny.json and tiny.json; give file_name_pr"):
+        merge([dataset, dataset])
+    merged = merge([dataset, dataset], file_name_prefixes=["first/", "second/"])
+    assert [i.file_name for i in merged.iter_images()][::3] == ["first/" + dataset.image(1).file_name,
+                                                                 "second/" + dataset.image(1).file_name]
     assert merged.image_ids == [1, 2, 3, 4, 5, 6]
     assert [a.image_id for a in merged.iter_annotations()] == [1, 2, 3, 3, 4, 5, 6, 6]
-    # The result is a valid file (duplicate file names are the checks' business, so rename first).
     renamed_merge = merge([dataset, CocoDataset.from_dict(renamed(tiny_coco_dict(), "copy_"))])
     assert load_coco(save_coco(renamed_merge, tmp_path / "merged.json")).num_annotations == 8
 
@@ -275,3 +278,16 @@ def test_annotation_mask_matches_its_encoding(tiny_coco_dict):
         if annotation.keypoints is not None:
             labelled = annotation.keypoints[annotation.keypoints[:, 2] > 0]
             assert mask[labelled[:, 1].astype(int), labelled[:, 0].astype(int)].all()
+
+
+def test_data_merge_command(tiny_coco_dict, write_coco, tmp_path, capsys):
+    from amateur_drawings.cli.main import main
+
+    path = write_coco(tiny_coco_dict())
+    out = tmp_path / "merged.json"
+    assert main(["data", "merge", str(path), str(path), "--out", str(out)]) == 1
+    assert "give file_name_prefixes" in capsys.readouterr().err
+    assert main(["data", "merge", str(path), str(path), "--out", str(out), "--prefix", "a/", "--prefix", "b/"]) == 0
+    merged = load_coco(out)
+    assert len(merged) == 6 and merged.num_annotations == 8
+    assert sum(i.file_name.startswith("b/") for i in merged.iter_images()) == 3
