@@ -3,8 +3,11 @@
 The two-step method: (1) a similarity-invariant fit of every triangle to the handle positions (one sparse linear
 solve), (2a) each triangle's best similarity to its step-1 shape, scaled to a rotation, (2b) a second sparse solve
 that pulls the mesh's edges towards those rotated rest triangles. Both system matrices depend only on the rest mesh
-and where the handles sit in it, so they are built and LU-factorised once per character (``scipy.sparse.linalg.splu``);
-a frame costs two back-substitutions and vectorised array work. Handles are soft constraints of weight
+and where the handles sit in it, so they are built and LU-factorised once per character (``scipy.sparse.linalg.splu``).
+Step 1's solution is linear in the handles and step 2a reads it only through two sums per triangle, so both fold
+into one dense ``(2T, 2H)`` matrix built at set-up; step 2b's right-hand side is linear in the per-triangle
+rotations, one sparse product. A frame costs a small dense product, a normalisation, a sparse product and two
+back-substitutions (the x and y columns). Handles are soft constraints of weight
 ``handle_weight`` (squared in the normal equations), placed by barycentric coordinates in their rest triangle, so
 joints need not be mesh vertices.
 """
@@ -49,7 +52,9 @@ class ArapDeformer:
         self.step2_matrix = (self._edge_matrix.T @ self._edge_matrix
                              + weight_sq * self.handle_matrix.T @ self.handle_matrix).tocsc()
         try:
-            self._step1 = splu(self.step1_matrix)
+            # Symmetric positive definite: a minimum-degree ordering on A + A^T fills in a quarter less than COLAMD,
+            # which makes the 2H set-up back-substitutions below about 1.6x faster.
+            self._step1 = splu(self.step1_matrix, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
             self._step2 = splu(self.step2_matrix)
         except RuntimeError as error:  # singular: a mesh piece without a handle
             raise AnimationError(
@@ -60,19 +65,31 @@ class ArapDeformer:
         self._step1_response = _column_solver(self._step1)(self._handle_matrix2_t.toarray())  # (2V, 2H)
         rest = self.vertices[self.triangles]  # (T, 3, 2)
         self._rest_centered = rest - rest.mean(axis=1, keepdims=True)
+        # Step 2a's fit reads the step-1 shape through two sums per triangle, linear in the step-1 positions
+        # (the rest triangle is centred, so the current centroid cancels): cos ~ sum_k rest_k . p_k and
+        # sin ~ sum_k rest_k x p_k. Composed with step 1's response they become (T, 2H) dense maps of the handles.
+        self._fit_matrix = _fit_matrix(self._rest_centered, self.triangles, num_vertices)  # (2T, 2V)
+        self._fit_response = np.asarray(self._fit_matrix @ self._step1_response)  # (2T, 2H)
+        # Step 2b's edge targets are the rest edges rotated by each triangle's (cos, sin), so E^T @ targets is
+        # linear in (cos, sin) too: one (2V, 2T) sparse matrix gives the x and y right-hand sides.
+        self._rotation_rhs = _rotation_rhs_matrix(self._edge_matrix_t, self._rest_centered)
 
     def deform(self, handles: np.ndarray) -> np.ndarray:
         """``(V, 2)`` vertex positions for handle positions ``(H, 2)``, or ``(F, V, 2)`` for ``(F, H, 2)``."""
-        return self._deform(handles, lambda columns: self._step1_response @ columns, _column_solver(self._step2))
+        return self._deform(handles, lambda columns: self._fit_response @ columns, _column_solver(self._step2))
 
     def deform_resolving(self, handles: np.ndarray) -> np.ndarray:
         """The same two steps solved from scratch (``spsolve``, no reused factorisation): the benchmark baseline,
         what a deformer costs that re-solves its sparse systems every frame."""
-        return self._deform(handles, lambda columns: spsolve(self.step1_matrix, self._handle_matrix2_t @ columns),
-                            lambda rhs: spsolve(self.step2_matrix, rhs))
+        def fit(columns: np.ndarray) -> np.ndarray:
+            step1 = spsolve(self.step1_matrix, self._handle_matrix2_t @ columns)  # (2V,) or (2V, F)
+            return self._fit_matrix @ np.asarray(step1).reshape(len(self.step1_matrix.indptr) - 1, -1)
 
-    def _deform(self, handles: np.ndarray, solve1, solve2) -> np.ndarray:
-        # solve1 maps handle columns (2H, F) to step-1 positions (2V, F); solve2 solves step 2's (V, 2F) system.
+        return self._deform(handles, fit, lambda rhs: spsolve(self.step2_matrix, rhs))
+
+    def _deform(self, handles: np.ndarray, fit, solve2) -> np.ndarray:
+        # fit maps handle columns (2H, F) to each triangle's unnormalised (cos, sin) of step 2a, rows (2T, F);
+        # solve2 solves step 2b's (V, V) system for a (V, 2F) right-hand side.
         handles = np.asarray(handles, dtype=np.float64)
         single = handles.ndim == 2
         handles = handles[None] if single else handles
@@ -80,30 +97,46 @@ class ArapDeformer:
         if num_handles != self.handle_matrix.shape[0]:
             raise AnimationError(f"ARAP: expected {self.handle_matrix.shape[0]} handles, got {num_handles}")
         handles = handles + self._handle_offsets[None]
-        num_vertices = len(self.vertices)
-        # Step 1: right-hand sides of all frames at once, one column per frame.
-        step1 = np.asarray(solve1(handles.reshape(frames, -1).T)).reshape(2 * num_vertices, frames)
-        step1 = step1.T.reshape(frames, num_vertices, 2)
-        # Step 2a: per triangle, the rotation of the best similarity from rest to the step-1 shape.
-        current = step1[:, self.triangles]  # (F, T, 3, 2)
-        centroid = current.mean(axis=2, keepdims=True)
-        centered = current - centroid
-        rest = self._rest_centered[None]
-        cos = (rest * centered).sum(axis=(2, 3))
-        sin = (rest[..., 0] * centered[..., 1] - rest[..., 1] * centered[..., 0]).sum(axis=2)
-        norm = np.maximum(np.hypot(cos, sin), 1e-12)
-        cos, sin = cos / norm, sin / norm
-        fitted_x = cos[..., None] * rest[..., 0] - sin[..., None] * rest[..., 1]
-        fitted_y = sin[..., None] * rest[..., 0] + cos[..., None] * rest[..., 1]
-        fitted = np.stack([fitted_x, fitted_y], axis=-1)  # (F, T, 3, 2); translation cancels in edge vectors
-        # Step 2b: edges towards the fitted triangles' edges, handles as before; x and y of all frames together.
-        target_edges = np.concatenate([fitted[:, :, 0] - fitted[:, :, 1], fitted[:, :, 1] - fitted[:, :, 2],
-                                       fitted[:, :, 2] - fitted[:, :, 0]], axis=1)  # (F, 3T, 2)
-        edge_columns = target_edges.transpose(1, 0, 2).reshape(target_edges.shape[1], frames * 2)
-        handle_columns = handles.transpose(1, 0, 2).reshape(num_handles, frames * 2)
-        rhs2 = self._edge_matrix_t @ edge_columns + self._handle_matrix_t @ handle_columns  # (V, 2F)
-        solved = np.asarray(solve2(rhs2)).reshape(num_vertices, frames, 2).transpose(1, 0, 2)
+        num_vertices, num_triangles = len(self.vertices), len(self.triangles)
+        # Steps 1 and 2a: each triangle's best similarity from rest to the step-1 shape, scaled to a rotation.
+        cos_sin = np.asarray(fit(handles.reshape(frames, -1).T)).reshape(2, num_triangles, frames)
+        cos_sin /= np.maximum(np.hypot(cos_sin[0], cos_sin[1]), 1e-12)[None]
+        # Step 2b: edges towards the rotated rest triangles' edges, handles as before; x and y of all frames at once.
+        rhs_edges = (self._rotation_rhs @ cos_sin.reshape(2 * num_triangles, frames)).reshape(2, num_vertices, frames)
+        handle_columns = self._handle_matrix_t @ handles.transpose(1, 2, 0).reshape(num_handles, 2 * frames)
+        rhs2 = rhs_edges.transpose(1, 0, 2).reshape(num_vertices, 2 * frames) + handle_columns  # (V, 2F): x, y
+        solved = np.asarray(solve2(rhs2)).reshape(num_vertices, 2, frames).transpose(2, 0, 1)
         return solved[0] if single else solved
+
+
+def _fit_matrix(rest_centered: np.ndarray, triangles: np.ndarray, num_vertices: int) -> sparse.csr_matrix:
+    """``(2T, 2V)``: rows ``t`` give sum_k rest_k . p_k and rows ``T + t`` sum_k rest_k x p_k over triangle t's
+    corners (p interleaved x, y), the unnormalised cosine and sine of its best rotation onto the current shape."""
+    num_triangles = len(triangles)
+    t = np.repeat(np.arange(num_triangles), 3)
+    x_cols, y_cols = 2 * triangles.ravel(), 2 * triangles.ravel() + 1
+    rest_x, rest_y = rest_centered[..., 0].ravel(), rest_centered[..., 1].ravel()
+    rows = np.concatenate([t, t, num_triangles + t, num_triangles + t])
+    cols = np.concatenate([x_cols, y_cols, y_cols, x_cols])
+    values = np.concatenate([rest_x, rest_y, rest_x, -rest_y])
+    return sparse.csr_matrix((values, (rows, cols)), shape=(2 * num_triangles, 2 * num_vertices))
+
+
+def _rotation_rhs_matrix(edge_matrix_t: sparse.csr_matrix, rest_centered: np.ndarray) -> sparse.csr_matrix:
+    """``(2V, 2T)``: for a triangle's (cos, sin) stacked ``[cos; sin]``, rows ``:V`` give E^T @ (the x components of
+    the rest edges rotated by them) and rows ``V:`` E^T @ (their y components); edges ordered as E's rows
+    (corners 0-1, 1-2, 2-0 of every triangle)."""
+    rest_edges = np.concatenate([rest_centered[:, 0] - rest_centered[:, 1], rest_centered[:, 1] - rest_centered[:, 2],
+                                 rest_centered[:, 2] - rest_centered[:, 0]])  # (3T, 2)
+    num_triangles = len(rest_centered)
+    replicate = sparse.csr_matrix((np.ones(3 * num_triangles), (np.arange(3 * num_triangles),
+                                                                 np.tile(np.arange(num_triangles), 3))),
+                                  shape=(3 * num_triangles, num_triangles))
+    ex, ey = sparse.diags(rest_edges[:, 0]), sparse.diags(rest_edges[:, 1])
+    # rotated x = cos ex - sin ey; rotated y = sin ex + cos ey
+    x_part = sparse.hstack([edge_matrix_t @ ex @ replicate, -(edge_matrix_t @ ey @ replicate)])
+    y_part = sparse.hstack([edge_matrix_t @ ey @ replicate, edge_matrix_t @ ex @ replicate])
+    return sparse.vstack([x_part, y_part]).tocsr()
 
 
 def _column_solver(factor):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -178,15 +179,22 @@ def character_from_photo(
     pose: OnnxPoseEstimator,
     segmentation: Segmentation = "image",
     name: str = "character",
+    timings_s: dict[str, float] | None = None,
 ) -> PhotoResult:
     """Detect, crop, segment (the image-processing method; the detector's mask with ``"maskrcnn"``; the per-image
-    selector :func:`select_mask` with ``"auto"``), estimate the pose, rig. Raises :class:`SegmentationError` / :class:`AnimationError` with the reason when a step fails."""
+    selector :func:`select_mask` with ``"auto"``), estimate the pose, rig. Raises :class:`SegmentationError` /
+    :class:`AnimationError` with the reason when a step fails. ``timings_s``, when given, receives each step's wall
+    seconds ("detect", "segment", "pose", "character")."""
     from amateur_drawings.segmentation import segment
 
+    timings = timings_s if timings_s is not None else {}
     height, width = image_rgb.shape[:2]
+    start = time.perf_counter()
     detections = detector(image_rgb)
     box = enclosing_box_xywh(detections, width, height)
+    timings["detect"] = time.perf_counter() - start
     logger.debug("photo: %d detections, box %s", len(detections.scores), box)
+    start = time.perf_counter()
     if segmentation == "image":
         mask = segment(image_rgb, bbox_xywh=box).mask > 0
     elif segmentation == "maskrcnn":
@@ -196,8 +204,13 @@ def character_from_photo(
         logger.debug("photo: per-image selector chose the %s mask", chosen)
     else:
         raise AnimationError(f"segmentation must be 'image', 'maskrcnn' or 'auto', got {segmentation!r}")
+    timings["segment"] = time.perf_counter() - start
+    start = time.perf_counter()
     keypoints = pose(image_rgb, box)
+    timings["pose"] = time.perf_counter() - start
+    start = time.perf_counter()
     character = character_from_keypoints(image_rgb, mask, keypoints, crop_xywh=box, name=name)
+    timings["character"] = time.perf_counter() - start
     return PhotoResult(character=character, bbox_xywh=box, keypoints=keypoints, num_detections=len(detections.scores))
 
 

@@ -161,7 +161,8 @@ def test_cli_photo_and_character_paths(photo, tmp_path, shared_dir, capsys):
 
 
 def test_importing_the_animation_path_does_not_import_torch():
-    code = ("import sys, amateur_drawings.animate, amateur_drawings.animate.pipeline, amateur_drawings.cli.animate; "
+    code = ("import sys, amateur_drawings.animate, amateur_drawings.animate.api, amateur_drawings.animate.pipeline, "
+            "amateur_drawings.cli.animate; "
             "assert 'torch' not in sys.modules, 'torch was imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -187,3 +188,25 @@ def test_per_image_selector_falls_back_to_the_detector_mask(photo):
     blank = np.full_like(image, 255)
     chosen, which = select_mask(blank, detections(mask), 0.5, box)
     assert which == "maskrcnn" and (chosen == mask).all()
+
+
+def test_animate_photo_and_character_folder_in_one_call(photo, tmp_path, shared_dir):
+    from amateur_drawings.animate import animate_character_folder, animate_photo
+
+    image, mask, keypoints, _ = photo
+    x0, y0, x1, y1 = figure_box(mask)
+    det = detector_model(tmp_path / "det.onnx", [[x0, y0, x1, y1]], [0.9], mask[None])
+    pose = pose_model(tmp_path / "pose.onnx", keypoints, [x0, y0, x1 - x0, y1 - y0])
+    Image.fromarray(image).save(tmp_path / "photo.png")
+    result = animate_photo(tmp_path / "photo.png", det, pose, "jumping", [tmp_path / "a.gif", tmp_path / "a.mp4"],
+                           max_frames=3, max_size_px=160, save_character_dir=tmp_path / "char")
+    assert [p.name for p in result.outputs] == ["a.gif", "a.mp4"] and all(p.stat().st_size > 0 for p in result.outputs)
+    assert result.frames == 3 and result.detections == 1 and (tmp_path / "char" / "char_cfg.yaml").is_file()
+    assert {"load models", "detect", "segment", "pose", "write gif", "write mp4"} <= set(result.timings_s)
+    assert result.total_s == pytest.approx(sum(result.timings_s.values()))
+    json.dumps(result.summary())  # JSON-ready
+    again = animate_character_folder(shared_dir / "characters" / "char3", "zombie", [tmp_path / "b.gif"],
+                                     max_frames=2, max_size_px=120)
+    assert again.outputs == [tmp_path / "b.gif"] and again.planes["legs"] == "sagittal"
+    with pytest.raises(AnimationError, match="must end in .gif or .mp4"):
+        animate_character_folder(shared_dir / "characters" / "char3", "zombie", [tmp_path / "b.avi"])

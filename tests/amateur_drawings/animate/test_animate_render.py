@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import imageio_ffmpeg
 import numpy as np
 import pytest
@@ -88,3 +89,48 @@ def test_background_image_shows_behind_the_figure(rigged, tmp_path):
     with Image.open(gif) as image:
         rgb = np.array(image.convert("RGB"))
     assert (rgb[0, 0] == (0, 200, 0)).all()
+
+
+def test_span_rasteriser_agrees_with_one_fill_per_triangle(rigged):
+    from amateur_drawings.animate.render import rasterize_triangles_reference, triangle_spans
+
+    mesh = rigged["char1"].mesh
+    corners = (mesh.vertices * 0.7 + 3.0)[mesh.triangles]  # sub-pixel positions, not on the texture's grid
+    width, height = (int(v) + 8 for v in corners.reshape(-1, 2).max(axis=0))
+    ours, reference = rasterize_triangles(corners, width, height), rasterize_triangles_reference(corners, width, height)
+    covered = (ours >= 0) | (reference >= 0)
+    assert ((ours >= 0) == (reference >= 0))[covered].mean() > 0.98  # the same figure, edge pixels aside
+    inside = (ours >= 0) & (reference >= 0)
+    # The same triangle owns almost every pixel; elsewhere a neighbour sharing the edge does.
+    assert (ours == reference)[inside].mean() > 0.85
+    # A mesh without holes leaves none: every pixel centre inside the figure's outline is covered.
+    mask = np.zeros((height, width), np.uint8)
+    for triangle in corners:
+        cv2.fillConvexPoly(mask, np.round(triangle * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+    eroded = cv2.erode(mask, np.ones((3, 3), np.uint8)) > 0
+    assert (ours[eroded] >= 0).all()
+    pixels, owner = triangle_spans(corners, width, height)
+    assert np.all(np.diff(owner) >= 0) and pixels.min() >= 0 and pixels.max() < width * height
+
+
+def test_degenerate_and_off_canvas_triangles():
+    flat = np.array([[[2.0, 3.0], [8.0, 3.0], [5.0, 3.0]]])  # all corners on one row
+    ids = rasterize_triangles(flat, 10, 10)
+    assert (ids[3, 2:9] == 0).all() and (ids[[2, 4]] == -1).all()
+    outside = np.array([[[-30.0, -30.0], [-20.0, -30.0], [-30.0, -20.0]], [[50.0, 50.0], [60.0, 50.0], [50.0, 60.0]]])
+    assert (rasterize_triangles(outside, 10, 10) == -1).all()
+    assert (rasterize_triangles(np.zeros((0, 3, 2)), 4, 4) == -1).all()
+
+
+def test_composite_is_the_exact_integer_blend():
+    from amateur_drawings.animate.render import composite
+
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 256, (30, 40, 4), dtype=np.uint8)
+    frame[:5] = 0  # a transparent band: outside the figure's box
+    background = rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)
+    for back in ((255, 255, 255), (10, 200, 30), background):
+        under = np.broadcast_to(np.asarray(back, np.uint16), frame.shape[:2] + (3,))
+        alpha = frame[..., 3:4].astype(np.uint16)
+        expected = (frame[..., :3] * alpha + under * (255 - alpha) + 127) // 255
+        np.testing.assert_array_equal(composite(frame, back), expected)

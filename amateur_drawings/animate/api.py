@@ -1,0 +1,163 @@
+"""One call from a character folder, or from a photo and the exported ONNX models, to written GIF / MP4 files.
+
+:func:`animate_character_folder` and :func:`animate_photo` are what the CLI and the quickstart need: they rig the
+character, retarget and render the motion, write every output and return the paths with per-stage wall-clock
+timings. torch-free (onnxruntime is imported only by the photo path).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from amateur_drawings.animate.animation import DEFAULT_FPS, animate, output_fps, rig_character, write_clip
+from amateur_drawings.animate.bvh import BvhMotion
+from amateur_drawings.animate.character import Character, load_character, save_character
+from amateur_drawings.animate.errors import AnimationError
+
+
+@dataclass(eq=False)
+class AnimationResult:
+    """What one animation call wrote. ``timings_s`` maps stage names (in the order they ran) to wall seconds;
+    ``total_s`` is their sum."""
+
+    outputs: list[Path]
+    timings_s: dict[str, float]
+    frames: int
+    fps: float
+    size_wh: tuple[int, int]
+    vertices: int
+    planes: dict[str, str]
+    facing: str
+    camera: str
+    character: Character
+    detections: int | None = None
+    bbox_xywh: list[float] | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def total_s(self) -> float:
+        return float(sum(self.timings_s.values()))
+
+    def summary(self) -> dict:
+        """A JSON-ready dict (what ``amateur-drawings animate`` prints)."""
+        out = {"outputs": [str(p) for p in self.outputs], "frames": self.frames, "fps": round(self.fps, 3),
+               "size_wh": list(self.size_wh), "vertices": self.vertices, "planes": self.planes,
+               "facing": self.facing, "camera": self.camera,
+               "timings_s": {k: round(v, 3) for k, v in self.timings_s.items()}, "seconds": round(self.total_s, 2)}
+        if self.detections is not None:
+            out.update(detections=self.detections, bbox_xywh=self.bbox_xywh)
+        out.update(self.extra)
+        return out
+
+
+def animate_character(
+    character: Character,
+    motion: BvhMotion | str | os.PathLike = "zombie",
+    outputs: Sequence[str | os.PathLike] = ("zombie.gif",),
+    *,
+    fps: float = DEFAULT_FPS,
+    projection: str = "twisted",
+    facing: str = "auto",
+    retarget_config: str | os.PathLike | None = None,
+    max_frames: int | None = None,
+    max_size_px: int = 512,
+    camera: str = "auto",
+    background: np.ndarray | None = None,
+    timings_s: dict[str, float] | None = None,
+) -> AnimationResult:
+    """Rig ``character``, animate it with ``motion`` (a built-in name, a BVH path or a parsed motion) and write
+    each of ``outputs`` (``.gif`` transparent, ``.mp4`` over ``background`` or white). Options as
+    :func:`amateur_drawings.animate.animation.animate`; ``fps`` is lowered to a GIF's playable rate when any output
+    is a GIF."""
+    outputs = [Path(p) for p in outputs]
+    if not outputs:
+        raise AnimationError("animate: give at least one output (.gif or .mp4)")
+    for out in outputs:
+        if out.suffix.lower() not in (".gif", ".mp4"):
+            raise AnimationError(f"{out}: output must end in .gif or .mp4")
+    timings = dict(timings_s or {})
+    start = time.perf_counter()
+    rigged = rig_character(character)
+    timings["rig (mesh, ARAP set-up)"] = time.perf_counter() - start
+    start = time.perf_counter()
+    clip = animate(rigged, motion, fps=output_fps(outputs, fps), projection=projection, facing=facing,  # type: ignore[arg-type]
+                   retarget_config=retarget_config, max_frames=max_frames, max_size_px=max_size_px, camera=camera)
+    timings["animate (retarget, ARAP, render)"] = time.perf_counter() - start
+    written = []
+    for out in outputs:
+        start = time.perf_counter()
+        written.extend(write_clip(clip, [out], background))
+        timings[f"write {out.suffix.lower().lstrip('.')}"] = (timings.get(f"write {out.suffix.lower().lstrip('.')}", 0.0)
+                                                              + time.perf_counter() - start)
+    first = clip.retargeted[0]
+    return AnimationResult(
+        outputs=written, timings_s=timings, frames=len(clip.frames), fps=clip.fps,
+        size_wh=(int(clip.frames[0].shape[1]), int(clip.frames[0].shape[0])), vertices=rigged.mesh.num_vertices,
+        planes=dict(first.planes), facing=str(first.facing), camera=clip.camera, character=character,
+    )
+
+
+def animate_character_folder(
+    character_dir: str | os.PathLike,
+    motion: BvhMotion | str | os.PathLike = "zombie",
+    outputs: Sequence[str | os.PathLike] = ("zombie.gif",),
+    **options,
+) -> AnimationResult:
+    """:func:`animate_character` on a character folder (``texture.png``, ``mask.png``, ``char_cfg.yaml``)."""
+    start = time.perf_counter()
+    character = load_character(character_dir)
+    return animate_character(character, motion, outputs,
+                             timings_s={"load character": time.perf_counter() - start}, **options)
+
+
+def animate_photo(
+    photo: str | os.PathLike | np.ndarray,
+    detector_onnx,
+    pose_onnx,
+    motion: BvhMotion | str | os.PathLike = "zombie",
+    outputs: Sequence[str | os.PathLike] = ("zombie.gif",),
+    *,
+    segmentation: str = "image",
+    save_character_dir: str | os.PathLike | None = None,
+    **options,
+) -> AnimationResult:
+    """Photo of a drawing -> character (detector, crop, segmentation, pose, rig) -> animation, in one call.
+
+    ``photo``: an image path or an ``(H, W, 3)`` uint8 RGB array. ``detector_onnx`` / ``pose_onnx``: the exported
+    model paths, or already loaded :class:`~amateur_drawings.animate.pipeline.OnnxDetector` /
+    :class:`~amateur_drawings.animate.pipeline.OnnxPoseEstimator` (to reuse them across photos; their loading is
+    then not timed). ``save_character_dir`` also writes the character folder. Other options as
+    :func:`animate_character`.
+    """
+    from amateur_drawings.animate.pipeline import OnnxDetector, OnnxPoseEstimator, character_from_photo
+    from amateur_drawings.images import load_image
+
+    timings: dict[str, float] = {}
+    start = time.perf_counter()
+    if isinstance(photo, np.ndarray):
+        image, name = photo, "character"
+    else:
+        image, name = load_image(photo, mode="RGB"), Path(photo).stem
+    timings["load photo"] = time.perf_counter() - start
+    start = time.perf_counter()
+    detector = detector_onnx if isinstance(detector_onnx, OnnxDetector) else OnnxDetector(detector_onnx)
+    pose = pose_onnx if isinstance(pose_onnx, OnnxPoseEstimator) else OnnxPoseEstimator(pose_onnx)
+    timings["load models"] = time.perf_counter() - start
+    result = character_from_photo(image, detector, pose, segmentation, name=name, timings_s=timings)  # type: ignore[arg-type]
+    extra = {}
+    if save_character_dir is not None:
+        start = time.perf_counter()
+        save_character(result.character, save_character_dir)
+        timings["save character"] = time.perf_counter() - start
+        extra["character"] = str(save_character_dir)
+    animation = animate_character(result.character, motion, outputs, timings_s=timings, **options)
+    animation.detections = result.num_detections
+    animation.bbox_xywh = [round(float(v), 1) for v in result.bbox_xywh]
+    animation.extra.update(extra)
+    return animation
