@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 
@@ -47,41 +46,21 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from amateur_drawings.animate import AnimationError, load_character, rig_character, save_character
-    from amateur_drawings.animate.animation import animate, output_fps, write_clip
+    from amateur_drawings.animate import AnimationError, animate_character_folder, animate_photo
     from amateur_drawings.images import load_image
 
-    start = time.perf_counter()
     if (args.photo is None) == (args.character is None):
         raise AnimationError("animate: give either PHOTO (with --detector and --pose) or --character DIR")
-    summary: dict = {}
-    if args.photo is not None:
-        if not (args.detector and args.pose):
-            raise AnimationError("animate PHOTO needs --detector DET.onnx and --pose POSE.onnx")
-        from amateur_drawings.animate.pipeline import character_from_photo_file
-
-        result = character_from_photo_file(args.photo, args.detector, args.pose, args.segmentation)
-        character = result.character
-        summary.update(detections=result.num_detections, bbox_xywh=[round(float(v), 1) for v in result.bbox_xywh])
-        if args.save_character:
-            save_character(character, args.save_character)
-            summary["character"] = args.save_character
-    else:
-        character = load_character(args.character)
+    if args.photo is not None and not (args.detector and args.pose):
+        raise AnimationError("animate PHOTO needs --detector DET.onnx and --pose POSE.onnx")
     outputs = args.out or [f"{Path(args.motion).stem}.gif"]
-    rigged = rig_character(character)
-    fps = output_fps(outputs, args.fps)
-    clip = animate(rigged, args.motion, fps=fps, projection=args.projection, facing=args.facing,
-                   retarget_config=args.retarget, max_frames=args.max_frames, max_size_px=args.max_size,
-                   camera=args.camera)
-    background = load_image(args.background, mode="RGB") if args.background else None
-    written = write_clip(clip, outputs, background)
-    summary.update(
-        outputs=[str(p) for p in written], frames=len(clip.frames), fps=round(clip.fps, 3),
-        size_wh=[int(clip.frames[0].shape[1]), int(clip.frames[0].shape[0])],
-        vertices=rigged.mesh.num_vertices, setup_s=round(rigged.setup_s, 3),
-        planes=clip.retargeted[0].planes, facing=clip.retargeted[0].facing, camera=clip.camera,
-        seconds=round(time.perf_counter() - start, 2),
-    )
-    print(json.dumps(summary))
+    options = dict(fps=args.fps, projection=args.projection, facing=args.facing, retarget_config=args.retarget,
+                   max_frames=args.max_frames, max_size_px=args.max_size, camera=args.camera,
+                   background=load_image(args.background, mode="RGB") if args.background else None)
+    if args.photo is not None:
+        result = animate_photo(args.photo, args.detector, args.pose, args.motion, outputs,
+                               segmentation=args.segmentation, save_character_dir=args.save_character, **options)
+    else:
+        result = animate_character_folder(args.character, args.motion, outputs, **options)
+    print(json.dumps(result.summary()))
     return 0
