@@ -50,6 +50,8 @@ _INDEX = {name: index for index, name in enumerate(KEYPOINT_NAMES)}
 
 
 class DetectionCriteria(StrictModel):
+    #: Detections scoring below this are dropped before judging (a detector's output, not ground truth).
+    min_score: float = Field(0.5, ge=0.0, le=1.0)
     #: A predicted box is "on the figure" when at least this fraction of its area lies inside the GT box;
     #: otherwise it is a false detection of something else.
     on_figure_min_fraction: float = Field(0.5, ge=0.0, le=1.0)

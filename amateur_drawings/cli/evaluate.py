@@ -93,5 +93,120 @@ def _run_segmentation(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- eval success / success-sweep / review / review-import ---------------------------------------------------------
+
+
+def _add_success(eval_subparsers) -> None:
+    parser = eval_subparsers.add_parser(
+        "success", help="animation-success rates (paper, Table 2): detection -> crop -> segmentation -> pose",
+        description="Run the detector and the pose model (or read a COCO results file) over the images, segment "
+                    "each detected crop three ways (Mask R-CNN mask, image-processing mask, the per-image selector) "
+                    "and judge every figure by the success criteria; writes records.jsonl (every reason, the "
+                    "synthetic attributes), summary.json, report.md and the run's success.json.",
+    )
+    parser.add_argument("annotations", metavar="ANN.json", help="ground-truth COCO annotations (masks, keypoints)")
+    parser.add_argument("--images", required=True, metavar="DIR", help="folder of the annotations' file_name values")
+    parser.add_argument("--split", metavar="SPLIT.json",
+                        help="evaluate only this split's image ids (e.g. SWEEP_DIR/splits/val.json)")
+    parser.add_argument("--detector", metavar="C.pth|M.onnx|gt|gt-mask28",
+                        help="detector checkpoint or ONNX model; 'gt' = ground-truth boxes and masks; 'gt-mask28' "
+                             "= ground-truth boxes with masks through a 28x28 Mask R-CNN-like grid "
+                             "(default: the detections of --results)")
+    parser.add_argument("--pose", metavar="C.pth|M.onnx|gt",
+                        help="pose checkpoint or ONNX model, or 'gt' (default: the keypoints of --results)")
+    parser.add_argument("--results", metavar="R.json", help="COCO results file (bbox + segmentation, keypoints)")
+    parser.add_argument("--no-flip-test", action="store_true", help="pose: no flip test")
+    parser.add_argument("--out", default="eval_success", help="output folder (default: eval_success)")
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    add_criteria_arguments(parser)
+    parser.set_defaults(handler=_run_success)
+
+
+def _run_success(args: argparse.Namespace) -> int:
+    from amateur_drawings.config import dump_resolved
+    from eval.success import evaluate_run
+
+    resolved = load_criteria(args)
+    evaluation = evaluate_run(args.out, args.annotations, args.images, detector=args.detector, pose=args.pose,
+                              results=args.results, image_ids=args.split, criteria=resolved.model,
+                              workers=args.workers, flip_test=not args.no_flip_test)
+    dump_resolved(resolved, args.out)
+    print(json.dumps({"figures": evaluation.summary["num_figures"], "images": evaluation.summary["num_images"],
+                      "rates": evaluation.summary["rates"], "seconds": evaluation.evaluation["seconds"],
+                      "report": str(evaluation.paths["report"]), "success": str(evaluation.paths["success"])}))
+    return 0
+
+
+def _add_success_sweep(eval_subparsers) -> None:
+    parser = eval_subparsers.add_parser(
+        "success-sweep", help="eval success for every run of a finished sweep (writes each run's success.json)",
+        description="For every detector/<set>/seed_<s>/best.pth (with the pose run of the same set and seed) of "
+                    "SWEEP_DIR, evaluate into SWEEP_DIR/success/<set>/seed_<s>/; runs whose success.json was written "
+                    "from the same inputs are skipped. Then `amateur-drawings eval tables SWEEP_DIR` fills Table 2.",
+    )
+    parser.add_argument("sweep_dir", metavar="SWEEP_DIR")
+    parser.add_argument("--annotations", metavar="ANN.json", help="default: the sweep's config.resolved.yaml")
+    parser.add_argument("--images", metavar="DIR", help="default: the sweep's config.resolved.yaml")
+    parser.add_argument("--split", metavar="SPLIT.json", help="default: SWEEP_DIR/splits/val.json")
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--force", action="store_true", help="evaluate runs that are up to date too")
+    add_criteria_arguments(parser)
+    parser.set_defaults(handler=_run_success_sweep)
+
+
+def _run_success_sweep(args: argparse.Namespace) -> int:
+    from eval.success import evaluate_sweep
+
+    report = evaluate_sweep(args.sweep_dir, args.annotations, args.images, args.split, load_criteria(args).model,
+                            workers=args.workers, force=args.force)
+    print(json.dumps(report))
+    return 0
+
+
+def _add_review(eval_subparsers) -> None:
+    parser = eval_subparsers.add_parser(
+        "review", help="a self-contained HTML page to review an eval success folder by hand",
+        description="One card per figure (box, mask and joints overlaid); keys 1 detection, 2 segmentation, "
+                    "3 pose toggle fail/pass, a = the rest pass, t note, e export JSON. Import the export with "
+                    "`amateur-drawings eval review-import EVAL_DIR export.json`.",
+    )
+    parser.add_argument("eval_dir", metavar="EVAL_DIR", help="an `eval success` output folder")
+    parser.add_argument("--out", metavar="PAGE.html", help="default: EVAL_DIR/review.html")
+    parser.add_argument("--segmentation", default="selector", choices=("selector", "image_processing", "maskrcnn"),
+                        help="which mask the page shows and the agreement is computed for (default: selector)")
+    parser.add_argument("--limit", type=int, help="only the first N figures")
+    parser.set_defaults(handler=_run_review)
+
+
+def _run_review(args: argparse.Namespace) -> int:
+    from eval.review import write_review_page
+
+    print(write_review_page(args.eval_dir, args.out, args.segmentation, args.limit))
+    return 0
+
+
+def _add_review_import(eval_subparsers) -> None:
+    parser = eval_subparsers.add_parser(
+        "review-import", help="import review decisions; human success rates and agreement (accuracy, kappa)",
+        description="Append EXPORT.json (downloaded from the `eval review` page) to EVAL_DIR's decision log "
+                    "(another evaluation's file is refused; importing twice appends nothing) and write "
+                    "review_agreement_<segmentation>.json and review_decisions_<segmentation>.csv.",
+    )
+    parser.add_argument("eval_dir", metavar="EVAL_DIR")
+    parser.add_argument("export", metavar="EXPORT.json")
+    parser.add_argument("--segmentation", default="selector", choices=("selector", "image_processing", "maskrcnn"))
+    parser.set_defaults(handler=_run_review_import)
+
+
+def _run_review_import(args: argparse.Namespace) -> int:
+    from eval.review import import_review
+
+    result = import_review(args.eval_dir, args.export, args.segmentation)
+    print(json.dumps({"appended": result["appended"], **result["agreement"],
+                      "files": {k: str(v) for k, v in result["files"].items()}}))
+    return 0
+
+
 #: One function per ``eval`` subcommand; each adds its parser to the ``eval`` subparsers.
-SUBCOMMANDS = (_add_segmentation, add_map_subcommand, add_tables_subcommand)
+SUBCOMMANDS = (_add_segmentation, add_map_subcommand, add_tables_subcommand, _add_success, _add_success_sweep,
+               _add_review, _add_review_import)

@@ -2,6 +2,7 @@
 # thresholds. Distances are fractions of the figure size, sqrt(ground-truth mask area) in pixels.
 # Override on the command line, e.g. `amateur-drawings eval segmentation ... --set segmentation.min_iou=0.8`.
 detection:
+  min_score: 0.5                     # detections scoring below this are dropped (eval success)
   on_figure_min_fraction: 0.5        # a box with less of its area inside the GT box is a false detection
   cut_off_tolerance_fraction: 0.005  # cuts_off_figure: GT mask pixels outside the box beyond this fraction
   extension_tolerance_fraction: 0.1  # includes_other_marks: a side beyond the GT box by this much of its width/height
