@@ -128,6 +128,16 @@ class SegmentationParams(StrictModel):
         """
         return cls(grayscale="luminance", threshold_block_size_px=17, threshold_offset_c=115.0, resize_width_px=400)
 
+    @classmethod
+    def reference_resized(cls) -> "SegmentationParams":
+        """The reference's thresholds on a crop resized to the paper's 400 px width: the evaluation baseline.
+
+        The reference's fixed-size kernels assume crops a few hundred pixels wide; on small photos its dilation
+        swallows the background (``eval segmentation`` on 80 synthetic 256-px photos: 0% success unresized, 24%
+        resized). The paper's text resizes every crop to 400 px, so the evaluation does too.
+        """
+        return cls(resize_width_px=400)
+
 
 @dataclass(frozen=True, eq=False)  # eq=False: element-wise array comparison has no single truth value
 class SegmentationResult:

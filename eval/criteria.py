@@ -22,8 +22,9 @@ import cv2
 import numpy as np
 from pydantic import Field
 
-from amateur_drawings.coco.schema import KEYPOINT_NAMES
+from amateur_drawings.coco.schema import KEYPOINT_NAMES, RIG_JOINTS
 from amateur_drawings.config.base import StrictModel
+from amateur_drawings.segmentation import SegmentationParams
 
 __all__ = [
     "DetectionCriteria", "PoseCriteria", "SegmentationCriteria", "SuccessCriteria", "POSE_JOINTS", "FUSED_LIMB_PAIRS",
@@ -32,10 +33,7 @@ __all__ = [
 ]
 
 #: The joints the paper's pose criterion names (eyes and ears are not judged).
-POSE_JOINTS: tuple[str, ...] = (
-    "nose", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
-    "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
-)
+POSE_JOINTS: tuple[str, ...] = RIG_JOINTS
 
 #: Joint pairs whose connecting segment usually crosses background in the ground truth (arm beside torso, legs
 #: apart); a prediction solid along that background has fused the limbs ("connected figure limbs at locations
@@ -105,6 +103,9 @@ class SuccessCriteria(StrictModel):
     detection: DetectionCriteria = DetectionCriteria()
     segmentation: SegmentationCriteria = SegmentationCriteria()
     pose: PoseCriteria = PoseCriteria()
+    #: Parameters of the image-processing baseline that ``eval segmentation`` and ``eval success`` run: the
+    #: reference implementation's thresholds on crops resized to the paper's 400 px width.
+    image_processing: SegmentationParams = SegmentationParams.reference_resized()
 
 
 # --- measures -------------------------------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+from functools import partial
 import html
 import importlib
 import json
@@ -61,10 +62,12 @@ PAPER_REFERENCE_SUCCESS = {
 }
 
 
-def image_processing_method(crop_rgb: np.ndarray, bbox_xywh, keypoints=None) -> np.ndarray:
-    """The paper's image-processing segmentation (reference parameters) as a method; empty when nothing found."""
+def image_processing_method(crop_rgb: np.ndarray, bbox_xywh, keypoints=None,
+                            params: SegmentationParams | None = None) -> np.ndarray:
+    """The paper's image-processing segmentation as a method (``params``: default
+    :meth:`SegmentationParams.reference_resized`, the evaluation baseline); empty when nothing is found."""
     try:
-        return segment(crop_rgb, SegmentationParams.reference()).mask
+        return segment(crop_rgb, params or SegmentationParams.reference_resized()).mask
     except SegmentationError:
         return np.zeros(crop_rgb.shape[:2], np.uint8)
 
@@ -148,6 +151,8 @@ def _worker_init(job: _Job, single_threaded: bool = False) -> None:
     _WORKER["job"] = job
     _WORKER["dataset"] = load_coco(job.annotations_path)
     _WORKER["method"] = load_method(job.method_path) if job.method_path else None
+    if job.method_path == _BASELINE_PATH:
+        _WORKER["method"] = partial(image_processing_method, params=job.criteria.image_processing)
 
 
 def _flat_attributes(attributes: dict, prefix: str = "") -> dict[str, Any]:
@@ -208,7 +213,8 @@ def _score_image(image_row: int) -> list[dict]:
         if job.method_path == _BASELINE_PATH:  # the baseline scored as the method: do not run it twice
             entry[BASELINE_NAME] = entry["method"]
         else:
-            base_pred, base_error = _run_method(image_processing_method, crop, (x0, y0, w, h), None)
+            base_pred, base_error = _run_method(partial(image_processing_method, params=job.criteria.image_processing),
+                                                crop, (x0, y0, w, h), None)
             entry[BASELINE_NAME] = _score_mask(base_pred, base_error, gt, keypoints, job.criteria.segmentation)
         results.append(entry)
     return results

@@ -15,7 +15,7 @@ Per figure (a non-crowd ground-truth annotation with a mask and keypoints):
   :func:`eval.criteria.detection_failures`; the figure's crop is its highest-scoring on-figure detection;
 - segmentation, three choices, each judged with :func:`eval.criteria.segmentation_failures` in the image frame:
   ``maskrcnn`` (the detection's own mask, inside the crop), ``image_processing``
-  (:func:`amateur_drawings.segmentation.segment` on the crop) and ``selector`` (:func:`eval.selector.select_mask`
+  (:func:`amateur_drawings.segmentation.segment` on the crop) and ``selector`` (:func:`amateur_drawings.segmentation_selector.select_mask`
   picks one of them per figure from the box, the joints and the masks);
 - pose: the keypoints predicted on the crop, judged with :func:`eval.criteria.pose_failures`;
 - all stages: the three together, per segmentation choice.
@@ -54,7 +54,7 @@ from eval.coco_map import EvaluationError, _check_results, load_results
 from eval.criteria import SuccessCriteria, all_stages, detection_failures, mask_iou, pose_failures, \
     segmentation_failures
 from eval.segmentation_scoring import _flat_attributes, image_processing_method
-from eval.selector import IMAGE_PROCESSING, MASKRCNN, SelectorParams, select_mask
+from amateur_drawings.segmentation_selector import IMAGE_PROCESSING, MASKRCNN, SelectorParams, select_mask
 from eval.tables import SUCCESS_FILE, SUCCESS_KEYS
 
 __all__ = ["CHOICES", "GT", "GT_MASK28", "SuccessEvaluation", "evaluate_run", "evaluate_sweep", "load_records",
@@ -427,7 +427,8 @@ def _evaluate_image(image_id: int) -> list[dict]:
             ip_mask = np.zeros((height, width), bool)
             if x1 - x0 >= 3 and y1 - y0 >= 3:
                 ip_mask[y0:y1, x0:x1] = image_processing_method(np.ascontiguousarray(image[y0:y1, x0:x1]),
-                                                                (x0, y0, x1 - x0, y1 - y0)) > 0
+                                                                (x0, y0, x1 - x0, y1 - y0),
+                                                                params=criteria.image_processing) > 0
             mr_mask = None if chosen["mask"] is None else _crop_mask(chosen["mask"], (x0, y0, x1, y1))
             local_keypoints = None
             if predicted_keypoints is not None:  # the selector sees the crop

@@ -31,17 +31,15 @@ from amateur_drawings.datasets.heatmaps import (
 )
 from amateur_drawings.errors import SegmentationError
 from amateur_drawings.images import load_image
+from amateur_drawings.segmentation import SegmentationParams
 
 logger = logging.getLogger(__name__)
 
 TASK_KEY = "amateur_drawings.task"
+#: The image-processing segmentation of the photo path: the reference thresholds on the crop resized to the
+#: paper's 400 px width (as ``eval success`` judges it).
+IMAGE_PROCESSING_PARAMS = SegmentationParams.reference_resized()
 Segmentation = Literal["image", "maskrcnn", "auto"]
-
-#: The per-image selector's rule: the image-processing mask loses detached limbs or open outlines (paper, Figure
-#: "segmentation" i and j), which shows as a mask much smaller than the detector's; below this area ratio the
-#: detector's mask is used.
-SELECTOR_MIN_AREA_RATIO = 0.6
-
 
 def _session(path: str | os.PathLike, task: str):
     import onnxruntime
@@ -195,19 +193,19 @@ def character_from_photo(
     timings["detect"] = time.perf_counter() - start
     logger.debug("photo: %d detections, box %s", len(detections.scores), box)
     start = time.perf_counter()
-    if segmentation == "image":
-        mask = segment(image_rgb, bbox_xywh=box).mask > 0
-    elif segmentation == "maskrcnn":
-        mask = _detector_mask(detections, detector.mask_threshold, box)
-    elif segmentation == "auto":
-        mask, chosen = select_mask(image_rgb, detections, detector.mask_threshold, box)
-        logger.debug("photo: per-image selector chose the %s mask", chosen)
-    else:
+    if segmentation not in ("image", "maskrcnn", "auto"):
         raise AnimationError(f"segmentation must be 'image', 'maskrcnn' or 'auto', got {segmentation!r}")
-    timings["segment"] = time.perf_counter() - start
-    start = time.perf_counter()
     keypoints = pose(image_rgb, box)
     timings["pose"] = time.perf_counter() - start
+    start = time.perf_counter()
+    if segmentation == "image":
+        mask = segment(image_rgb, IMAGE_PROCESSING_PARAMS, bbox_xywh=box).mask > 0
+    elif segmentation == "maskrcnn":
+        mask = _detector_mask(detections, detector.mask_threshold, box)
+    else:
+        mask, chosen = select_mask(image_rgb, detections, detector.mask_threshold, box, keypoints)
+        logger.debug("photo: per-image selector chose the %s mask", chosen)
+    timings["segment"] = time.perf_counter() - start
     start = time.perf_counter()
     character = character_from_keypoints(image_rgb, mask, keypoints, crop_xywh=box, name=name)
     timings["character"] = time.perf_counter() - start
@@ -227,24 +225,28 @@ def _detector_mask(detections: Detections, mask_threshold: float, box_xywh: np.n
     return clipped
 
 
-def select_mask(image_rgb: np.ndarray, detections: Detections, mask_threshold: float,
-                box_xywh: np.ndarray) -> tuple[np.ndarray, str]:
-    """The per-image choice between the two masks: the image-processing one (the paper's default, sharper),
-    unless it fails or covers under ``SELECTOR_MIN_AREA_RATIO`` of the detector's mask. Returns (mask, "image" or
-    "maskrcnn")."""
+def select_mask(image_rgb: np.ndarray, detections: Detections, mask_threshold: float, box_xywh: np.ndarray,
+                keypoints: np.ndarray | None = None) -> tuple[np.ndarray, str]:
+    """The per-image choice between the image-processing mask and the detector's
+    (:func:`amateur_drawings.segmentation_selector.select_mask`: the joints on each mask, its pieces and holes,
+    its area against the other's and the box). Returns (mask, "image" or "maskrcnn")."""
     from amateur_drawings.segmentation import segment
+    from amateur_drawings.segmentation_selector import MASKRCNN, select_mask as choose
 
     try:
-        image_mask = segment(image_rgb, bbox_xywh=box_xywh).mask > 0
+        image_mask = segment(image_rgb, IMAGE_PROCESSING_PARAMS, bbox_xywh=box_xywh).mask > 0
     except SegmentationError:
-        return _detector_mask(detections, mask_threshold, box_xywh), "maskrcnn"
+        image_mask = None
     try:
         detector_mask = _detector_mask(detections, mask_threshold, box_xywh)
     except SegmentationError:
+        if image_mask is None:
+            raise
         return image_mask, "image"
-    if image_mask.sum() < SELECTOR_MIN_AREA_RATIO * detector_mask.sum():
-        return detector_mask, "maskrcnn"
-    return image_mask, "image"
+    x, y, w, h = box_xywh
+    choice, why, _ = choose(image_mask, detector_mask, (x, y, x + w, y + h), keypoints)
+    logger.debug("selector: %s (%s)", choice, why)
+    return (detector_mask, "maskrcnn") if choice == MASKRCNN else (image_mask, "image")
 
 
 def character_from_photo_file(

@@ -27,6 +27,12 @@ KEYPOINT_NAMES: tuple[str, ...] = (
 )
 NUM_KEYPOINTS = len(KEYPOINT_NAMES)
 
+#: The joints the animation rig is built from and the paper's pose criterion judges (eyes and ears are not used).
+RIG_JOINTS: tuple[str, ...] = (
+    "nose", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",
+    "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+)
+
 #: COCO's skeleton, as 1-based keypoint index pairs exactly as written in COCO files.
 SKELETON_1BASED: tuple[tuple[int, int], ...] = (
     (16, 14), (14, 12), (17, 15), (15, 13), (12, 13), (6, 12), (7, 13), (6, 7), (6, 8),

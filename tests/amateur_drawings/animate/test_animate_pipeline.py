@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import onnx
 import pytest
@@ -178,7 +179,9 @@ def test_per_image_selector_falls_back_to_the_detector_mask(photo):
     def detections(masks):
         return Detections(boxes_xyxy=box_xyxy[None], scores=np.ones(1), masks=masks[None].astype(np.float32))
 
-    chosen, which = select_mask(image, detections(mask), 0.5, box)
+    # A detector's mask is a soft blob, a little larger than the ink: the tight image-processing mask is kept.
+    blob = cv2.dilate(mask.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    chosen, which = select_mask(image, detections(blob), 0.5, box)
     assert which == "image" and (chosen & mask).sum() / (chosen | mask).sum() > 0.8
     # The detector sees a figure twice as large as the image-processing mask: the outline must have been open.
     rectangle = np.zeros_like(mask)

@@ -1,4 +1,6 @@
-"""A per-image choice between the image-processing mask and the Mask R-CNN mask (issue 4, item 6).
+"""A per-image choice between the image-processing mask and the Mask R-CNN mask (the paper's stated next step).
+
+Used by ``eval success`` (its ``selector`` column) and by the animation pipeline (``animate --segmentation auto``).
 
 The paper's "next step": the two segmentations fail differently. The image-processing mask (adaptive threshold
 and flood fill) is tight to the ink when the outline is closed, but loses a limb when a gap in the outline lets the
@@ -30,15 +32,14 @@ import cv2
 import numpy as np
 from pydantic import Field
 
-from amateur_drawings.coco.schema import KEYPOINT_NAMES
+from amateur_drawings.coco.schema import KEYPOINT_NAMES, RIG_JOINTS
 from amateur_drawings.config.base import StrictModel
-from eval.criteria import POSE_JOINTS
 
 __all__ = ["SelectorParams", "mask_features", "select_mask"]
 
 IMAGE_PROCESSING = "image_processing"
 MASKRCNN = "maskrcnn"
-_JOINTS = [KEYPOINT_NAMES.index(name) for name in POSE_JOINTS]
+_JOINTS = [KEYPOINT_NAMES.index(name) for name in RIG_JOINTS]
 
 
 class SelectorParams(StrictModel):
