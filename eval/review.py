@@ -36,7 +36,8 @@ from amateur_drawings.visualize import draw_figures
 from eval.coco_map import EvaluationError
 from eval.success import CHOICE_LABELS, CHOICES, SELECTOR, load_records
 
-__all__ = ["STAGES", "agreement", "cohen_kappa", "import_review", "review_spec", "write_review_page"]
+__all__ = ["STAGES", "agreement", "cohen_kappa", "import_review", "record_overlay", "review_spec",
+           "write_review_page"]
 
 STAGES = (Choice("1", "detection"), Choice("2", "segmentation"), Choice("3", "pose"))
 STAGE_NAMES = tuple(stage.name for stage in STAGES)
@@ -73,9 +74,12 @@ def _auto(record: dict, segmentation: str) -> dict[str, bool] | None:
             "pose": bool(record["pose"]["success"])}
 
 
-def _card(record: dict, images_dir: Path, segmentation: str, size_px: int) -> Card:
+def record_overlay(record: dict, images_dir: str | os.PathLike, segmentation: str = SELECTOR,
+                   size_px: int = 256) -> tuple[np.ndarray, np.ndarray | None]:
+    """One evaluated figure drawn for people: the image with the detected box, the mask of ``segmentation`` and
+    the predicted joints; and the crop under the box enlarged to ``size_px`` (None without a detection)."""
     try:
-        image = load_image(images_dir / record["file_name"])
+        image = load_image(Path(images_dir) / record["file_name"])
     except AmateurDrawingsError:
         image = np.full((record.get("height", 64), record.get("width", 64), 3), 128, np.uint8)
     box = record["detection"].get("box")
@@ -85,17 +89,25 @@ def _card(record: dict, images_dir: Path, segmentation: str, size_px: int) -> Ca
     overlay = draw_figures(image, boxes_xyxy=None if box is None else np.asarray([box]),
                            masks=None if mask is None or mask.shape != image.shape[:2] else mask[None],
                            keypoints=keypoints)
+    if box is None:
+        return overlay, None
+    height, width = image.shape[:2]
+    x0, y0 = max(0, int(np.floor(box[0]))), max(0, int(np.floor(box[1])))
+    x1, y1 = min(width, int(np.ceil(box[2]))), min(height, int(np.ceil(box[3])))
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return overlay, None
+    crop = overlay[y0:y1, x0:x1]
+    scale = size_px / max(crop.shape[:2])
+    crop = cv2.resize(crop, (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale))),
+                      interpolation=cv2.INTER_NEAREST)
+    return overlay, crop
+
+
+def _card(record: dict, images_dir: Path, segmentation: str, size_px: int) -> Card:
+    overlay, crop = record_overlay(record, images_dir, segmentation, size_px)
     body = f'<img src="{thumbnail_data_uri(overlay, size_px)}" alt="figure {record["annotation_id"]}">'
-    if box is not None:
-        height, width = image.shape[:2]
-        x0, y0 = max(0, int(np.floor(box[0]))), max(0, int(np.floor(box[1])))
-        x1, y1 = min(width, int(np.ceil(box[2]))), min(height, int(np.ceil(box[3])))
-        if x1 - x0 >= 2 and y1 - y0 >= 2:
-            crop = overlay[y0:y1, x0:x1]
-            scale = size_px / max(crop.shape[:2])
-            crop = cv2.resize(crop, (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale))),
-                              interpolation=cv2.INTER_NEAREST)
-            body += f'<img src="{thumbnail_data_uri(crop, size_px)}" alt="crop {record["annotation_id"]}">'
+    if crop is not None:
+        body += f'<img src="{thumbnail_data_uri(crop, size_px)}" alt="crop {record["annotation_id"]}">'
     else:
         body += "<p><b>no detection</b></p>"
     info = {"image": record["file_name"], "mask": CHOICE_LABELS[segmentation]}

@@ -7,10 +7,11 @@ import logging
 import sys
 
 from amateur_drawings import __version__
-from amateur_drawings.cli import animate, data, evaluate, export, filter, quickstart, segment, sweep, synth, train
+from amateur_drawings.cli import (animate, data, evaluate, export, filter, quickstart, report, segment, sweep, synth,
+                                  train)
 from amateur_drawings.errors import AmateurDrawingsError
 
-COMMANDS = (quickstart, synth, data, segment, train, sweep, export, filter, animate, evaluate)
+COMMANDS = (quickstart, synth, data, segment, train, sweep, export, filter, animate, evaluate, report)
 
 
 def build_parser() -> argparse.ArgumentParser:
