@@ -29,6 +29,25 @@ class GalleryConfig(StrictModel):
     seed: int = 0
 
 
+class ChainConfig(StrictModel):
+    """What the quickstart runs after the data steps (``amateur-drawings quickstart --data-only`` skips it): a small
+    training-set-size sweep, its animation-success evaluation, Tables 1 and 2, the ONNX export of its best models,
+    animations made with them, and the report."""
+
+    enabled: bool = True
+    #: The sweep config (relative paths: from the working directory, then from the toolkit's folder); its data and
+    #: split paths are set to the quickstart's own.
+    sweep_config: str = "configs/sweep/quickstart.yaml"
+    sweep_overrides: tuple[str, ...] = ()
+    #: Motion of the animations (a built-in name or a BVH file).
+    motion: str = "zombie"
+    #: Validation photos animated through the exported models, and shared characters animated from their folders
+    #: (looked up in $AMATEUR_DRAWINGS_SHARED, ../shared or the toolkit's ../shared; skipped when absent).
+    num_photos: int = Field(1, ge=0)
+    characters: tuple[str, ...] = ("char1",)
+    max_frames: int | None = Field(100, ge=1)
+
+
 class QuickstartConfig(StrictModel):
     num_images: int = Field(200, ge=1)
     seed: int = 0
@@ -37,6 +56,7 @@ class QuickstartConfig(StrictModel):
     synth: SynthConfig = SynthConfig()
     splits: SplitConfig = SplitConfig(val_size=40, pool_size=160, train_sizes=(10, 50, 100, 160))
     gallery: GalleryConfig = GalleryConfig()
+    chain: ChainConfig = ChainConfig()
 
 
 @dataclass(frozen=True)
@@ -132,13 +152,14 @@ def run_quickstart(out_dir: str | os.PathLike, resolved: ResolvedConfig) -> Quic
 
 
 def _results_key(resolved: ResolvedConfig) -> str:
-    """Hash of the settings that change results: the resolved tree without ``workers`` (output is identical for
-    any worker count), so a rerun with another ``--workers`` reuses finished steps."""
+    """Hash of the settings that change the data steps' results: the resolved tree without ``workers`` (output is
+    identical for any worker count) and ``chain`` (the later steps keep their own records of what they were made
+    from), so a rerun with another ``--workers`` or chain setting reuses the finished data steps."""
     import hashlib
 
     from amateur_drawings.config import canonical_json
 
-    tree = {key: value for key, value in resolved.tree.items() if key != "workers"}
+    tree = {key: value for key, value in resolved.tree.items() if key not in ("workers", "chain")}
     return hashlib.sha256(canonical_json(tree).encode("utf-8")).hexdigest()
 
 

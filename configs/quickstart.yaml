@@ -6,3 +6,9 @@ gallery:
   columns: 4
   tile_size_px: 256
   seed: 0
+chain:                       # after the data steps (skip with --data-only)
+  sweep_config: configs/sweep/quickstart.yaml
+  motion: zombie
+  num_photos: 1                # validation photos animated through the exported ONNX models
+  characters: [char1]          # shared characters (../shared/characters/...) animated from their folders
+  max_frames: 100

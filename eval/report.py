@@ -139,9 +139,10 @@ def _failure_gallery(folder: Path, files_dir: Path, per_stage: int, tile_px: int
 
 
 def build_report(sweep_dir: str | os.PathLike, out: str | os.PathLike, per_stage: int = 8,
-                 tile_px: int = 220) -> dict[str, Path]:
+                 tile_px: int = 220, preamble_markdown: str = "") -> dict[str, Path]:
     """Write ``out`` (``.html``) and the same report as markdown (``out`` with ``.md``), images in
-    ``<out stem>_files/``. Returns the paths written."""
+    ``<out stem>_files/``. ``preamble_markdown`` (paths relative to ``out``'s folder) goes before the tables.
+    Returns the paths written."""
     sweep_dir, out = Path(sweep_dir), Path(out)
     if out.suffix.lower() not in (".html", ".htm"):
         raise EvaluationError(f"{out}: the report is an .html file (the markdown is written beside it)")
@@ -155,6 +156,7 @@ def build_report(sweep_dir: str | os.PathLike, out: str | os.PathLike, per_stage
              f"Written {stamp} by `amateur-drawings report`. Columns labelled *{PAPER_LABEL}* are the paper's own "
              "numbers, measured on the Amateur Drawings Dataset with one run per size; ours come from the data this "
              "sweep was trained on and are not expected to match them.", "",
+             *([preamble_markdown, ""] if preamble_markdown else []),
              "## Table 1: mAP by training-set size", "", *_body(tables["table1"][1]), "",
              "## Table 2: animation-ready predictions by training-set size", "", *_body(tables["table2"][1]), "",
              "## Figure", "", f"![mAP and success against training-set size]({files_dir.name}/{figure.name})", ""]

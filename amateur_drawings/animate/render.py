@@ -76,6 +76,9 @@ class MeshRenderer:
         self._group_triangles = []
         for group in range(int(mesh.groups.max()) + 1 if len(mesh.groups) else 0):
             members = np.flatnonzero(mesh.groups == group)
+            if members.size == 0:  # a body part with no triangles (e.g. a limb hidden in a tiny drawing)
+                self._group_triangles.append(members)
+                continue
             spread = np.linalg.norm(centroids[members] - centroids[members].mean(axis=0), axis=1)
             self._group_triangles.append(members[np.argsort(-spread, kind="stable")])
         self._rest_corners = mesh.vertices[mesh.triangles]  # (T, 3, 2) texture coordinates

@@ -131,7 +131,7 @@ def test_segment_bad_bbox_is_a_clear_error(tmp_path, capsys, shared_dir):
 
 def test_quickstart_runs_and_reuses(tmp_path):
     out = tmp_path / "qs"
-    argv = ["quickstart", "--out", str(out), "--num", "8", "--workers", "1", "--set", *SMALL]
+    argv = ["quickstart", "--out", str(out), "--num", "8", "--workers", "1", "--data-only", "--set", *SMALL]
     assert main(argv) == 0
     for name in ("report.md", "gallery.png", "stats.md", "splits/index.json", "validation.json",
                  "config.resolved.yaml", "data/annotations.json"):
