@@ -26,6 +26,7 @@ import json
 import logging
 import multiprocessing
 import os
+import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -72,13 +73,26 @@ def image_processing_method(crop_rgb: np.ndarray, bbox_xywh, keypoints=None,
         return np.zeros(crop_rgb.shape[:2], np.uint8)
 
 
+def _import_from_here(module_name: str):
+    """Import ``module_name``; a module in the working directory is found too (as ``python -m`` would), so
+    ``--method my_method:segment`` works from the folder holding ``my_method.py``."""
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        here = os.getcwd()
+        if error.name != module_name.split(".")[0] or here in sys.path:
+            raise
+        sys.path.append(here)  # spawned workers inherit sys.path
+        return importlib.import_module(module_name)
+
+
 def load_method(path: str) -> SegmentMethod:
     """Import ``"package.module:function"``; raises :class:`AmateurDrawingsError` naming what is missing."""
     module_name, _, attribute = path.partition(":")
     if not module_name or not attribute:
         raise AmateurDrawingsError(f"--method {path!r}: expected 'package.module:function'")
     try:
-        module = importlib.import_module(module_name)
+        module = _import_from_here(module_name)
     except ImportError as error:
         raise AmateurDrawingsError(f"--method {path!r}: cannot import {module_name}: {error}") from error
     target: Any = module

@@ -118,3 +118,17 @@ def test_cli_baseline_only_and_bad_method(synthetic, tmp_path, capsys) -> None:
     assert main(["eval", "segmentation", str(annotations), "--images", str(images), "--method", "nope_xyz:f",
                  "--out", str(tmp_path / "c")]) == 1
     assert "cannot import" in capsys.readouterr().err
+
+
+def test_a_method_module_in_the_working_directory_is_found(synthetic, tmp_path, monkeypatch) -> None:
+    """`--method my_method:segment` from the folder holding my_method.py, as a user would run it, in workers too."""
+    import sys
+
+    (tmp_path / "my_local_method.py").write_text(
+        "import numpy as np\n\ndef segment(crop, bbox, keypoints=None):\n    return np.ones(crop.shape[:2], bool)\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    annotations, images = synthetic
+    scores = score_segmentation(annotations, images, method="my_local_method:segment", workers=2)
+    assert scores.summary["figures"] > 0
+    assert all("includes_background" in f["method"]["reasons"] for f in scores.figures)  # the whole crop
