@@ -1,9 +1,11 @@
-"""``amateur-drawings export CHECKPOINT --out MODEL.onnx [--quantize-int8]``: a checkpoint to a parity-checked ONNX."""
+"""``amateur-drawings export CHECKPOINT --out MODEL.onnx [--quantize-int8]``: a checkpoint to a parity-checked ONNX;
+``amateur-drawings export --from-sweep SWEEP_DIR --out-dir DIR``: the best detector and pose model of a sweep."""
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 
 def register(subparsers) -> None:
@@ -16,8 +18,13 @@ def register(subparsers) -> None:
             "writing no model, when onnxruntime disagrees with torch."
         ),
     )
-    parser.add_argument("checkpoint", help="model checkpoint (.pt) with model_state, task, model_config, config_sha256")
-    parser.add_argument("--out", required=True, help="output ONNX file")
+    parser.add_argument("checkpoint", nargs="?",
+                        help="model checkpoint (.pth) with model_state, task, model_config, config_sha256")
+    parser.add_argument("--out", help="output ONNX file (with CHECKPOINT)")
+    parser.add_argument("--from-sweep", metavar="SWEEP_DIR",
+                        help="instead of CHECKPOINT: export the sweep's best detector and pose runs (largest training "
+                             "set, best validation mAP among its seeds) as DIR/detector.onnx and DIR/pose.onnx")
+    parser.add_argument("--out-dir", help="output folder with --from-sweep")
     parser.add_argument("--quantize-int8", action="store_true",
                         help="also write MODEL.int8.onnx (dynamic int8 quantisation) and report its accuracy change")
     parser.add_argument("--parity-samples", type=int, default=2, metavar="N",
@@ -27,13 +34,34 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from amateur_drawings.errors import AmateurDrawingsError
+
+    if args.from_sweep:
+        if args.checkpoint or args.out or not args.out_dir:
+            raise AmateurDrawingsError("export --from-sweep SWEEP_DIR takes --out-dir DIR (and no CHECKPOINT/--out)")
+        from training.sweep import best_checkpoints
+
+        best = best_checkpoints(args.from_sweep)
+        if not best:
+            raise AmateurDrawingsError(f"{args.from_sweep}: no finished detector or pose run to export")
+        for task, chosen in sorted(best.items()):
+            out = str(Path(args.out_dir) / f"{task}.onnx")
+            _export(args, str(chosen.checkpoint), out,
+                    {"from": f"{task} size {chosen.size} seed {chosen.seed} ({chosen.metric} {chosen.value:.3f})"})
+        return 0
+    if not args.checkpoint or not args.out:
+        raise AmateurDrawingsError("export: give CHECKPOINT --out MODEL.onnx, or --from-sweep SWEEP_DIR --out-dir DIR")
+    _export(args, args.checkpoint, args.out, {})
+    return 0
+
+
+def _export(args: argparse.Namespace, checkpoint: str, out: str, extra: dict) -> None:
     from training.export import export_checkpoint
 
-    report = export_checkpoint(args.checkpoint, args.out, quantize=args.quantize_int8,
-                               num_samples=args.parity_samples, seed=args.seed)
-    summary = {"model": args.out, "task": report["task"], "parity": "passed" if report["passed"] else "failed",
-               "parity_report": f"{args.out}.parity.json"}
+    report = export_checkpoint(checkpoint, out, quantize=args.quantize_int8, num_samples=args.parity_samples,
+                               seed=args.seed)
+    summary = {"model": out, "task": report["task"], **extra, "parity": "passed" if report["passed"] else "failed",
+               "parity_report": f"{out}.parity.json"}
     if "int8" in report:
         summary["int8"] = report["int8"]["path"] if report["int8"]["ok"] else f"failed: {report['int8']['error']}"
     print(json.dumps(summary))
-    return 0
