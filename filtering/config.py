@@ -30,6 +30,16 @@ class AugmentConfig(StrictModel):
     #: Not in SimCLR; a re-photographed sheet differs from the first photo mostly by perspective.
     perspective_prob: float = Field(default=0.0, ge=0.0, le=1.0)
     perspective_distortion: float = Field(default=0.2, ge=0.0, le=1.0)
+    #: Not in SimCLR either: JPEG re-compression at a quality drawn from ``jpeg_quality`` (a re-upload's nuisance).
+    jpeg_prob: float = Field(default=0.0, ge=0.0, le=1.0)
+    jpeg_quality: tuple[int, int] = (40, 90)
+
+    @model_validator(mode="after")
+    def _quality_range(self):
+        low, high = self.jpeg_quality
+        if not 1 <= low <= high <= 100:
+            raise ValueError(f"jpeg_quality must be (low, high) with 1 <= low <= high <= 100, got {self.jpeg_quality}")
+        return self
 
 
 class EmbedModelConfig(StrictModel):
@@ -54,6 +64,9 @@ class EmbedTrainConfig(StrictModel):
     moco: MocoConfig = MocoConfig()
     steps: int = Field(default=1000, ge=0)
     batch_size: int = Field(default=64, ge=2)
+    #: The trainer's optimizers: SGD with momentum (SimCLR/MoCo use SGD or LARS at large batches) or AdamW, which
+    #: converges in fewer steps at CPU-sized batches (use a learning rate around 1e-3 with it).
+    optimizer: Literal["sgd", "adam", "adamw"] = "sgd"
     learning_rate: float = Field(default=0.03, gt=0.0)
     momentum: float = Field(default=0.9, ge=0.0, lt=1.0)
     weight_decay: float = Field(default=1e-4, ge=0.0)
@@ -65,6 +78,17 @@ class EmbedTrainConfig(StrictModel):
     max_train_images: int | None = Field(default=None, ge=2)
     seed: int = 0
     threads: int | None = Field(default=None, ge=1)
+    #: Write a metrics line (``metrics.jsonl``) every N steps.
+    log_every_steps: int = Field(default=10, ge=1)
+    #: Evaluate the label-free view-retrieval metrics every N steps (0: only after the last step).
+    eval_every_steps: int = Field(default=0, ge=0)
+    #: How many crops the view-retrieval evaluation uses (a fixed subset, drawn with ``seed``).
+    eval_images: int = Field(default=256, ge=2)
+    #: "auto": cuda when available, else cpu (the trainer's rule).
+    device: str = "auto"
+    #: DataLoader worker processes making the augmented views (0: in the training process). On 2 cores one
+    #: worker overlaps augmentation with the step; the views do not depend on it (seeded per sample).
+    num_workers: int = Field(default=0, ge=0)
 
 
 class ExtractConfig(StrictModel):
@@ -76,6 +100,11 @@ class ExtractConfig(StrictModel):
     #: Crop to the annotation's bbox when there is one (the paper embeds bbox crops).
     crop_to_bbox: bool = True
     bbox_margin: float = Field(default=0.05, ge=0.0, le=1.0)
+    #: Average-pool the trunk's last feature map over a ``pool_grid`` x ``pool_grid`` grid and concatenate
+    #: (``feature_dim * pool_grid**2`` dims). 1: the paper's globally pooled features. A grid keeps the layout of
+    #: the strokes, which tells a re-photo of one sheet from another drawing of the same kind once a small CPU
+    #: trunk's pooled features cannot (recorded in the manifest).
+    pool_grid: int = Field(default=1, ge=1, le=8)
     #: Resolution fed to the trunk; None: the resolution the model was trained at.
     resolution_px: int | None = Field(default=None, ge=16)
     threads: int | None = Field(default=None, ge=1)
@@ -107,6 +136,16 @@ class DedupConfig(StrictModel):
     #: Pairs closer than this Euclidean distance are near-duplicates (paper: 0.5). faiss range search takes the
     #: squared radius; :mod:`filtering.dedup` squares it in exactly one place.
     threshold: float = Field(default=0.5, gt=0.0)
+    #: How the threshold used is chosen. ``fixed``: ``threshold`` as is (the paper's 0.5 belongs to its ResNet-50
+    #: features, L2-normalised). ``otsu``: calibrated on this embedding, Otsu's split of the log histogram of
+    #: nearest-neighbour distances (re-uploads form the left mode), times ``threshold_scale``. ``percentile``: the
+    #: ``threshold_percentile``-th percentile of those distances, times ``threshold_scale``. Calibrated thresholds
+    #: are capped at the ``threshold_max_fraction`` quantile of the distances and recorded in ``dedup/`` next to
+    #: what ``threshold`` would have removed.
+    threshold_rule: Literal["fixed", "otsu", "percentile"] = "fixed"
+    threshold_percentile: float = Field(default=10.0, gt=0.0, lt=100.0)
+    threshold_scale: float = Field(default=1.0, gt=0.0)
+    threshold_max_fraction: float = Field(default=0.5, gt=0.0, le=1.0)
     #: ``clusters``: each cluster against itself and its ``cluster.neighbour_clusters`` nearest clusters;
     #: ``ivf``: one faiss IVF index (for millions); ``exact``: all pairs (the reference, quadratic).
     method: Literal["clusters", "ivf", "exact"] = "clusters"
@@ -139,8 +178,10 @@ class ClusterReviewConfig(StrictModel):
     """Where the keep/discard decisions on clusters come from in ``filter run``.
 
     ``file``: a decisions export made in the gallery (``decisions_file``); the run stops after clustering when
-    it is missing. ``simulated``: a reviewer who sees exactly the gallery members and discards a cluster when most
-    of them are out of domain according to the truth file (for scoring the method on synthetic streams only).
+    it is missing. ``simulated``: a reviewer who sees exactly the gallery members of each cluster (``nearest``,
+    ``median``, ``farthest`` of ``cluster.gallery``) and discards the cluster when more than half of those shown
+    members are out of domain by the truth file; it reads no other member's label (for scoring the method on
+    synthetic streams only; :func:`filtering.pipeline.simulated_cluster_decisions`).
     """
 
     source: Literal["file", "simulated"] = "file"

@@ -183,6 +183,53 @@ def distance_histogram(nearest: np.ndarray, threshold: float, bins: int = 50, wi
     return image, {"edges": edges.tolist(), "counts": counts.tolist()}
 
 
+def otsu_threshold(values: np.ndarray, bins: int = 256) -> float:
+    """Otsu's split of ``log(values)``: the cut maximising the between-class variance of the two sides.
+
+    On nearest-neighbour distances of a collection with re-uploads, the left mode is the re-uploads (their
+    nearest neighbour is another photo of the same sheet) and the right mode everything else; the cut is the
+    valley between them. Deterministic, no labels."""
+    values = np.asarray(values, np.float64)
+    values = values[np.isfinite(values) & (values > 0)]
+    if len(values) < 2:
+        raise ValueError("otsu_threshold: fewer than two finite, positive distances")
+    logs = np.log(values)
+    counts, edges = np.histogram(logs, bins=bins)
+    centers = (edges[:-1] + edges[1:]) / 2
+    weights = counts / counts.sum()
+    w0 = np.cumsum(weights)[:-1]
+    m0 = np.cumsum(weights * centers)[:-1]
+    total = float((weights * centers).sum())
+    w1 = 1 - w0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = np.where((w0 > 0) & (w1 > 0), (m0 * w1 - (total - m0) * w0) ** 2 / (w0 * w1), -1.0)
+    return float(np.exp(edges[int(np.argmax(between)) + 1]))
+
+
+def calibrate_threshold(nearest: np.ndarray, rule: str, percentile: float = 10.0, scale: float = 1.0,
+                        max_fraction: float = 0.5) -> dict:
+    """A near-duplicate threshold from the embedding's own nearest-neighbour distances (no labels).
+
+    ``rule``: ``otsu`` (:func:`otsu_threshold` of the NN distances, times ``scale``) or ``percentile`` (the
+    ``percentile``-th percentile of the NN distances, times ``scale``). Either is capped at the
+    ``max_fraction`` quantile of the NN distances, so that at most that share of the rows can have a pair.
+    Returns ``threshold`` and the facts that made it (recorded next to the paper's 0.5).
+    """
+    values = nearest[np.isfinite(nearest)]
+    if rule == "otsu":
+        raw = otsu_threshold(values) * scale
+    elif rule == "percentile":
+        raw = float(np.percentile(values, percentile)) * scale
+    else:
+        raise ValueError(f"unknown threshold rule {rule!r}")
+    cap = float(np.quantile(values, max_fraction))
+    threshold = min(raw, cap)
+    return {"rule": rule, "threshold": threshold, "uncapped": raw, "cap": cap, "max_fraction": max_fraction,
+            "scale": scale, "percentile": percentile if rule == "percentile" else None,
+            "nearest_quantiles": {str(q): float(np.quantile(values, q)) for q in (0.01, 0.05, 0.1, 0.25, 0.5)},
+            "fraction_of_rows_under": float(np.mean(values < threshold))}
+
+
 def find_duplicates(embeddings: np.ndarray, rows: np.ndarray, sizes_wh: np.ndarray, threshold: float,
                     method: str = "clusters", assignments: np.ndarray | None = None,
                     neighbours: np.ndarray | None = None, keep_rule: str = "largest_resolution",

@@ -67,6 +67,24 @@ def build_trunk(name: TrunkName, imagenet_weights: str | Path | None = None) -> 
     return network
 
 
+def grid_features(trunk: nn.Module, images: torch.Tensor, grid: int = 1) -> torch.Tensor:
+    """``(B, D * grid**2)`` features: the trunk's last feature map average-pooled over a ``grid`` x ``grid`` grid,
+    cells concatenated (``grid`` 1: the trunk's own pooled output)."""
+    if grid == 1:
+        return trunk(images)
+    if isinstance(trunk, TinyTrunk):
+        feature_map = images
+        for module in list(trunk)[:-2]:  # everything before the global pooling and flatten
+            feature_map = module(feature_map)
+    elif isinstance(trunk, models.ResNet):
+        feature_map = trunk.maxpool(trunk.relu(trunk.bn1(trunk.conv1(images))))
+        for layer in (trunk.layer1, trunk.layer2, trunk.layer3, trunk.layer4):
+            feature_map = layer(feature_map)
+    else:
+        raise ValueError(f"grid features: unknown trunk type {type(trunk).__name__}")
+    return F.adaptive_avg_pool2d(feature_map, grid).flatten(1)
+
+
 class ProjectionHead(nn.Sequential):
     """SimCLR's MLP head (Linear-BN-ReLU-Linear); used for the loss only, never extracted."""
 
@@ -149,10 +167,18 @@ class ContrastiveModel(nn.Module):
         self.queue[index] = F.normalize(keys, dim=1)
         self.queue_pointer.fill_((start + keys.shape[0]) % size)
 
+    def forward(self, view1: torch.Tensor, view2: torch.Tensor, temperature: float) -> torch.Tensor:
+        """The loss (so that a ``DistributedDataParallel`` wrapper sees a forward call)."""
+        return self.loss(view1, view2, temperature)
+
     def loss(self, view1: torch.Tensor, view2: torch.Tensor, temperature: float) -> torch.Tensor:
-        """The training loss of one batch of two views: NT-Xent, or symmetric MoCo InfoNCE with the queue."""
+        """The training loss of one batch of two views: NT-Xent, or symmetric MoCo InfoNCE with the queue.
+
+        NT-Xent: both views go through the trunk and head as one batch of ``2B`` (as in SimCLR), so batch norm
+        sees both views and a batch of one image still has two samples."""
         if not self.moco_config.enabled:
-            return nt_xent_loss(self.project(view1), self.project(view2), temperature)
+            z1, z2 = self.project(torch.cat([view1, view2])).chunk(2)
+            return nt_xent_loss(z1, z2, temperature)
         self._momentum_update()
         with torch.no_grad():
             key1 = self.momentum_head(self.momentum_trunk(view1))
@@ -184,8 +210,10 @@ class TwoViewTransform:
             v2.RandomApply([v2.ColorJitter(*config.color_jitter)], p=config.color_jitter_prob),
             v2.RandomGrayscale(config.grayscale_prob),
             v2.RandomApply([v2.GaussianBlur(blur_kernel, sigma=(0.1, 2.0))], p=config.blur_prob),
-            _normalize(),
         ]
+        if config.jpeg_prob > 0:  # a re-uploaded photo is compressed again
+            steps.append(v2.RandomApply([v2.JPEG(tuple(config.jpeg_quality))], p=config.jpeg_prob))
+        steps.append(_normalize())
         self.transform = v2.Compose(steps)
 
     def __call__(self, image: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:

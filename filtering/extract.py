@@ -29,7 +29,7 @@ from tqdm import tqdm
 from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.fileio import atomic_path, atomic_write_json
 from filtering.config import ExtractConfig
-from filtering.embed_model import build_trunk, eval_transform
+from filtering.embed_model import build_trunk, eval_transform, grid_features
 from filtering.items import Item, load_crop
 
 logger = logging.getLogger(__name__)
@@ -74,7 +74,7 @@ def _embed_shard(trunk: torch.nn.Module, images_dir: Path, items: list[Item], co
     def flush() -> None:
         if batch:
             with torch.inference_mode():
-                out = trunk(torch.stack(batch)).float()
+                out = grid_features(trunk, torch.stack(batch), config.pool_grid).float()
                 if config.l2_normalize:
                     out = torch.nn.functional.normalize(out, dim=1)
             features.append(out.numpy())
@@ -112,7 +112,8 @@ def extract_embeddings(model_path: str | os.PathLike, images_dir: str | os.PathL
     resolution_px = config.resolution_px or model_meta["resolution_px"]
     items_digest = hashlib.sha256(json.dumps([i.to_dict() for i in items]).encode()).hexdigest()[:16]
     meta = {"model_fingerprint": model_meta["fingerprint"], "trunk": model_meta["trunk"],
-            "feature_dim": model_meta["feature_dim"], "resolution_px": resolution_px,
+            "feature_dim": model_meta["feature_dim"] * config.pool_grid ** 2, "pool_grid": config.pool_grid,
+            "resolution_px": resolution_px,
             "l2_normalized": config.l2_normalize, "crop_to_bbox": config.crop_to_bbox,
             "bbox_margin": config.bbox_margin, "shard_size": config.shard_size, "num_items": len(items),
             "items_digest": items_digest, "images_dir": str(images_dir)}

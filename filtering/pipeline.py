@@ -5,9 +5,11 @@ and recall of the out-of-domain filter and of duplicate removal against the stre
 Work directory layout (nothing outside it is written; images are only read):
 
 - ``config.resolved.yaml``;
-- ``embed/train/`` (checkpoint, ``embedding_model.pt``), ``embed/features/`` (shards + ``manifest.json``);
+- ``embed/train/``: the one trainer's run directory (``latest.pth``, ``metrics.jsonl``, ``best.pth``...) and
+  ``embedding_model.pt``; ``embed/features/`` (shards + ``manifest.json``);
 - ``cluster/``: arrays, ``clustering.json``, ``gallery.html``, ``decisions.jsonl``, ``retained.json``;
-- ``dedup/``: ``pairs.npy``, ``groups.json``, ``histogram.png``, ``groups.png``, ``retained.json``;
+- ``dedup/``: ``pairs.npy``, ``groups.json``, ``histogram.png``, ``groups.png``, ``retained.json`` (the
+  threshold used, its rule and calibration, and what the configured threshold would have removed);
 - ``review/``: ``batch_NNN.html``, ``review.json``, ``decisions.jsonl``, ``final.json``, ``exclusions.json``;
 - ``report.json`` and ``report.md``.
 
@@ -110,8 +112,15 @@ def stage_cluster(config: FilterRunConfig, progress: bool = True) -> dict:
 
 
 def simulated_cluster_decisions(config: FilterRunConfig, out_path: Path) -> Path:
-    """A reviewer who sees exactly the gallery's members of each cluster and discards the cluster when more than
-    half of them are out of domain (truth file). For scoring the method on a synthetic stream only."""
+    """A simulated reviewer, for scoring the method on a synthetic stream only.
+
+    What it uses, exactly: for each cluster, the members the gallery shows (``cluster.gallery``: the ``nearest``
+    to the centroid, ``median`` around the median distance and the ``farthest``; the same
+    :func:`filtering.cluster.gallery_members` call that builds ``gallery.html``) and, for those members only, the
+    truth file's ``in_domain`` label, as a human looking at those thumbnails would see it. It discards the
+    cluster when more than half of the shown members are out of domain, and keeps it otherwise. It never looks at
+    the labels of members the gallery does not show, nor at the cluster's true composition; the cluster size and
+    mean distance (also on the card) are not used."""
     from filtering.upload_stream import load_truth
 
     paths = Paths(config.work_dir)
@@ -130,7 +139,8 @@ def simulated_cluster_decisions(config: FilterRunConfig, out_path: Path) -> Path
         out_of_domain = np.mean([not truth[manifest["entries"][r]["file_name"]]["in_domain"] for r in shown])
         decisions.append({"cluster": cluster, "decision": "discard" if out_of_domain > 0.5 else "keep"})
     export = {"kind": "cluster_decisions", "run_id": record["clustering_id"], "batch": 0,
-              "reviewer": "simulated (truth of the gallery members)", "decisions": decisions}
+              "reviewer": "simulated: majority of the shown gallery members out of domain (their truth only)",
+              "decisions": decisions}
     return atomic_write_json(out_path, export, indent=1)
 
 
@@ -179,23 +189,45 @@ def stage_dedup(config: FilterRunConfig) -> dict:
         import faiss
 
         faiss.omp_set_num_threads(config.dedup.threads)
-    result = duplicates.find_duplicates(
-        embeddings, np.array(kept_clusters["rows"], np.int64), sizes, config.dedup.threshold, config.dedup.method,
-        arrays["assignments"], arrays["neighbours"], config.dedup.keep_rule, config.dedup.ivf_lists,
-        config.dedup.ivf_probes, config.dedup.query_batch_size)
+    rows = np.array(kept_clusters["rows"], np.int64)
+
+    def search(threshold: float) -> dict:
+        return duplicates.find_duplicates(
+            embeddings, rows, sizes, threshold, config.dedup.method, arrays["assignments"], arrays["neighbours"],
+            config.dedup.keep_rule, config.dedup.ivf_lists, config.dedup.ivf_probes, config.dedup.query_batch_size)
+
+    result = search(config.dedup.threshold)
+    calibration = None
+    threshold = config.dedup.threshold
+    if config.dedup.threshold_rule != "fixed":
+        calibration = duplicates.calibrate_threshold(result["nearest"], config.dedup.threshold_rule,
+                                                     config.dedup.threshold_percentile, config.dedup.threshold_scale,
+                                                     config.dedup.threshold_max_fraction)
+        calibration["configured_threshold"] = config.dedup.threshold
+        calibration["at_configured_threshold"] = {"pairs": int(len(result["pairs"])), "groups": len(result["groups"]),
+                                                  "removed": int(len(result["removed"])),
+                                                  "largest_group": int(len(result["groups"][0]))
+                                                  if result["groups"] else 0}
+        threshold = calibration["threshold"]
+        logger.info("near-duplicate threshold %s: %.4g (the configured %.4g would remove %d of %d)",
+                    config.dedup.threshold_rule, threshold, config.dedup.threshold, len(result["removed"]), len(rows))
+        result = search(threshold)
     paths.dedup.mkdir(parents=True, exist_ok=True)
     duplicates.write_pairs(paths.dedup / "pairs.npy", result["pairs"])
     groups = [{"kept": int(k), "members": g.tolist()} for g, k in zip(result["groups"], result["kept"])]
-    atomic_write_json(paths.dedup / "groups.json", {"threshold": config.dedup.threshold, "method": config.dedup.method,
+    atomic_write_json(paths.dedup / "groups.json", {"threshold": threshold,
+                                                    "threshold_rule": config.dedup.threshold_rule,
+                                                    "calibration": calibration, "method": config.dedup.method,
                                                     "keep_rule": config.dedup.keep_rule,
                                                     "l2_normalized": manifest["l2_normalized"], "groups": groups})
-    histogram, counts = duplicates.distance_histogram(result["nearest"], config.dedup.threshold,
-                                                      config.dedup.histogram_bins)
+    histogram, counts = duplicates.distance_histogram(result["nearest"], threshold, config.dedup.histogram_bins)
     save_png(paths.dedup / "histogram.png", histogram)
     atomic_write_json(paths.dedup / "histogram.json", counts)
     _groups_gallery(config, manifest, groups, paths.dedup / "groups.png")
     retained = _retained_manifest("dedup", result["retained"], manifest, clustering_id=record["clustering_id"],
-                                  threshold=config.dedup.threshold, method=config.dedup.method,
+                                  threshold=threshold, threshold_rule=config.dedup.threshold_rule,
+                                  calibration=calibration, l2_normalized=manifest["l2_normalized"],
+                                  method=config.dedup.method,
                                   num_pairs=int(len(result["pairs"])), num_groups=len(groups),
                                   removed_rows=result["removed"].tolist())
     atomic_write_json(paths.dedup / "retained.json", retained)
@@ -330,7 +362,14 @@ def score_against_truth(config: FilterRunConfig) -> dict:
         hit = sum(1 for i, j, _ in pairs if labels[int(i)]["duplicate_group"] is not None
                   and labels[int(i)]["duplicate_group"] == labels[int(j)]["duplicate_group"])
         scores["near_duplicate_pairs"] = _precision_recall(int(hit), int(len(pairs)), int(true_pairs))
-        scores["near_duplicate_threshold_sweep"] = _threshold_sweep(config, labels, sorted(kept_clusters), groups)
+        scores["near_duplicate_threshold"] = {"used": dedup["threshold"], "rule": dedup.get("threshold_rule", "fixed"),
+                                              "configured": config.dedup.threshold,
+                                              "l2_normalized": dedup.get("l2_normalized")}
+        scores["near_duplicate_threshold_sweep"] = _threshold_sweep(config, labels, sorted(kept_clusters), groups,
+                                                                    dedup["threshold"])
+        if dedup.get("threshold_rule", "fixed") != "fixed":
+            scores["near_duplicates_at_configured_threshold"] = _threshold_sweep(
+                config, labels, sorted(kept_clusters), groups, config.dedup.threshold, (1.0,))[0]
         final_rows = dedup["rows"]
         scores["final_out_of_domain_fraction"] = round(float(np.mean([not labels[r]["in_domain"]
                                                                       for r in final_rows])), 4) if final_rows else None
@@ -338,8 +377,9 @@ def score_against_truth(config: FilterRunConfig) -> dict:
 
 
 def _threshold_sweep(config: FilterRunConfig, labels: list[dict], rows: list[int], groups: dict[int, list[int]],
-                     fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)) -> list[dict]:
-    """Duplicate-removal precision/recall at thresholds around the configured one (to choose it with the truth)."""
+                     around: float, fractions: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 2.0)) -> list[dict]:
+    """Duplicate-removal precision/recall at thresholds around ``around`` (the one used): to see, with the
+    truth, how sensitive the choice is. Reported only; the truth never chooses the threshold."""
     paths = Paths(config.work_dir)
     embeddings, manifest = load_embeddings(paths.features)
     arrays = clustering.load_cluster_arrays(paths.cluster)
@@ -347,7 +387,7 @@ def _threshold_sweep(config: FilterRunConfig, labels: list[dict], rows: list[int
     should = sum(len(members) - 1 for members in groups.values())
     sweep = []
     for fraction in fractions:
-        threshold = round(config.dedup.threshold * fraction, 4)
+        threshold = round(around * fraction, 6)
         result = duplicates.find_duplicates(embeddings, np.array(rows, np.int64), sizes, threshold,
                                             config.dedup.method, arrays["assignments"], arrays["neighbours"],
                                             config.dedup.keep_rule, config.dedup.ivf_lists, config.dedup.ivf_probes)
@@ -368,8 +408,10 @@ def funnel(config: FilterRunConfig) -> dict:
                        f"{record['num_clusters']} clusters discarded)", cluster_kept["num_rows"]))
     if (paths.dedup / "retained.json").exists():
         dedup = _read_json(paths.dedup / "retained.json", "dedup")
-        stages.append((f"after near-duplicate removal (distance < {dedup['threshold']:g}, {dedup['num_groups']} "
-                       f"groups)", dedup["num_rows"]))
+        rule = dedup.get("threshold_rule", "fixed")
+        how = "" if rule == "fixed" else f" calibrated by {rule}, configured {config.dedup.threshold:g}"
+        stages.append((f"after near-duplicate removal (distance < {dedup['threshold']:.4g}{how}; "
+                       f"{dedup['num_groups']} groups)", dedup["num_rows"]))
     if (paths.review / "final.json").exists():
         final = _read_json(paths.review / "final.json", "review")
         stages.append((f"after manual review ({final['num_excluded']} excluded, {final['num_pending']} pending)",
@@ -401,11 +443,17 @@ def format_report(report: dict) -> str:
     if scores:
         lines += ["## Against the stream's truth", "", "| filter | precision | recall | TP / predicted / actual |",
                   "|---|---:|---:|---|"]
-        for name in ("out_of_domain", "near_duplicates", "near_duplicate_pairs"):
+        for name in ("out_of_domain", "near_duplicates", "near_duplicate_pairs",
+                     "near_duplicates_at_configured_threshold"):
             if name in scores:
                 s = scores[name]
                 lines.append(f"| {name} | {s['precision']} | {s['recall']} | {s['true_positive']} / {s['predicted']}"
                              f" / {s['actual']} |")
+        if scores.get("near_duplicate_threshold"):
+            t = scores["near_duplicate_threshold"]
+            lines += ["", f"Near-duplicate threshold used: {t['used']:.4g} ({t['rule']}; configured "
+                          f"{t['configured']:g}, the paper's 0.5 is for its ResNet-50; features L2-normalised: "
+                          f"{t['l2_normalized']})."]
         if scores.get("near_duplicate_threshold_sweep"):
             lines += ["", "Near-duplicate removal at other thresholds: " + "; ".join(
                 f"{s['threshold']:g}: P {s['precision']} R {s['recall']} ({s['predicted']} removed)"

@@ -2,8 +2,13 @@
 #   amateur-drawings filter stream runs/stream3k --num 3000 --seed 0
 #   amateur-drawings filter run configs/filter/stream_cpu.yaml
 # A tiny trunk at 64 px on the uploaders' box crops, SimCLR (NT-Xent, in-batch negatives; set embed.moco.enabled
-# for the MoCo queue); the cluster decisions come from a simulated reviewer who sees exactly the gallery members
-# (truth), so the score is that of the method. About 20 min on 2 shared cores.
+# for the MoCo queue), trained on the one trainer (training/trainer.py). Augmentations include the re-photo
+# nuisances: perspective, light (colour jitter), crop and JPEG re-compression.
+# The cluster decisions come from a simulated reviewer who sees exactly the gallery members (nearest, median,
+# farthest of each cluster) and discards a cluster when most of them are out of domain by the truth file.
+# Near-duplicates: the threshold is calibrated on this embedding's nearest-neighbour distances (Otsu's split of
+# their log histogram, no labels); the paper's 0.5 is for its ResNet-50 and its result is reported next to it.
+# About 12-13 min on 2 shared cores (load average ~7 from other jobs; most of it the 400 training steps).
 input:
   images_dir: runs/stream3k
   coco_file: runs/stream3k/annotations.json   # the uploaders' boxes: embed box crops, as the paper does
@@ -11,18 +16,27 @@ input:
 work_dir: runs/filter_stream3k
 embed:
   model: {trunk: tiny, projection_hidden_dim: 256, projection_dim: 64}
-  # re-photos differ by perspective and mild crops; full-strength jitter (0.8) did not train in 300 steps
-  augment: {resolution_px: 64, perspective_prob: 0.5, min_crop_scale: 0.5, color_jitter: [0.4, 0.4, 0.4, 0.1]}
+  # Augmentations close to the re-photo nuisances (perspective, light, mild crop, JPEG) and no mirror (a mirrored
+  # drawing is another drawing): SimCLR's strong crops/flips/grayscale left re-photos unrecognisable after 400 CPU
+  # steps (4% of them had their original as nearest neighbour).
+  augment: {resolution_px: 64, flip_prob: 0.0, min_crop_scale: 0.7, perspective_prob: 0.7, perspective_distortion: 0.15,
+            color_jitter: [0.4, 0.4, 0.3, 0.05], grayscale_prob: 0.1, blur_prob: 0.3, jpeg_prob: 0.7,
+            jpeg_quality: [40, 90]}
   moco: {enabled: false, queue_size: 2048, momentum: 0.99}
-  steps: 300
+  steps: 400
   batch_size: 64
-  learning_rate: 0.1
+  optimizer: adamw      # SGD at lr 0.1 moved the loss from 4.8 to 3.3 in 400 steps
+  learning_rate: 0.002
   temperature: 0.1
   cache_long_side_px: 80
   checkpoint_every_steps: 25
+  eval_every_steps: 100
   threads: 1
-extract: {l2_normalize: true, batch_size: 128, shard_size: 1024, threads: 1}
-cluster: {num_clusters: 30, max_points_per_centroid: 256, neighbour_clusters: 3}
-dedup: {threshold: 0.5, method: clusters}
+  num_workers: 1
+# pool_grid 4: the tiny trunk's 4 x 4 x 128 last feature map unpooled (2048-d, as many as the paper's ResNet-50):
+# with global pooling (pool_grid 1) 31% of the re-photos had their original as nearest neighbour, with 4 x 4 78%.
+extract: {l2_normalize: true, pool_grid: 4, batch_size: 128, shard_size: 1024, threads: 1}
+cluster: {num_clusters: 50, max_points_per_centroid: 256, neighbour_clusters: 3}
+dedup: {threshold: 0.5, threshold_rule: otsu, method: clusters}
 cluster_review: {source: simulated}
 review: {batch_size: 200, thumbnail_px: 128}

@@ -69,3 +69,25 @@ def test_histogram_marks_the_threshold():
     image, counts = distance_histogram(np.array([0.1, 0.2, 0.9, 1.3, np.inf]), 0.5, bins=10)
     assert image.dtype == np.uint8 and image.ndim == 3
     assert sum(counts["counts"]) == 4
+
+
+def test_calibrated_threshold_separates_planted_duplicates_when_everything_is_close():
+    """A collapsed embedding (every point within 0.5 of every other, as a briefly trained CPU model gives):
+    the paper's 0.5 joins everything, Otsu's split of the nearest-neighbour distances finds the planted groups."""
+    from filtering.dedup import calibrate_threshold, otsu_threshold
+
+    points, groups = planted_duplicates()
+    squeezed = points * 0.1  # all pairwise distances now ~0.14: under 0.5
+    squeezed[:, 0] += 1.0
+    everything = find_duplicates(squeezed, np.arange(len(squeezed)), np.ones((len(squeezed), 2), np.int64), 0.5,
+                                 "exact")
+    assert len(everything["groups"]) == 1 and len(everything["groups"][0]) == len(squeezed)
+    calibration = calibrate_threshold(everything["nearest"], "otsu")
+    assert calibration["threshold"] == pytest.approx(min(otsu_threshold(everything["nearest"]), calibration["cap"]))
+    found = find_duplicates(squeezed, np.arange(len(squeezed)), np.ones((len(squeezed), 2), np.int64),
+                            calibration["threshold"], "exact")
+    assert sorted(g.tolist() for g in found["groups"]) == groups
+    percentile = calibrate_threshold(everything["nearest"], "percentile", percentile=5.0)
+    assert percentile["threshold"] == pytest.approx(np.percentile(everything["nearest"], 5.0))
+    with pytest.raises(ValueError, match="unknown threshold rule"):
+        calibrate_threshold(everything["nearest"], "median")

@@ -68,7 +68,7 @@ def test_training_resumes_after_an_interruption_to_the_same_model(tiny_stream, t
     whole = train_embedding(config, tiny_stream, items, tmp_path / "whole", progress=False)
     assert train_embedding(config, tiny_stream, items, tmp_path / "split", max_steps_this_call=2,
                            progress=False) is None
-    assert torch.load(tmp_path / "split" / CHECKPOINT_FILE, weights_only=False)["step"] == 2
+    assert torch.load(tmp_path / "split" / CHECKPOINT_FILE, weights_only=False)["trainer"]["iteration"] == 2
     resumed = train_embedding(config, tiny_stream, items, tmp_path / "split", progress=False)
     first, second = torch.load(whole, weights_only=False), torch.load(resumed, weights_only=False)
     for key, value in first["trunk_state"].items():
@@ -88,3 +88,38 @@ def test_training_reports_unreadable_images_and_refuses_another_config(tiny_stre
                                       for f in failures)
     with pytest.raises(ConfigError, match="another embed config"):
         train_embedding(tiny_train_config(steps=1, temperature=0.5), tiny_stream, items, tmp_path, progress=False)
+
+
+def test_training_runs_on_the_one_trainer_with_label_free_validation(tiny_stream, tmp_path):
+    import json
+
+    from filtering.embed_train import ContrastiveTask, load_training_crops
+    from training.trainer import Task
+
+    items = list_items(tiny_stream)
+    model = train_embedding(tiny_train_config(steps=3, eval_every_steps=2, log_every_steps=1), tiny_stream, items,
+                            tmp_path, progress=False)
+    assert model is not None and model.exists()
+    records = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in records if r["kind"] == "train"] == [1, 2, 3]
+    validation = [r for r in records if r["kind"] == "val"]
+    assert [r["iteration"] for r in validation] == [2, 3]
+    assert 0.0 <= validation[-1]["view_top1"] <= 1.0 and validation[-1]["positive_distance_median"] >= 0
+    for name in ("latest.pth", "best.pth", "results.json", "config.resolved.yaml", "environment.json"):
+        assert (tmp_path / name).exists(), name
+    crops, _ = load_training_crops(tiny_stream, items, 40, 0.05, progress=False)
+    task = ContrastiveTask(tiny_train_config(), crops)
+    for attribute in ("name", "primary_metric", "build_model", "train_dataset", "collate", "loss", "evaluate",
+                      "export"):
+        assert hasattr(task, attribute), attribute  # the trainer's Task protocol
+    assert Task is not None
+    dataset = task.train_dataset()
+    assert len(dataset) % 4 == 0 and len(dataset) >= len(crops)  # whole batches: the last one wraps around
+
+
+def test_non_finite_loss_stops_training_naming_the_iteration(tiny_stream, tmp_path):
+    from training.trainer import TrainingError
+
+    items = list_items(tiny_stream)
+    with pytest.raises(TrainingError, match="non-finite loss"):
+        train_embedding(tiny_train_config(steps=3, learning_rate=1e30), tiny_stream, items, tmp_path, progress=False)

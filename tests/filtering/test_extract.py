@@ -99,3 +99,22 @@ def test_ranks_split_the_shards_and_rank_zero_writes_the_manifest(tiny_stream, m
     assert extract_embeddings(model_file, tiny_stream, items, tmp_path / "ranks", config, progress=False)
     np.testing.assert_allclose(load_embeddings(tmp_path / "ranks")[0], load_embeddings(tmp_path / "single")[0],
                                atol=1e-6)
+
+
+def test_grid_pooling_keeps_the_layout_and_is_recorded(tiny_stream, model_file, tmp_path):
+    import torch
+
+    from filtering.embed_model import build_trunk, grid_features
+
+    items = list_items(tiny_stream)[:6]
+    extract_embeddings(model_file, tiny_stream, items, tmp_path / "grid", ExtractConfig(pool_grid=2), progress=False)
+    embeddings, manifest = load_embeddings(tmp_path / "grid")
+    assert manifest["pool_grid"] == 2 and manifest["feature_dim"] == 128 * 4 == embeddings.shape[1]
+    np.testing.assert_allclose(np.linalg.norm(embeddings, axis=1), 1.0, atol=1e-5)
+    # the mean of the four cells is the globally pooled feature (the paper's), for both trunk kinds
+    for name in ("tiny", "resnet18"):
+        trunk = build_trunk(name).eval()
+        images = torch.randn(2, 3, 64, 64)
+        with torch.no_grad():
+            cells = grid_features(trunk, images, 2).reshape(2, -1, 4)
+            torch.testing.assert_close(cells.mean(dim=2), grid_features(trunk, images, 1), atol=1e-5, rtol=1e-4)

@@ -42,6 +42,7 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
     assert counts[0] == 24 and counts[1] == 22 and counts == sorted(counts, reverse=True)
     assert report["scores"]["unreadable"] == {"truth": 2, "reported": 2, "matched": 2}
     assert {"out_of_domain", "near_duplicates", "near_duplicate_pairs"} <= set(report["scores"])
+    assert report["scores"]["near_duplicate_threshold"]["l2_normalized"] is True
     for name in ("cluster/gallery.html", "dedup/histogram.png", "dedup/groups.json", "review/batch_000.html",
                  "config.resolved.yaml", "cluster/retained.json", "dedup/retained.json"):
         assert (work / name).exists(), name
@@ -55,6 +56,21 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
     export.write_text(json.dumps({"kind": "review_decisions", "run_id": record["review_id"], "batch": 0,
                                   "decisions": decisions}))
     assert main(["filter", "review", "import", str(config_path), "--decisions", str(export)]) == 0
+    log = work / "review" / "decisions.jsonl"
+    lines = log.read_text()
+    capsys.readouterr()
+    # re-importing the same export is a no-op (the shared importer skips a known export_sha256)
+    assert main(["filter", "review", "import", str(config_path), "--decisions", str(export)]) == 0
+    assert "imported 0 decisions" in capsys.readouterr().out
+    assert log.read_text() == lines
+    # so is applying the cluster decisions again (the simulated reviewer's export is deterministic)
+    cluster_log = work / "cluster" / "decisions.jsonl"
+    cluster_lines = cluster_log.read_text()
+    retained = json.loads((work / "cluster" / "retained.json").read_text())
+    again = pipeline.stage_apply_clusters(config)
+    assert cluster_log.read_text() == cluster_lines and again["rows"] == retained["rows"]
+    assert pipeline.stage_apply_clusters(config, [str(work / "cluster" / "simulated_decisions.json")])["rows"] == \
+        retained["rows"] and cluster_log.read_text() == cluster_lines
     summary = pipeline.review_finalize(config)
     assert summary["accepted"] == len(rows) - 1 and summary["excluded"] == 1
     assert summary["pending"] == record["num_rows"] - len(rows)
@@ -88,10 +104,10 @@ def test_embed_stage_resumes_after_sigkill(tiny_stream, tmp_path):
 
     config_path = write_config(tmp_path, tiny_stream)
     command = [sys.executable, "-m", "amateur_drawings.cli.main", "filter", "embed", str(config_path),
-               "--set", "embed.steps=80", "embed.checkpoint_every_steps=1"]
+               "--set", "embed.steps=80", "embed.checkpoint_every_steps=1", "embed.log_every_steps=1"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    checkpoint = tmp_path / "work" / "embed" / "train" / "checkpoint.pt"
+    checkpoint = tmp_path / "work" / "embed" / "train" / "latest.pth"  # the one trainer's checkpoint
     deadline = time.monotonic() + 120
     while not checkpoint.exists() and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.2)
@@ -99,11 +115,12 @@ def test_embed_stage_resumes_after_sigkill(tiny_stream, tmp_path):
     process.send_signal(signal.SIGKILL)
     process.wait()
     assert checkpoint.exists(), "no checkpoint before the kill"
-    killed_at = torch.load(checkpoint, weights_only=False)["step"]
+    killed_at = torch.load(checkpoint, weights_only=False)["trainer"]["iteration"]
     assert 0 < killed_at < 80
     finished = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert finished.returncode == 0, finished.stderr[-2000:]
-    steps = [json.loads(line)["step"] for line in (checkpoint.parent / "train_log.jsonl").read_text().splitlines()]
+    records = [json.loads(line) for line in (checkpoint.parent / "metrics.jsonl").read_text().splitlines()]
+    steps = [r["iteration"] for r in records if r["kind"] == "train"]
     assert steps[-1] == 80 and killed_at + 1 in steps
     assert steps.count(1) == 1  # it never started over
     assert (tmp_path / "work" / "embed" / "features" / "manifest.json").exists()
