@@ -30,9 +30,11 @@ SHRINK: dict[str, list[tuple[str, str]]] = {
         ("amateur-drawings synth runs/seg_data", "--num 5"),
     ],
     "curate": [
-        ("amateur-drawings filter stream", "--num 40"),
-        ("amateur-drawings filter run", "--set embed.steps=4 embed.batch_size=8 embed.checkpoint_every_steps=2 "
-                                        "cluster.num_clusters=4"),
+        ("amateur-drawings filter stream", "--num 30 --long-side-px 96"),
+        ("amateur-drawings filter run", "--set embed.steps=2 embed.batch_size=8 embed.checkpoint_every_steps=2 "
+                                        "embed.eval_every_steps=2 embed.augment.resolution_px=32 "
+                                        "embed.cache_long_side_px=40 extract.pool_grid=1 cluster.num_clusters=3 "
+                                        "cluster.neighbour_clusters=1 review.thumbnail_px=32"),
     ],
 }
 
