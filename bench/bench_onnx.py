@@ -69,6 +69,8 @@ def main() -> None:
     parser.add_argument("--pose-size", default="96x128", help="pose input WxH")
     parser.add_argument("--pose-batch", type=int, default=8)
     parser.add_argument("--paper", action="store_true", help="paper sizes: R50 detector at 800 px, R50 pose 192x256")
+    parser.add_argument("--sweep-cpu", action="store_true",
+                        help="the CPU sweep's models: configs/models/maskrcnn_r18w16_cpu.yaml, pose_r18w32_cpu.yaml")
     args = parser.parse_args()
     if args.paper:
         args.detector_backbone, args.min_size = "resnet50", 800
@@ -89,9 +91,21 @@ def main() -> None:
         backbone=args.detector_backbone, freeze_trunk=False, min_size=args.min_size,
         max_size=int(args.min_size * 1.25), box_score_threshold=0.0, box_detections_per_img=args.detections,
     )
+    pose_config = PoseConfig(backbone=args.pose_backbone, input_size_wh=pose_wh)
+    long_side = max(128, int(args.min_size * 0.8))
+    if args.sweep_cpu:
+        from amateur_drawings.config import load_config
+
+        models = Path(__file__).resolve().parents[1] / "configs" / "models"
+        detector_config = load_config(models / "maskrcnn_r18w16_cpu.yaml", DetectorConfig).model.model_copy(
+            update={"box_score_threshold": 0.0, "box_detections_per_img": args.detections})
+        pose_config = load_config(models / "pose_r18w32_cpu.yaml", PoseConfig).model
+        pose_wh, long_side = tuple(pose_config.input_size_wh), detector_config.max_size
+        args.detector_backbone = f"{detector_config.backbone}w{detector_config.trunk_width}"
+        args.pose_backbone = f"{pose_config.backbone}w{pose_config.trunk_width}"
     detector = build_detector(detector_config).eval()
-    images = synthetic_detector_images(2, long_side_px=max(128, int(args.min_size * 0.8)))
-    pose_model = build_pose_model(PoseConfig(backbone=args.pose_backbone, input_size_wh=pose_wh)).eval()
+    images = synthetic_detector_images(2, long_side_px=long_side)
+    pose_model = build_pose_model(pose_config).eval()
     crops = synthetic_pose_crops(args.pose_batch, pose_wh)
 
     with tempfile.TemporaryDirectory() as scratch:
@@ -99,6 +113,7 @@ def main() -> None:
         export_detector(detector, detector_path, images, config_sha256="bench")
         export_pose(pose_model, pose_path, crops, config_sha256="bench")
         int8 = quantize_int8(pose_path, "pose", crops)
+        detector_int8 = quantize_int8(detector_path, "detector", images)
 
         print(f"{'model':28s} {'input':>16s} {'baseline ms':>12s} {'ours ms':>9s} {'ratio':>7s}")
         session = _session(detector_path, threads)
@@ -108,6 +123,14 @@ def main() -> None:
             baseline = _median_ms(lambda: detector([image]), args.repeats)
         ours = _median_ms(lambda: session.run(None, feed), args.repeats)
         _row(f"detector {args.detector_backbone} (ORT fp32)", "x".join(map(str, image.shape)), baseline, ours)
+        if detector_int8["ok"]:
+            session_int8 = _session(int8_path(detector_path), threads)
+            ours_int8 = _median_ms(lambda: session_int8.run(None, feed), args.repeats)
+            _row(f"detector {args.detector_backbone} (ORT int8)", "x".join(map(str, image.shape)), baseline, ours_int8)
+            print(f"int8 detector: size {detector_int8['size_bytes'] / 1e6:.1f} MB vs "
+                  f"{detector_int8['float_size_bytes'] / 1e6:.1f} MB (random weights: detections not comparable)")
+        else:
+            print(f"int8 detector: quantisation failed: {detector_int8['error']}")
 
         session = _session(pose_path, threads)
         feed = {"image": crops.numpy()}

@@ -6,7 +6,12 @@ step time is the median time between finished iterations, so model building, the
 the final evaluation are left out. Also reported: how fast the DataLoader alone delivers samples, against how fast
 training consumes them (data loading is not the bottleneck when the first is much larger).
 
-    python bench/bench_trainer.py [--iterations 30] [--batch-size 4] [--rounds 2] [--torch-threads 2]
+Then, at the CPU sweep configs (``configs/train/maskrcnn_r18w16_sweep_cpu.yaml``, ``pose_r18w32_sweep_cpu.yaml``)
+on real synthetic photos (written to a temporary folder, 128 px, unless ``--data DIR`` names one): the training
+dataset's DataLoader throughput (decode, augment, collate, with the config's ``num_workers``) against the samples per
+second a training step consumes. ``--skip-real`` leaves that part out.
+
+    python bench/bench_trainer.py [--iterations 30] [--batch-size 4] [--rounds 2] [--torch-threads 2] [--data DIR]
 """
 
 from __future__ import annotations
@@ -130,12 +135,72 @@ def loader_rate(dataset: Dataset, batch_size: int, collate) -> float:
     return count / (time.perf_counter() - started)
 
 
+REPO = Path(__file__).resolve().parents[1]
+SWEEP_CONFIGS = (REPO / "configs/train/maskrcnn_r18w16_sweep_cpu.yaml", REPO / "configs/train/pose_r18w32_sweep_cpu.yaml")
+
+
+def real_data_rates(data_dir: Path | None, steps: int = 8) -> None:
+    """DataLoader samples/s vs training samples/s at the CPU sweep configs, on synthetic photos."""
+    from amateur_drawings.coco import load_coco
+    from amateur_drawings.splits import SplitConfig, make_splits, write_splits
+    from training.config import TrainConfig
+    from training.tasks import build_task
+
+    with tempfile.TemporaryDirectory() as scratch:
+        if data_dir is None:
+            from amateur_drawings.synth import SynthConfig, write_dataset
+
+            data_dir = Path(scratch) / "data"
+            write_dataset(data_dir, 48, seed=0, workers=1, progress=False, noisy=False,
+                          config=SynthConfig.model_validate({"photo": {"image_long_side_px": 128}}))
+        annotations = data_dir / "annotations.json"
+        dataset = load_coco(annotations)
+        splits = Path(scratch) / "splits"
+        write_splits(make_splits(dataset.image_ids, SplitConfig(val_size=8, pool_size=len(dataset) - 8,
+                                                                train_sizes=(len(dataset) - 8,))),
+                     splits, source=str(annotations))
+        for path in SWEEP_CONFIGS:
+            overrides = [f"data.annotations={annotations}", f"data.images_dir={data_dir / 'images'}",
+                         f"data.splits_dir={splits}", f"data.train_size={len(dataset) - 8}"]
+            config = load_config(path, TrainConfig, overrides).model
+            task = build_task(config)
+            train_set = task.train_dataset()
+            batch = config.data.batch_size
+            loader = DataLoader(train_set, batch_size=batch, shuffle=True, collate_fn=task.collate,
+                                num_workers=config.data.num_workers)
+            started = time.perf_counter()
+            count = 0
+            for images in loader:
+                count += len(images[0]) if isinstance(images, (tuple, list)) else len(images["image"])
+            load_rate = count / (time.perf_counter() - started)
+            torch.manual_seed(0)
+            model = task.build_model()
+            model.train()
+            optimizer = torch.optim.SGD(model.parameters(), lr=1e-3, momentum=0.9)
+            batches = [task.collate([train_set[(i * batch + j) % len(train_set)] for j in range(batch)])
+                       for i in range(steps)]
+            times = []
+            for samples in batches:
+                started = time.perf_counter()
+                loss = sum(task.loss(model, samples, torch.device("cpu")).values())
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                times.append(time.perf_counter() - started)
+            step_s = statistics.median(times[2:])
+            print(f"{path.name}: {task.name}, batch {batch}, num_workers {config.data.num_workers}: data loading "
+                  f"{load_rate:.0f} samples/s; training step {step_s * 1000:.0f} ms = {batch / step_s:.1f} samples/s; "
+                  f"loading is {load_rate / (batch / step_s):.1f}x what training consumes")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--iterations", type=int, default=30)
     parser.add_argument("--batch-size", type=int, default=4)
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--torch-threads", type=int, default=None)
+    parser.add_argument("--data", type=Path, default=None, help="synthetic data dir (annotations.json, images/)")
+    parser.add_argument("--skip-real", action="store_true", help="leave out the CPU sweep configs' real-data part")
     args = parser.parse_args()
     if args.torch_threads:
         torch.set_num_threads(args.torch_threads)
@@ -164,6 +229,9 @@ def main() -> None:
     print(f"overhead ratio trainer / bare: {ours_s / bare_s:.3f} (goal <= 1.05)")
     rate = loader_rate(dataset, args.batch_size, task.collate)
     print(f"data loading alone: {rate:.0f} samples/s, {rate / (args.batch_size / ours_s):.1f}x what training consumes")
+    if not args.skip_real:
+        print(f"CPU sweep configs on synthetic photos (threads {torch.get_num_threads()}):")
+        real_data_rates(args.data)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -79,6 +79,9 @@ class ScheduleConfig(StrictModel):
     warmup_iterations: int = Field(500, ge=0)
     warmup_ratio: float = Field(0.001, gt=0, le=1)
     step_epochs: tuple[int, ...] = (8, 11)
+    #: Further lr steps at these (0-based) iterations: a schedule that does not depend on the training set size,
+    #: for fixed-iteration-budget runs (training-set-size sweeps at CPU scale).
+    step_iterations: tuple[int, ...] = ()
     gamma: float = Field(0.1, gt=0)
 
 

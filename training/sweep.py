@@ -72,6 +72,10 @@ class SweepConfig(StrictModel):
     #: How the splits are drawn when ``splits_dir`` is None; ``train_sizes`` is taken from ``sizes``.
     splits: SplitConfig = SplitConfig()
     synthetic: SyntheticDataConfig | None = None
+    #: False: once a run has written its results.json, delete its training state (latest.pth: weights, optimizer,
+    #: RNG; needed only to resume) and keep best.pth (the best weights, what export reads). Unfinished runs keep
+    #: theirs, so a killed sweep still resumes.
+    keep_training_state: bool = True
 
     @field_validator("sizes", "seeds")
     @classmethod
@@ -170,7 +174,66 @@ def run_sweep(
         logger.info("[%d/%d] %s size %s seed %d -> %s", number, len(runs), run.task, run.size, run.seed, run.work_dir)
         task = config.tasks[run.task]  # type: ignore[index]
         train_one(Path(task.config), run_overrides(config, run, splits_dir), run.work_dir, progress)
+        if not config.keep_training_state:
+            prune_training_state(run)
+    if not config.keep_training_state:
+        for run in runs:  # runs finished by an earlier invocation that kept theirs
+            prune_training_state(run)
     return gather(sweep_dir, runs)
+
+
+def run_sweep_file(
+    config_path: str | os.PathLike, sweep_dir: str | os.PathLike, overrides: tuple[str, ...] | list[str] = (),
+    progress: bool = True,
+) -> dict[str, Path]:
+    """:func:`run_sweep` of a sweep config file (``configs/sweep/*.yaml``) with ``--set`` style ``overrides``."""
+    return run_sweep(load_config(config_path, SweepConfig, list(overrides)), sweep_dir, progress=progress)
+
+
+def prune_training_state(run: Run) -> bool:
+    """Delete ``run``'s ``latest.pth`` when the run is over (``results.json`` and ``best.pth`` written); True if
+    one was deleted. A run without results keeps it: it is what the run resumes from."""
+    from training.trainer import BEST_FILE, CHECKPOINT_FILE, RESULTS_FILE
+
+    state = run.work_dir / CHECKPOINT_FILE
+    if not (run.work_dir / RESULTS_FILE).is_file() or not (run.work_dir / BEST_FILE).is_file() or not state.exists():
+        return False
+    state.unlink()
+    logger.info("%s: run finished, training state deleted (keep_training_state: false)", state)
+    return True
+
+
+@dataclass(frozen=True)
+class BestRun:
+    task: str
+    size: int
+    seed: int
+    checkpoint: Path  # the run's best.pth (model checkpoint format of training.models)
+    metric: str
+    value: float
+
+
+def best_checkpoints(sweep_dir: str | os.PathLike, config: SweepConfig | None = None) -> dict[str, BestRun]:
+    """Per task, the run to export from a (finished or partial) sweep: the largest training set with a finished
+    run, and among its seeds the best validation metric (bbox mAP / keypoints mAP). Noisy runs are not chosen.
+
+    ``config`` defaults to the sweep's own ``config.resolved.yaml``. Export a choice with
+    ``training.export.export_checkpoint(best.checkpoint, out_path)``."""
+    sweep_dir = Path(sweep_dir)
+    if config is None:
+        config = load_config(sweep_dir / "config.resolved.yaml", SweepConfig).model
+    chosen: dict[str, BestRun] = {}
+    for run in plan(config, sweep_dir):
+        results = _read_results(run)
+        checkpoint = run.work_dir / "best.pth"
+        if run.size == NOISY or results is None or results.get("best_metric") is None or not checkpoint.is_file():
+            continue
+        candidate = BestRun(run.task, int(run.size), run.seed, checkpoint, results["metric"],
+                            float(results["best_metric"]))
+        current = chosen.get(run.task)
+        if current is None or (candidate.size, candidate.value) > (current.size, current.value):
+            chosen[run.task] = candidate
+    return chosen
 
 
 # --- Results -----------------------------------------------------------------------------------------------------

@@ -185,7 +185,8 @@ def lr_factor(iteration: int, iterations_per_epoch: int, config: TrainConfig) ->
     """mmcv's step schedule with linear warm-up, as a factor of the base lr at (0-based) ``iteration``."""
     schedule = config.schedule
     epoch = iteration // iterations_per_epoch
-    factor = schedule.gamma ** sum(epoch >= step for step in schedule.step_epochs)
+    steps = sum(epoch >= step for step in schedule.step_epochs) + sum(iteration >= s for s in schedule.step_iterations)
+    factor = schedule.gamma ** steps
     if iteration < schedule.warmup_iterations:
         factor *= 1.0 - (1.0 - iteration / schedule.warmup_iterations) * (1.0 - schedule.warmup_ratio)
     return factor

@@ -1,21 +1,26 @@
-# CPU scale (2 cores, a few minutes): the Table 1 experiment on a small synthetic dataset written on first use.
-# Tiny trunks, 128-px photos, a handful of iterations per run: it exercises the pipeline, not the paper's numbers.
+# CPU scale (2 cores, ~10 minutes): the Table 1 experiment on a synthetic dataset written on first use (200 photos of
+# drawings, 128 px long side, exact labels), one seed, training sets of 10, 40 and 160 images, val 40.
+# Models trained from scratch (no weights files): configs/train/maskrcnn_r18w16_sweep_cpu.yaml (~1.9M weights) and
+# configs/train/pose_r18w32_sweep_cpu.yaml (~3.2M). Every run of a task has the same fixed budget (detector: 300
+# iterations of batch 4, lr step at 240, val every 60; pose: 200 iterations of batch 16, step at 160, val every 40)
+# and stops early after 2 evaluations without improvement; best.pth holds its best weights. So the sizes differ only in how
+# many distinct images the same number of gradient steps sees (the paper: each size trained to convergence with
+# early stopping on val mAP). Training state (latest.pth) is deleted once a run has written its results.
+#   amateur-drawings sweep configs/sweep/synthetic_cpu.yaml            # more seeds: --set seeds=[0,1]
 annotations: work_dirs/synthetic_cpu_data/annotations.json
 images_dir: work_dirs/synthetic_cpu_data/images
-noisy_annotations: work_dirs/synthetic_cpu_data/annotations_noisy.json
 synthetic:
-  num_images: 24
+  num_images: 200
   image_long_side_px: 128
+  workers: 2
 splits:
-  val_size: 4
-  pool_size: 20
-sizes: [5, 20]
-seeds: [0, 1]
+  val_size: 40
+  pool_size: 160
+sizes: [10, 40, 160]
+seeds: [0]
+keep_training_state: false
 tasks:
   detector:
-    config: configs/train/maskrcnn_r18_synthetic.yaml
-    overrides: ["schedule.max_iterations=1", "task.min_size=96", "task.max_size=128", "task.model.min_size=96",
-                "task.model.max_size=128", "evaluation.interval_epochs=0", "data.val_batch_size=4"]
+    config: configs/train/maskrcnn_r18w16_sweep_cpu.yaml
   pose:
-    config: configs/train/pose_r18_synthetic.yaml
-    overrides: ["schedule.max_iterations=6", "evaluation.interval_epochs=0"]
+    config: configs/train/pose_r18w32_sweep_cpu.yaml

@@ -16,6 +16,13 @@ task:
     rpn_pre_nms_top_n_test: 150
     rpn_post_nms_top_n_test: 150
     box_batch_size_per_image: 64
+    # Narrow heads (torchvision: FPN 256, box MLP 1024, mask head 4 x 256): the mask head on the positive RoIs
+    # dominated the CPU step and the 12.5M-weight box MLP the checkpoint (latest.pth 247 MB -> ~100 MB). The trunk
+    # stays ResNet-18 (width 64), so backbone_weights (resnet18-f37072fd.pth) still fit.
+    fpn_channels: 64
+    box_head_dim: 256
+    mask_head_channels: 64
+    mask_head_layers: 2
   min_size: 128
   max_size: 192
 data:

@@ -231,7 +231,8 @@ def test_checkpoint_round_trip(tmp_path):
         load_model_from_checkpoint(tmp_path / "bad.pt")
 
 
-@pytest.mark.parametrize("name", ["maskrcnn_r50_fpn_paper", "maskrcnn_r18_cpu", "pose_r50_paper", "pose_r18_cpu"])
+@pytest.mark.parametrize("name", ["maskrcnn_r50_fpn_paper", "maskrcnn_r18_cpu", "maskrcnn_r18w16_cpu", "pose_r50_paper",
+                                  "pose_r18_cpu", "pose_r18w32_cpu"])
 def test_model_configs_validate(name):
     from amateur_drawings.config import load_config
 
@@ -253,3 +254,49 @@ def test_detector_sampling_counts_come_from_the_config():
     assert model.roi_heads.fg_bg_sampler.batch_size_per_image == 16
     assert model.rpn.fg_bg_sampler.batch_size_per_image == 32
     assert model.rpn._post_nms_top_n["training"] == 64
+
+
+def test_default_detector_has_torchvision_maskrcnn_keys_and_shapes():
+    reference = torchvision.models.detection.maskrcnn_resnet50_fpn(weights=None, weights_backbone=None).state_dict()
+    own = build_detector(DetectorConfig(freeze_trunk=False)).state_dict()
+    assert set(own) == set(reference)
+    assert all(own[k].shape == v.shape for k, v in reference.items() if not k.startswith(CLASS_SPECIFIC))
+
+
+CLASS_SPECIFIC = ("roi_heads.box_predictor.", "roi_heads.mask_predictor.mask_fcn_logits.")
+
+
+def test_slim_detector_trains_and_is_small():
+    from training.models.trunks import resnet_trunk
+
+    config = DetectorConfig(backbone="resnet18", trunk_width=16, freeze_trunk=False, min_size=64, max_size=96,
+                            fpn_channels=32, box_head_dim=64, mask_head_channels=32, mask_head_layers=2,
+                            box_batch_size_per_image=16)
+    model = build_detector(config)
+    assert sum(p.numel() for p in model.parameters()) < 1.5e6
+    assert model.backbone.body.layer4[-1].conv2.out_channels == 128 and model.backbone.out_channels == 32
+    assert model.roi_heads.box_predictor.cls_score.in_features == 64
+    assert len(model.roi_heads.mask_head) == 2
+    images, targets = _synthetic_batch(2)
+    losses = model(images, targets)
+    sum(losses.values()).backward()
+    assert all(torch.isfinite(v) for v in losses.values())
+    assert sum(p.numel() for p in resnet_trunk("resnet18").parameters()) == sum(
+        p.numel() for p in torchvision.models.resnet18().parameters())
+
+
+def test_narrow_trunks_reject_weights_files(tmp_path):
+    weights = WeightsFile(path=tmp_path / "w.pth", sha256="abcd1234")
+    with pytest.raises(pydantic.ValidationError, match="trunk_width"):
+        DetectorConfig(backbone="resnet18", trunk_width=32, backbone_weights=weights, freeze_trunk=False)
+    with pytest.raises(pydantic.ValidationError, match="head widths"):
+        DetectorConfig(backbone="resnet18", fpn_channels=64, weights=weights)
+    with pytest.raises(pydantic.ValidationError, match="trunk_width"):
+        PoseConfig(backbone="resnet18", trunk_width=32, backbone_weights=weights)
+
+
+def test_narrow_pose_model_forward_shapes():
+    model = build_pose_model(PoseConfig(backbone="resnet18", trunk_width=16, input_size_wh=(64, 96),
+                                        deconv_channels=32))
+    assert model(torch.zeros(2, 3, 96, 64)).shape == (2, 17, 24, 16)
+    assert sum(p.numel() for p in model.parameters()) < 1e6

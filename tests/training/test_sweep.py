@@ -99,3 +99,63 @@ def test_sweep_configs_in_the_repository_load():
         config = load_config(path, SweepConfig).model
         for task in config.tasks.values():
             assert (REPO / task.config).is_file(), task.config
+
+
+class FakeTrainingWithCheckpoints(FakeTraining):
+    """FakeTraining that also writes latest.pth / best.pth and results.json's metric fields, as the trainer does."""
+
+    def __call__(self, train_config: Path, overrides: list[str], work_dir: Path, progress: bool):
+        super().__call__(train_config, overrides, work_dir, progress)
+        (work_dir / "latest.pth").write_bytes(b"state")
+        (work_dir / "best.pth").write_bytes(b"weights")
+        results = json.loads((work_dir / "results.json").read_text())
+        metric = "bbox_mAP" if "maskrcnn" in train_config.name else "keypoints_mAP"
+        results.update(metric=metric, best_metric=results["best_metrics"][metric])
+        (work_dir / "results.json").write_text(json.dumps(results))
+
+
+def test_keep_training_state_false_deletes_latest_of_finished_runs_only(tmp_path, synthetic_data):
+    resolved = load_config(_sweep_yaml(tmp_path, synthetic_data, "keep_training_state: false\n"), SweepConfig)
+    sweep_dir = tmp_path / "sweep"
+    unfinished = sweep_dir / "pose/size_5/seed_1"
+    unfinished.mkdir(parents=True)
+    (unfinished / "latest.pth").write_bytes(b"half-done state")
+
+    fake = FakeTrainingWithCheckpoints()
+
+    def train_one(train_config, overrides, work_dir, progress):
+        if work_dir == unfinished:  # killed mid-run: its state must survive for the resume
+            return None
+        return fake(train_config, overrides, work_dir, progress)
+
+    run_sweep(resolved, sweep_dir, train_one=train_one)
+    assert (unfinished / "latest.pth").read_bytes() == b"half-done state"
+    finished = sweep_dir / "detector/size_5/seed_0"
+    assert (finished / "best.pth").is_file() and (finished / "results.json").is_file()
+    assert not (finished / "latest.pth").exists()
+    assert not list(sweep_dir.glob("*/*/*/latest.pth"))[1:]  # only the unfinished run keeps one
+
+
+def test_best_checkpoints_pick_the_largest_training_set_then_the_best_seed(tmp_path, synthetic_data):
+    from training.sweep import best_checkpoints
+
+    resolved = load_config(_sweep_yaml(tmp_path, synthetic_data), SweepConfig)
+    sweep_dir = tmp_path / "sweep"
+    run_sweep(resolved, sweep_dir, train_one=FakeTrainingWithCheckpoints())
+    chosen = best_checkpoints(sweep_dir)
+    assert set(chosen) == {"detector", "pose"}
+    for task, best in chosen.items():
+        assert (best.size, best.seed) == (5, 1)  # size 5 beats 2; seed 1 scores 0.01 more; noisy is never chosen
+        assert best.checkpoint == sweep_dir / task / "size_5/seed_1/best.pth"
+        assert best.value == pytest.approx(0.51)
+    assert best_checkpoints(sweep_dir, resolved.model)["pose"].metric == "keypoints_mAP"
+
+
+def test_run_sweep_file_loads_the_config_and_its_overrides(tmp_path, synthetic_data, monkeypatch):
+    import training.sweep as sweep
+
+    seen = {}
+    monkeypatch.setattr(sweep, "run_sweep", lambda resolved, sweep_dir, progress: seen.update(
+        sizes=resolved.model.sizes, progress=progress) or {})
+    sweep.run_sweep_file(_sweep_yaml(tmp_path, synthetic_data), tmp_path / "s", ["sizes=[2]"], progress=False)
+    assert seen == {"sizes": (2,), "progress": False}

@@ -127,6 +127,9 @@ def test_schedule_warmup_then_steps_and_linear_lr_scaling(toy_config: Path):
     assert factors == pytest.approx([0.2, 0.6, 1.0, 1.0, 0.5, 0.5, 0.25])
     assert scaled_lr(config, 4) == pytest.approx(0.05)
     assert scaled_lr(config, 16) == pytest.approx(0.2)  # 4x the reference batch, 4x the lr
+    by_iteration = load_config(toy_config, ToyTrainConfig, ["schedule.warmup_iterations=0", "schedule.step_epochs=[]",
+                                                           "schedule.step_iterations=[15]"]).model
+    assert [lr_factor(i, 10, by_iteration) for i in (0, 14, 15, 40)] == pytest.approx([1.0, 1.0, 0.5, 0.5])
     unscaled = load_config(toy_config, ToyTrainConfig, ["optimizer.scale_lr=false"]).model
     assert scaled_lr(unscaled, 16) == pytest.approx(0.05)
 

@@ -25,13 +25,14 @@ from pydantic import Field, model_validator
 from torch import nn
 from torchvision.models.detection import MaskRCNN
 from torchvision.models.detection.anchor_utils import AnchorGenerator
-from torchvision.models.detection.backbone_utils import mobilenet_backbone, resnet_fpn_backbone
-from torchvision.models.detection.faster_rcnn import FastRCNNPredictor
-from torchvision.models.detection.mask_rcnn import MaskRCNNPredictor
-from torchvision.ops import FrozenBatchNorm2d
+from torchvision.models.detection.backbone_utils import _resnet_fpn_extractor, mobilenet_backbone
+from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
+from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredictor
+from torchvision.ops import FeaturePyramidNetwork, FrozenBatchNorm2d
 
 from amateur_drawings.coco.schema import CATEGORY_NAME
 from amateur_drawings.config import StrictModel
+from training.models.trunks import DEFAULT_WIDTH, resnet_trunk
 from training.weights import WeightsFile, apply_state_dict, load_state_dict
 
 #: Index 0 is the background, as in every torchvision detector.
@@ -64,6 +65,16 @@ class DetectorConfig(StrictModel):
     rpn_post_nms_top_n_test: int = Field(1000, ge=1)
     rpn_batch_size_per_image: int = Field(256, ge=1)
     box_batch_size_per_image: int = Field(512, ge=1)
+    #: ResNet stage width (torchvision: 64; 32 halves every stage, about a quarter of the compute). Only 64 fits
+    #: published weights; CPU-scale configs from scratch use less. Not used by mobilenet_v3_large.
+    trunk_width: int = Field(DEFAULT_WIDTH, ge=8)
+    #: Head widths (torchvision's defaults: FPN 256 channels, box head MLP 1024, mask head 4 convs of 256). CPU-scale
+    #: configs from scratch narrow them: at 256 channels the mask head on the positive RoIs dominates a CPU step,
+    #: and the 12.5M-weight box MLP dominates the checkpoint. Other widths cannot load COCO ``weights``.
+    fpn_channels: int = Field(256, ge=8)
+    box_head_dim: int = Field(1024, ge=8)
+    mask_head_channels: int = Field(256, ge=8)
+    mask_head_layers: int = Field(4, ge=1)
 
     @model_validator(mode="after")
     def _frozen_needs_weights(self) -> "DetectorConfig":
@@ -73,12 +84,32 @@ class DetectorConfig(StrictModel):
                 "backbone_weights is set (a randomly initialised frozen trunk gives non-finite losses); "
                 "set freeze_trunk: false for a from-scratch config, or give a weights file"
             )
+        default_heads = (self.fpn_channels, self.box_head_dim, self.mask_head_channels, self.mask_head_layers) == (
+            256, 1024, 256, 4)
+        if self.trunk_width != DEFAULT_WIDTH and (self.weights is not None or self.backbone_weights is not None):
+            raise ValueError(f"trunk_width {self.trunk_width}: no weights file fits a trunk of width other than "
+                             f"{DEFAULT_WIDTH}; drop weights / backbone_weights (train from scratch)")
+        if self.weights is not None and not default_heads:
+            raise ValueError(
+                "weights is a full Mask R-CNN state dict, which fits only the default head widths (fpn_channels 256, "
+                "box_head_dim 1024, mask_head_channels 256, mask_head_layers 4); use backbone_weights instead"
+            )
         if self.min_size > self.max_size:
             raise ValueError(f"min_size {self.min_size} is larger than max_size {self.max_size}")
         return self
 
 
 def _trunk(config: DetectorConfig) -> nn.Module:
+    trunk_and_fpn = _trunk_256(config)
+    if config.fpn_channels != trunk_and_fpn.out_channels:
+        fpn = trunk_and_fpn.fpn
+        in_channels = [block[0].in_channels for block in fpn.inner_blocks]
+        trunk_and_fpn.fpn = FeaturePyramidNetwork(in_channels, config.fpn_channels, extra_blocks=fpn.extra_blocks)
+        trunk_and_fpn.out_channels = config.fpn_channels
+    return trunk_and_fpn
+
+
+def _trunk_256(config: DetectorConfig) -> nn.Module:
     norm_layer = FrozenBatchNorm2d if config.freeze_trunk else nn.BatchNorm2d
     if config.backbone == "mobilenet_v3_large":
         # MobileNetV3-Large has 6 stages (torchvision's count); trainable_layers=6 trains all of them.
@@ -87,10 +118,9 @@ def _trunk(config: DetectorConfig) -> nn.Module:
             backbone_name="mobilenet_v3_large", weights=None, fpn=True, norm_layer=mobilenet_norm,
             trainable_layers=0 if config.freeze_trunk else 6,
         )
-    return resnet_fpn_backbone(
-        backbone_name=config.backbone, weights=None, norm_layer=norm_layer,
-        trainable_layers=0 if config.freeze_trunk else 5,
-    )
+    # torchvision's resnet_fpn_backbone, with the trunk's width a parameter.
+    trunk = resnet_trunk(config.backbone, config.trunk_width, norm_layer=norm_layer)
+    return _resnet_fpn_extractor(trunk, trainable_layers=0 if config.freeze_trunk else 5)
 
 
 def _trunk_state_from_imagenet(config: DetectorConfig, state: dict) -> dict:
@@ -111,9 +141,16 @@ def build_detector(config: DetectorConfig, *, load_weights: bool = True) -> Mask
     if config.backbone == "mobilenet_v3_large":
         # Two FPN levels plus the pool level, as torchvision's fasterrcnn_mobilenet_v3_large_fpn.
         extra["rpn_anchor_generator"] = AnchorGenerator(((32, 64, 128, 256, 512),) * 3, ((0.5, 1.0, 2.0),) * 3)
+    channels, resolution = config.fpn_channels, 7  # MultiScaleRoIAlign's box output size in torchvision
+    mask_channels = config.mask_head_channels
     model = MaskRCNN(
         trunk_and_fpn,
-        num_classes=NUM_CLASSES,
+        num_classes=None,
+        # The class-specific layers are the 2-class (background, human figure) predictors given here.
+        box_head=TwoMLPHead(channels * resolution**2, config.box_head_dim),
+        box_predictor=FastRCNNPredictor(config.box_head_dim, NUM_CLASSES),
+        mask_head=MaskRCNNHeads(channels, (mask_channels,) * config.mask_head_layers, 1),
+        mask_predictor=MaskRCNNPredictor(mask_channels, mask_channels, NUM_CLASSES),
         min_size=config.min_size,
         max_size=config.max_size,
         box_score_thresh=config.box_score_threshold,
@@ -126,9 +163,6 @@ def build_detector(config: DetectorConfig, *, load_weights: bool = True) -> Mask
         box_batch_size_per_image=config.box_batch_size_per_image,
         **extra,
     )
-    # MaskRCNN builds these already for NUM_CLASSES; named here so a reader sees which layers are class-specific.
-    model.roi_heads.box_predictor = FastRCNNPredictor(1024, NUM_CLASSES)
-    model.roi_heads.mask_predictor = MaskRCNNPredictor(256, 256, NUM_CLASSES)
 
     if load_weights and config.weights is not None:
         what = f"detector weights ({config.backbone})"

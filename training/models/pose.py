@@ -19,16 +19,15 @@ from typing import Literal
 
 import numpy as np
 import torch
-from pydantic import model_validator
+from pydantic import Field, model_validator
 from torch import Tensor, nn
-from torchvision.models import resnet
 
 from amateur_drawings.coco.schema import NUM_KEYPOINTS, flip_index
 from amateur_drawings.config import StrictModel
 from amateur_drawings.datasets.heatmaps import heatmaps_to_keypoints
+from training.models.trunks import DEFAULT_WIDTH, resnet_trunk, trunk_channels
 from training.weights import WeightsFile, apply_state_dict, load_state_dict
 
-_TRUNK_CHANNELS = {"resnet18": 512, "resnet34": 512, "resnet50": 2048}
 _TRUNK_STRIDE = 32
 
 
@@ -38,6 +37,8 @@ class PoseConfig(StrictModel):
     backbone: Literal["resnet50", "resnet34", "resnet18"] = "resnet50"
     #: An ImageNet state dict (torchvision ``resnet*`` format); None trains from random initialisation.
     backbone_weights: WeightsFile | None = None
+    #: ResNet stage width (torchvision: 64). Only 64 fits ImageNet files; CPU-scale configs from scratch use less.
+    trunk_width: int = Field(DEFAULT_WIDTH, ge=8)
     input_size_wh: tuple[int, int] = (192, 256)
     heatmap_stride: int = 4
     deconv_layers: int = 3
@@ -47,6 +48,9 @@ class PoseConfig(StrictModel):
 
     @model_validator(mode="after")
     def _check_geometry(self) -> "PoseConfig":
+        if self.trunk_width != DEFAULT_WIDTH and self.backbone_weights is not None:
+            raise ValueError(f"trunk_width {self.trunk_width}: ImageNet files fit only width {DEFAULT_WIDTH}; "
+                             "drop backbone_weights (train from scratch)")
         if self.deconv_kernel not in (2, 3, 4):
             raise ValueError(f"deconv_kernel must be 2, 3 or 4 (SimpleBaseline's choices), got {self.deconv_kernel}")
         if _TRUNK_STRIDE % (2**self.deconv_layers) or _TRUNK_STRIDE // 2**self.deconv_layers != self.heatmap_stride:
@@ -69,7 +73,7 @@ class PoseModel(nn.Module):
 
     def __init__(self, config: PoseConfig):
         super().__init__()
-        trunk = getattr(resnet, config.backbone)(weights=None)
+        trunk = resnet_trunk(config.backbone, config.trunk_width)
         # The classifier's layers minus avgpool/fc, under their torchvision names so ImageNet files load as they are.
         self.backbone = nn.Sequential(OrderedDict(
             (name, getattr(trunk, name))
@@ -77,7 +81,7 @@ class PoseModel(nn.Module):
         ))
         padding, output_padding = {4: (1, 0), 3: (1, 1), 2: (0, 0)}[config.deconv_kernel]
         layers: list[nn.Module] = []
-        channels = _TRUNK_CHANNELS[config.backbone]
+        channels = trunk_channels(config.backbone, config.trunk_width)
         for _ in range(config.deconv_layers):
             layers += [
                 nn.ConvTranspose2d(channels, config.deconv_channels, config.deconv_kernel, stride=2, padding=padding,
