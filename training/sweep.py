@@ -155,6 +155,18 @@ def _train_one(train_config: Path, overrides: list[str], work_dir: Path, progres
     return train(build_task(resolved.model), resolved.model, work_dir, resolved=resolved, progress=progress)
 
 
+TOOLKIT_DIR = Path(__file__).resolve().parents[1]
+
+
+def resolve_config_path(path: str | os.PathLike) -> Path:
+    """A config file: as given (absolute, or relative to the working directory), else relative to the
+    toolkit's folder, so the shipped sweep configs (``configs/train/...``) work from any working directory."""
+    candidate = Path(path)
+    if candidate.is_absolute() or candidate.exists() or not (TOOLKIT_DIR / candidate).exists():
+        return candidate
+    return TOOLKIT_DIR / candidate
+
+
 def run_sweep(
     resolved: ResolvedConfig[SweepConfig],
     sweep_dir: str | os.PathLike,
@@ -173,7 +185,7 @@ def run_sweep(
             continue
         logger.info("[%d/%d] %s size %s seed %d -> %s", number, len(runs), run.task, run.size, run.seed, run.work_dir)
         task = config.tasks[run.task]  # type: ignore[index]
-        train_one(Path(task.config), run_overrides(config, run, splits_dir), run.work_dir, progress)
+        train_one(resolve_config_path(task.config), run_overrides(config, run, splits_dir), run.work_dir, progress)
         if not config.keep_training_state:
             prune_training_state(run)
     if not config.keep_training_state:

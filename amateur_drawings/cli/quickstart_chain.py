@@ -35,15 +35,6 @@ class ChainResult:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
-def _config_path(path: str) -> Path:
-    candidate = Path(path)
-    if candidate.is_absolute() or candidate.exists():
-        return candidate
-    if (TOOLKIT_DIR / candidate).exists():
-        return TOOLKIT_DIR / candidate
-    raise AmateurDrawingsError(f"chain.sweep_config: {path} not found (from {Path.cwd()} or {TOOLKIT_DIR})")
-
-
 def _stamp(path: Path) -> dict:
     stat = path.stat()
     return {"path": str(path), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
@@ -61,7 +52,7 @@ def run_chain(data: QuickstartResult, chain: ChainConfig, workers: int, progress
     from eval.report import build_report
     from eval.success import evaluate_sweep
     from eval.tables import write_tables
-    from training.sweep import run_sweep_file
+    from training.sweep import resolve_config_path, run_sweep_file
 
     out = data.out_dir
     sweep_dir = out / "sweep"
@@ -79,7 +70,10 @@ def run_chain(data: QuickstartResult, chain: ChainConfig, workers: int, progress
     start = time.perf_counter()
     overrides = [f"annotations={data.annotations}", f"images_dir={data.images_dir}",
                  f"splits_dir={data.splits_index.parent}", *chain.sweep_overrides]
-    run_sweep_file(_config_path(chain.sweep_config), sweep_dir, overrides, progress=progress)
+    sweep_config = resolve_config_path(chain.sweep_config)
+    if not sweep_config.is_file():
+        raise AmateurDrawingsError(f"chain.sweep_config: {chain.sweep_config} not found (from {Path.cwd()})")
+    run_sweep_file(sweep_config, sweep_dir, overrides, progress=progress)
     timed("sweep", start)
 
     start = time.perf_counter()

@@ -159,3 +159,16 @@ def test_run_sweep_file_loads_the_config_and_its_overrides(tmp_path, synthetic_d
         sizes=resolved.model.sizes, progress=progress) or {})
     sweep.run_sweep_file(_sweep_yaml(tmp_path, synthetic_data), tmp_path / "s", ["sizes=[2]"], progress=False)
     assert seen == {"sizes": (2,), "progress": False}
+
+
+def test_shipped_relative_config_paths_resolve_from_any_working_directory(tmp_path, monkeypatch):
+    from training.sweep import resolve_config_path
+
+    monkeypatch.chdir(tmp_path)
+    found = resolve_config_path("configs/train/pose_r18w32_sweep_cpu.yaml")
+    assert found.is_absolute() and found.is_file()
+    (tmp_path / "configs" / "train").mkdir(parents=True)
+    mine = tmp_path / "configs" / "train" / "pose_r18w32_sweep_cpu.yaml"
+    mine.write_text("{}")
+    assert resolve_config_path("configs/train/pose_r18w32_sweep_cpu.yaml").resolve() == mine  # the user's own first
+    assert resolve_config_path("nowhere.yaml") == __import__("pathlib").Path("nowhere.yaml")
