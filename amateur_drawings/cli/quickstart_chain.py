@@ -92,7 +92,7 @@ def run_chain(data: QuickstartResult, chain: ChainConfig, workers: int, progress
     timed("animations", start)
 
     start = time.perf_counter()
-    preamble = _preamble(data, models, animations)
+    preamble = _preamble(data, models, record["export"], animations)
     paths = build_report(sweep_dir, out / "report.html", preamble_markdown=preamble)
     timed("report", start)
     return ChainResult(sweep_dir, paths["html"], paths["markdown"], models, animations, timings)
@@ -188,7 +188,7 @@ def _animate(data: QuickstartResult, chain: ChainConfig, models: dict[str, Path]
     return animations, done
 
 
-def _preamble(data: QuickstartResult, models: dict[str, Path], animations: list[dict]) -> str:
+def _preamble(data: QuickstartResult, models: dict[str, Path], exported: dict, animations: list[dict]) -> str:
     out = data.out_dir
     lines = ["## The quickstart", "",
              f"Synthetic dataset `{data.annotations.relative_to(out)}` (validation: `validation.json`, statistics: "
@@ -197,7 +197,14 @@ def _preamble(data: QuickstartResult, models: dict[str, Path], animations: list[
              "the best models in `models/` and animations made with them in `animations/`.", "",
              "![gallery of the synthetic dataset](gallery.png)", ""]
     if models:
-        lines += ["Exported models: " + ", ".join(f"`{p.relative_to(out)}`" for p in models.values()), ""]
+        described = []
+        for task, path in models.items():
+            source = exported.get(task, {}).get("source", {})
+            described.append(f"`{path.relative_to(out)}` (training set {source.get('size')}, validation "
+                             f"{source.get('metric')} {source.get('value', float('nan')):.3f})")
+        lines += ["Exported models: " + ", ".join(described) + ". After a few minutes of CPU training from scratch "
+                  "they are far from the paper's fine-tuned models: the photo animation shows what they make of an "
+                  "unseen drawing, the ground-truth one what it should look like.", ""]
     for animation in animations:
         if "error" in animation:
             lines += [f"**{animation['name']}**: no animation: {animation['error']}", ""]
