@@ -16,6 +16,7 @@ from pycocotools import mask as coco_mask
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.coco import io as coco_io
 from amateur_drawings.coco.schema import NUM_KEYPOINTS, category_dict
+from amateur_drawings.shared_data import find_shared_dir
 
 
 def rectangle_mask(height: int, width: int, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
@@ -194,17 +195,6 @@ def assert_datasets_equal(first: CocoDataset, second: CocoDataset, source_index:
 @pytest.fixture
 def assert_same_dataset() -> Callable[..., None]:
     return assert_datasets_equal
-
-
-def find_shared_dir() -> Path | None:
-    """The team's shared data (paper, characters, motions): $AMATEUR_DRAWINGS_SHARED, else ``shared/`` next to
-    the checkout (``../shared``) or inside it. Tests only read it."""
-    import os
-
-    repo = Path(__file__).resolve().parents[1]
-    candidates = [Path(p) for p in [os.environ.get("AMATEUR_DRAWINGS_SHARED")] if p]
-    candidates += [repo.parent / "shared", repo / "shared"]
-    return next((c for c in candidates if (c / "characters").is_dir()), None)
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,9 +18,9 @@ from pathlib import Path
 from amateur_drawings.errors import AmateurDrawingsError
 from amateur_drawings.fileio import atomic_write_json
 from amateur_drawings.quickstart import ChainConfig, QuickstartResult
+from amateur_drawings.shared_data import find_shared_dir
 
 log = logging.getLogger(__name__)
-TOOLKIT_DIR = Path(__file__).resolve().parents[2]
 RECORD_FILE = "chain.json"
 
 
@@ -38,14 +37,6 @@ class ChainResult:
 def _stamp(path: Path) -> dict:
     stat = path.stat()
     return {"path": str(path), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
-
-
-def find_shared_dir() -> Path | None:
-    """The team's shared data (characters, motions): $AMATEUR_DRAWINGS_SHARED, ../shared, or the toolkit's
-    ../shared."""
-    candidates = [Path(p) for p in [os.environ.get("AMATEUR_DRAWINGS_SHARED")] if p]
-    candidates += [Path.cwd().parent / "shared", TOOLKIT_DIR.parent / "shared"]
-    return next((c for c in candidates if (c / "characters").is_dir()), None)
 
 
 def run_chain(data: QuickstartResult, chain: ChainConfig, workers: int, progress: bool = True) -> ChainResult:
