@@ -30,6 +30,7 @@ def test_the_whole_chain_then_a_run_that_reuses_it(tmp_path, shared_dir):
     assert "| 8 |" in (out / "sweep" / "tables" / "table1.md").read_text()
     assert "not evaluated" not in (out / "sweep" / "tables" / "table2.md").read_text()  # both models evaluated
     assert "(animations/char1.gif)" in report and "_ground_truth.gif)" in report
+    assert "`models/detector.onnx` (training set 8, validation bbox_mAP" in report
     assert "report:" in first.stdout and "GIF:" in first.stdout
     record = json.loads((out / "chain.json").read_text())
     assert set(record["export"]) == {"detector", "pose"}

@@ -101,8 +101,8 @@ def _export(sweep_dir: Path, models_dir: Path, previous: dict) -> tuple[dict[str
             continue
         chosen = best[task]
         target = models_dir / f"{task}.onnx"
-        source = {**_stamp(chosen.checkpoint), "size": chosen.size, "seed": chosen.seed, "metric": chosen.metric,
-                  "value": chosen.value}
+        source = {"checkpoint": _stamp(chosen.checkpoint), "train_size": chosen.size, "seed": chosen.seed,
+                  "metric": chosen.metric, "value": chosen.value}
         if previous.get(task, {}).get("source") != source or not target.is_file():
             report = export_checkpoint(chosen.checkpoint, target)
             done[task] = {"source": source, "onnx": str(target), "parity": report.get("passed", True)}
@@ -191,7 +191,7 @@ def _preamble(data: QuickstartResult, models: dict[str, Path], exported: dict, a
         described = []
         for task, path in models.items():
             source = exported.get(task, {}).get("source", {})
-            described.append(f"`{path.relative_to(out)}` (training set {source.get('size')}, validation "
+            described.append(f"`{path.relative_to(out)}` (training set {source.get('train_size')}, validation "
                              f"{source.get('metric')} {source.get('value', float('nan')):.3f})")
         lines += ["Exported models: " + ", ".join(described) + ". After a few minutes of CPU training from scratch "
                   "they are far from the paper's fine-tuned models: the photo animation shows what they make of an "
