@@ -153,7 +153,7 @@ def _animate(data: QuickstartResult, chain: ChainConfig, models: dict[str, Path]
         if folder is None or not folder.is_dir():
             log.warning("shared character %s not found (set AMATEUR_DRAWINGS_SHARED); skipped", character_name)
             continue
-        inputs = {"character": str(folder), "files": sorted(p.name for p in folder.iterdir())}
+        inputs = {"character": str(folder), "files": [_stamp(p) for p in sorted(folder.iterdir()) if p.is_file()]}
 
         def folder_job(folder=folder, character_name=character_name):
             gif = out_dir / f"{character_name}.gif"
