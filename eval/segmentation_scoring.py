@@ -24,7 +24,6 @@ import html
 import importlib
 import json
 import logging
-import multiprocessing
 import os
 import sys
 from collections import Counter, defaultdict
@@ -44,6 +43,7 @@ from amateur_drawings.visualize import draw_figures
 from eval.criteria import (
     SegmentationCriteria, SuccessCriteria, boundary_f_score, figure_size_px, mask_iou, segmentation_failures,
 )
+from eval.parallel import ordered_flat_map
 
 __all__ = [
     "PAPER_REFERENCE_SUCCESS", "BASELINE_NAME", "SegmentationScores", "image_processing_method", "load_method",
@@ -279,16 +279,7 @@ def score_segmentation(
                criteria, pass_keypoints)
     dataset = load_coco(annotations_path)
     rows = list(range(len(dataset)))
-    figures: list[dict] = []
-    if workers <= 1 or len(rows) <= 1:
-        _worker_init(job)
-        for row in rows:
-            figures.extend(_score_image(row))
-    else:
-        context = multiprocessing.get_context("spawn")
-        with context.Pool(min(workers, len(rows)), initializer=_worker_init, initargs=(job, True)) as pool:
-            for part in pool.imap(_score_image, rows, chunksize=max(1, len(rows) // (8 * workers))):
-                figures.extend(part)
+    figures: list[dict] = ordered_flat_map(_score_image, rows, _worker_init, job, workers, chunks_per_worker=8)
     logger.info("scored %d figures of %d images with %s", len(figures), len(rows), method or masks_dir or "baseline")
     name = method or (f"masks:{masks_dir}" if masks_dir else BASELINE_NAME)
     return SegmentationScores(method_name=name, figures=figures, summary=summarize(figures))

@@ -34,7 +34,6 @@ import dataclasses
 import hashlib
 import json
 import logging
-import multiprocessing
 import os
 import time
 from collections import Counter, defaultdict
@@ -53,6 +52,7 @@ from amateur_drawings.fileio import atomic_write_json, atomic_write_text
 from eval.coco_map import EvaluationError, _check_results, load_results
 from eval.criteria import SuccessCriteria, all_stages, detection_failures, mask_iou, pose_failures, \
     segmentation_failures
+from eval.parallel import ordered_flat_map
 from eval.segmentation_scoring import _flat_attributes, image_processing_method
 from amateur_drawings.segmentation_selector import IMAGE_PROCESSING, MASKRCNN, SelectorParams, select_mask
 from eval.tables import SUCCESS_FILE, SUCCESS_KEYS
@@ -651,19 +651,11 @@ def evaluate_run(
     job = _Job(str(annotations), str(images_dir), detector_source, pose_source,
                None if results is None else str(results), criteria, selector, flip_test)
     started = time.perf_counter()
-    records: list[dict] = []
-    if workers <= 1 or len(ids) <= 1:
-        _worker_init(job)
-        for image_id in ids:
-            records.extend(_evaluate_image(image_id))
-    else:
-        _load_model(detector_source, "detector")  # a wrong model type fails here, once
+    if workers > 1 and len(ids) > 1:
+        _load_model(detector_source, "detector")  # a wrong model type fails here, once, not in every worker
         if pose_source is not None:
             _load_model(pose_source, "pose")
-        context = multiprocessing.get_context("spawn")
-        with context.Pool(min(workers, len(ids)), initializer=_worker_init, initargs=(job, True)) as pool:
-            for part in pool.imap(_evaluate_image, ids, chunksize=max(1, len(ids) // (16 * workers))):
-                records.extend(part)
+    records: list[dict] = ordered_flat_map(_evaluate_image, ids, _worker_init, job, workers, chunks_per_worker=16)
     seconds = time.perf_counter() - started
     summary = summarize_records(records)
     inputs = _inputs(annotations, images_dir, detector, pose, results, ids, criteria, selector, flip_test)
