@@ -14,6 +14,10 @@ several runs with the minimum beside it: other jobs share the machine, and when 
 count the wall clock stretches while CPU time mostly does not. Baseline and ours run alternately, so a load that
 drifts weighs on both alike. The load average before and after is printed.
 
+Today's code is also timed without its C extension (``amateur_drawings/animate/_native.c``: the numpy renderer and
+ffmpeg's GIF encoder it replaces, the fallback where no compiler is found), in the same run: render, GIF encoding,
+drawing a frame, and the whole job with ``AMATEUR_DRAWINGS_NATIVE=0``.
+
 Run: ``python bench/bench_animate_speed.py [--runs 5] [--job-runs 5] [--no-job] [--baseline COMMIT]`` (needs the
 git history; ``--baseline`` times another commit's code the same way, e.g. the one before a change).
 """
@@ -39,6 +43,7 @@ from PIL import Image
 from amateur_drawings.animate.animation import animate, builtin_motions, rig_character
 from amateur_drawings.animate.bvh import parse_bvh
 from amateur_drawings.animate.character import load_character
+from amateur_drawings.animate import render as render_module
 from amateur_drawings.animate.render import _gif_parts, fit_canvas, gif_palette, write_gif, write_mp4
 from amateur_drawings.sample_data import sample_character
 from bench_animate import child_cpu_s, load, timed_samples  # this folder: run as python bench/bench_animate_speed.py
@@ -135,6 +140,17 @@ def bench_bvh(runs: int) -> None:
     compare(f"BVH parse + forward kinematics, zombie.bvh (positions agree to {difference:.1e})", old_fk, new_fk)
 
 
+def fallback(function):
+    """``function`` run with the C extension switched off (today's numpy renderer and ffmpeg GIF encoder)."""
+    def call():
+        saved, render_module.native = render_module.native, None
+        try:
+            return function()
+        finally:
+            render_module.native = saved
+    return call
+
+
 def bench_drawing(runs: int) -> None:
     old_render = baseline_module("amateur_drawings/animate/render.py")
     character = load_character(sample_character("char1"))
@@ -154,7 +170,15 @@ def bench_drawing(runs: int) -> None:
     worst = int(max(np.abs(a.astype(np.int16) - b).max() for a, b in zip(old_frames, new_frames)))
     compare(f"render char1 dab, {frames} frames {width}x{height}, per frame (frames agree: mean abs difference "
             f"{mad:.4f} levels, max {worst})", old, new, per=frames)
+    # Today's numpy fallback against the C renderer (both into fresh frames, as a kept clip's block would be).
+    render_all = lambda: [rigged.renderer.render(deformed[f], orders[f], canvas) for f in range(frames)]
+    numpy_render, c_render = timed_pair(fallback(render_all), render_all, runs)
+    c_mad = float(np.mean([np.abs(a.astype(np.int16) - b).mean() for a, b in zip(numpy_render["result"],
+                                                                                   c_render["result"])]))
+    compare(f"render per frame, numpy fallback vs C extension ({'built' if render_module.native else 'NOT BUILT'}; "
+            f"frames differ by {c_mad:.5f} levels on average)", numpy_render, c_render, per=frames)
 
+    palette = gif_palette(new_frames, 64)
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         old_gif, new_gif = timed_pair(lambda: old_render.write_gif(folder / "old.gif", new_frames, clip.fps),
@@ -180,11 +204,29 @@ def bench_drawing(runs: int) -> None:
               f"{parts['wall']:.3f} s (min {one['wall_min']:.3f} vs {parts['wall_min']:.3f}), this process's cpu "
               f"{one['cpu']:.3f} vs {parts['cpu']:.3f} s, ffmpeg's {one['children']:.3f} vs {parts['children']:.3f} s; "
               f"decoded frames equal: {equal}")
+        # Today's ffmpeg GIF path (the fallback) against the C LZW, one thread each (as a streamed clip encodes).
+        ffmpeg_gif, c_gif = timed_pair(fallback(lambda: write_gif(folder / "ffmpeg.gif", new_frames, clip.fps,
+                                                                  palette=palette, parts=1)),
+                                       lambda: write_gif(folder / "c.gif", new_frames, clip.fps, palette=palette,
+                                                         parts=1), runs)
+        same = all(np.array_equal(a, b) for a, b in zip(decoded_gif(folder / "ffmpeg.gif"),
+                                                         decoded_gif(folder / "c.gif")))
+        ffmpeg_cpu = (ffmpeg_gif["cpu"] + ffmpeg_gif["children"]) / frames
+        compare(f"GIF encoding per frame, ffmpeg (fallback; cpu incl. ffmpeg's {ms(ffmpeg_cpu)}) vs C LZW in this "
+                f"process (decoded frames equal: {same}; {(folder / 'ffmpeg.gif').stat().st_size / 1e6:.1f} vs "
+                f"{(folder / 'c.gif').stat().st_size / 1e6:.1f} MB)", ffmpeg_gif, c_gif, per=frames)
         old_mp4, new_mp4 = timed_pair(lambda: old_render.write_mp4(folder / "old.mp4", new_frames, clip.fps),
                                       lambda: write_mp4(folder / "new.mp4", new_frames, clip.fps), runs)
         old_ffmpeg, new_ffmpeg = old_mp4["children"] / frames, new_mp4["children"] / frames
         compare(f"MP4 encoding per frame (ffmpeg's libx264 CPU beside it: {ms(old_ffmpeg)} baseline, "
                 f"{ms(new_ffmpeg)} ours)", old_mp4, new_mp4, per=frames)
+    # The goal's figure: drawing a frame = rendering + GIF encoding, CPU of every process and thread involved.
+    with_children = lambda r: {k: r[k] + (r["children"] if k.startswith("cpu") else 0.0)
+                               for k in ("wall", "wall_min", "cpu", "cpu_min")}
+    fallback_total = {k: numpy_render[k] + with_children(ffmpeg_gif)[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}
+    c_total = {k: c_render[k] + with_children(c_gif)[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}
+    compare("drawing a 512-px frame: render + GIF encoding, numpy + ffmpeg fallback vs C extension (cpu incl. "
+            "ffmpeg's)", fallback_total, c_total, per=frames, goal_ms=2.0)
     for label, old_write, new_write in (("GIF", old_gif, new_gif), ("MP4", old_mp4, new_mp4)):
         total_old = {k: old[k] + old_write[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}
         total_new = {k: new[k] + new_write[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}
@@ -213,18 +255,24 @@ def bench_job(runs: int) -> None:
             "baseline": [sys.executable, "-c", launcher, str(folder / "baseline"), *arguments, "--out",
                          str(folder / "old.gif")],
             "ours": [sys.executable, "-m", "amateur_drawings.cli.main", *arguments, "--out", str(folder / "new.gif")],
+            "ours without the C extension": [sys.executable, "-m", "amateur_drawings.cli.main", *arguments, "--out",
+                                             str(folder / "fallback.gif")],
         }
         results: dict[str, list[tuple[float, float]]] = {name: [] for name in commands}
         environment = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
         for run in range(runs + 1):  # alternate, so drifting load hits both; the first pair warms the caches
             for name, command in commands.items():
                 children, start = child_cpu_s(), time.perf_counter()
-                subprocess.run(command, check=True, capture_output=True, env=environment, cwd=folder)
+                extra = {"AMATEUR_DRAWINGS_NATIVE": "0"} if "without" in name else {}
+                subprocess.run(command, check=True, capture_output=True, env={**environment, **extra}, cwd=folder)
                 if run:
                     results[name].append((time.perf_counter() - start, child_cpu_s() - children))
         summary = {name: (statistics.median(w for w, _ in rows), min(w for w, _ in rows),
                           statistics.median(c for _, c in rows)) for name, rows in results.items()}
         (old_wall, old_min, old_cpu), (new_wall, new_min, new_cpu) = summary["baseline"], summary["ours"]
+        fallback_wall, fallback_min, fallback_cpu = summary["ours without the C extension"]
+        print(f"char1 dab job, ours without the C extension (AMATEUR_DRAWINGS_NATIVE=0), median of {runs}: "
+              f"{fallback_wall:.2f} s wall (min {fallback_min:.2f}), {fallback_cpu:.2f} s cpu incl. children")
         print(f"char1 dab job to a GIF, whole process, median of {runs}: baseline {old_wall:.2f} s wall (min "
               f"{old_min:.2f}), {old_cpu:.2f} s cpu incl. children | ours {new_wall:.2f} s wall (min {new_min:.2f}), "
               f"{new_cpu:.2f} s cpu | {old_wall / new_wall:.1f}x wall, {old_cpu / new_cpu:.1f}x cpu; goal < 2.5 s "

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -116,6 +118,9 @@ class Clip:
     fps: float
     retargeted: list[Retargeted] = field(default_factory=list)
     camera: str = "fixed"
+    #: Frames drawn and their (width, height): also when ``frames`` was not kept (``animate_to(keep_frames=False)``).
+    num_frames: int = 0
+    size_wh: tuple[int, int] = (0, 0)
 
 
 def animate(
@@ -129,6 +134,7 @@ def animate(
     max_size_px: int = 512,
     camera: str = "auto",
     sinks=None,
+    keep_frames: bool = True,
 ) -> Clip:
     """Render ``motion`` on ``rigged`` at ``fps`` (frames resampled from the capture rate, so speed is kept).
 
@@ -138,8 +144,11 @@ def animate(
     ``camera``: "fixed" (the whole path in view: the character crosses the frame), "follow" (the view pans with the
     root horizontally, so a long walk keeps the figure large), or "auto": fixed unless the path is over twice as wide
     as the figure.
-    ``sinks``: see :func:`animate_to` (which writes the outputs while rendering).
+    ``sinks``: see :func:`animate_to` (which writes the outputs while rendering); with sinks, ``keep_frames=False``
+    returns a clip without its ``frames`` (drawn into a few reused buffers while they are encoded).
     """
+    if not keep_frames and sinks is None:
+        raise AnimationError("animate: keep_frames=False needs sinks (the frames would be lost)")
     loaded = load_motion(motion)
     plan = plan_for_motion(loaded.bvh, retarget_config, loaded.settings)
     prepared = prepare_motion(loaded.bvh, plan, loaded.settings)
@@ -161,33 +170,87 @@ def animate(
                        for vertices, result in zip(vertex_sets, results)]
     canvas = fit_canvas(vertex_sets, max_size_px=max_size_px // len(modes))
 
-    def render(f: int) -> np.ndarray:
+    single = len(modes) == 1
+    # Kept frames of one view share one block (one allocation: mapped in huge pages, instead of each fresh frame
+    # faulted in 4 KB at a time while it is drawn); frames that are not kept are drawn into reused buffers.
+    block = np.zeros((len(indices), canvas.height, canvas.width, 4), np.uint8) if single and keep_frames else None
+
+    def render(f: int, out: np.ndarray | None = None) -> np.ndarray:
+        if single:
+            target = out if out is not None else None if block is None else block[f]
+            return rigged.renderer.render(vertex_sets[0][f], results[0].draw_order[f], canvas, out=target)
         views = [rigged.renderer.render(vertices[f], result.draw_order[f], canvas)
                  for vertices, result in zip(vertex_sets, results)]
-        return views[0] if len(views) == 1 else side_by_side([views[0]], [views[1]])[0]
+        return side_by_side([views[0]], [views[1]])[0]
 
     frames: list[np.ndarray] = [None] * len(indices)  # type: ignore[list-item]
     if sinks is None:
         frames[:] = [render(f) for f in range(len(indices))]
     else:
-        _stream(frames, render, sinks)
-    logger.debug("animate: %d frames at %.2f fps, planes %s", len(frames), fps, [r.planes for r in results])
-    return Clip(frames=frames, fps=fps, retargeted=results, camera=camera)
+        pool = _FramePool((canvas.height, canvas.width, 4)) if single and not keep_frames else None
+        size_wh = _stream(frames, render, sinks, pool)
+    if frames and frames[0] is not None:
+        size_wh = (frames[0].shape[1], frames[0].shape[0])
+    if not keep_frames:
+        frames = []
+    logger.debug("animate: %d frames at %.2f fps, planes %s", len(indices), fps, [r.planes for r in results])
+    return Clip(frames=frames, fps=fps, retargeted=results, camera=camera, num_frames=len(indices), size_wh=size_wh)
 
 
-def _stream(frames: list[np.ndarray], render, sinks) -> None:
+class _FramePool:
+    """Frame buffers drawn over again once every writer is done with them (:meth:`FrameSink.write`'s ``done``):
+    a streamed clip that is not kept needs a few frames of memory instead of all of them."""
+
+    def __init__(self, shape: tuple[int, int, int], count: int = FrameSink.QUEUE_FRAMES + 3):
+        self._free: queue.Queue = queue.Queue()
+        for _ in range(count):
+            self._free.put(np.zeros(shape, np.uint8))
+
+    def acquire(self) -> np.ndarray:
+        """A cleared buffer (waits while every one is still being encoded)."""
+        buffer = self._free.get()
+        buffer.fill(0)
+        return buffer
+
+    def releaser(self, buffer: np.ndarray, users: int):
+        """A ``done`` callback to give every one of ``users`` writers: the last call returns ``buffer``."""
+        left, lock = [users], threading.Lock()
+
+        def done() -> None:
+            with lock:
+                left[0] -= 1
+                last = left[0] == 0
+            if last:
+                self._free.put(buffer)
+
+        if users == 0:
+            self._free.put(buffer)
+        return done
+
+
+def _stream(frames: list[np.ndarray], render, sinks, pool: _FramePool | None = None) -> tuple[int, int]:
     """Render every frame into ``frames`` and hand each to the writers as it is made: ``sinks(samples)`` gets the
     frames :func:`gif_palette_samples` picks (rendered first, for a GIF's palette) and returns the open
-    :class:`FrameSink` writers."""
+    :class:`FrameSink` writers. With a ``pool``, the other frames are drawn into its buffers and none is kept in
+    ``frames``. Returns the frames' (width, height)."""
     samples = {f: render(f) for f in gif_palette_samples(len(frames))}
     opened = sinks([samples[f] for f in sorted(samples)])
     try:
         for f in range(len(frames)):
-            frames[f] = samples.pop(f) if f in samples else render(f)
+            done = None
+            if f in samples:
+                frame = samples.pop(f)
+            elif pool is not None:
+                buffer = pool.acquire()
+                frame, done = render(f, out=buffer), pool.releaser(buffer, len(opened))
+            else:
+                frame = render(f)
+            frames[f] = frame if pool is None else None
             for sink in opened:
-                sink.write(frames[f])
+                sink.write(frame, done)
         for sink in opened:
             sink.close()
+        return frame.shape[1], frame.shape[0]
     except BaseException as error:
         for sink in opened:
             sink.abort(error)
@@ -212,6 +275,8 @@ def animate_to(
     for out in outputs:
         if out.suffix.lower() not in (".gif", ".mp4"):
             raise AnimationError(f"{out}: output must end in .gif or .mp4")
+    if not outputs and not options.get("keep_frames", True):
+        raise AnimationError("animate_to: keep_frames=False needs an output (the frames would be lost)")
     fps = options["fps"] = output_fps(outputs, options.get("fps", DEFAULT_FPS))
     start = time.perf_counter()
 
@@ -255,8 +320,11 @@ class _Composited:
     def __init__(self, sink: FrameSink, background: np.ndarray):
         self.sink, self.background = sink, background
 
-    def write(self, frame: np.ndarray) -> None:
-        self.sink.write(_over(frame, self.background))
+    def write(self, frame: np.ndarray, done=None) -> None:
+        over = _over(frame, self.background)  # a new frame: the drawn one is free again
+        if done is not None:
+            done()
+        self.sink.write(over)
 
     def close(self) -> Path:
         return self.sink.close()

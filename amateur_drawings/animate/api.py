@@ -89,11 +89,11 @@ def animate_character(
     timings["rig (mesh, ARAP set-up)"] = time.perf_counter() - start
     clip, written = animate_to(rigged, motion, outputs, background, timings_s=timings, fps=fps,
                                projection=projection, facing=facing, retarget_config=retarget_config,
-                               max_frames=max_frames, max_size_px=max_size_px, camera=camera)
+                               max_frames=max_frames, max_size_px=max_size_px, camera=camera, keep_frames=False)
     first = clip.retargeted[0]
     return AnimationResult(
-        outputs=written, timings_s=timings, frames=len(clip.frames), fps=clip.fps,
-        size_wh=(int(clip.frames[0].shape[1]), int(clip.frames[0].shape[0])), vertices=rigged.mesh.num_vertices,
+        outputs=written, timings_s=timings, frames=clip.num_frames, fps=clip.fps,
+        size_wh=(int(clip.size_wh[0]), int(clip.size_wh[1])), vertices=rigged.mesh.num_vertices,
         planes=dict(first.planes), facing=str(first.facing), camera=clip.camera, character=character,
     )
 

@@ -25,6 +25,7 @@ from PIL import Image
 
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.mesh import Mesh
+from amateur_drawings.animate.native import native
 from amateur_drawings.fileio import atomic_path
 
 #: GIF delays are whole centiseconds and browsers clamp delays under 20 ms, so a GIF plays at most at 50 frames/s.
@@ -90,20 +91,32 @@ class MeshRenderer:
         key = tuple(int(g) for g in draw_order if 0 <= g < len(self._group_triangles))
         if key not in self._orders:
             order = np.concatenate([self._group_triangles[g] for g in key]) if key else np.zeros(0, np.int64)
-            corners = np.ascontiguousarray(self.mesh.triangles[order].T)
+            corners = np.ascontiguousarray(self.mesh.triangles[order].T, dtype=np.int64)
             rest = self.mesh.vertices.astype(np.float32)
             self._orders[key] = (corners, rest[:, 0].take(corners), rest[:, 1].take(corners))
         return self._orders[key]
 
-    def render(self, vertices: np.ndarray, draw_order: Sequence[int], canvas: Canvas) -> np.ndarray:
-        """One ``(canvas.height, canvas.width, 4)`` uint8 RGBA frame of the mesh at ``vertices`` ``(V, 2)``.
+    def render(self, vertices: np.ndarray, draw_order: Sequence[int], canvas: Canvas,
+               out: np.ndarray | None = None) -> np.ndarray:
+        """One ``(canvas.height, canvas.width, 4)`` uint8 RGBA frame of the mesh at ``vertices`` ``(V, 2)`` (drawn
+        into ``out`` when given: a C-contiguous, all-zero frame of that shape, e.g. one of a clip's block of frames
+        allocated at once, which costs the kernel fewer page faults than one fresh frame at a time).
 
         Every covered pixel's texture coordinate is computed along its span (:func:`span_texture_coordinates`),
         the texture is sampled bilinearly at those coordinates only (``cv2.remap`` over a compact list, not the
         figure's whole box), and the colours are written in draw order: where triangles overlap, the later one's
         colour stays."""
-        frame = np.zeros((canvas.height, canvas.width, 4), dtype=np.uint8)
+        frame = np.zeros((canvas.height, canvas.width, 4), dtype=np.uint8) if out is None else out
+        if frame.shape != (canvas.height, canvas.width, 4) or frame.dtype != np.uint8 or not frame.flags.c_contiguous:
+            raise AnimationError(f"render: out must be a C-contiguous ({canvas.height}, {canvas.width}, 4) uint8 "
+                                 f"frame, got {frame.dtype} {frame.shape}")
         vertices = np.asarray(vertices, dtype=np.float64)
+        corners_of, texture_x, texture_y = self._ordered(draw_order)
+        if native is not None:  # the same steps in C (native.py)
+            native.render_mesh(frame, canvas.width, canvas.height, np.ascontiguousarray(vertices), canvas.origin[0],
+                               canvas.origin[1], canvas.scale, corners_of, texture_x, texture_y, self.texture,
+                               self.texture.shape[1], self.texture.shape[0], RASTER_EXPAND_PX)
+            return frame
         screen_x = ((vertices[:, 0] - canvas.origin[0]) * canvas.scale).astype(np.float32)
         screen_y = ((vertices[:, 1] - canvas.origin[1]) * canvas.scale).astype(np.float32)
         # Work only inside the figure's bounding box: most of a clip's canvas is empty in any one frame.
@@ -111,7 +124,6 @@ class MeshRenderer:
         y0 = int(np.clip(np.floor(screen_y.min()) - 1, 0, canvas.height))
         x1 = int(np.clip(np.ceil(screen_x.max()) + 2, 0, canvas.width))
         y1 = int(np.clip(np.ceil(screen_y.max()) + 2, 0, canvas.height))
-        corners_of, texture_x, texture_y = self._ordered(draw_order)
         if x1 <= x0 or y1 <= y0 or corners_of.shape[1] == 0:
             return frame
         xs, ys = (screen_x - np.float32(x0)).take(corners_of), (screen_y - np.float32(y0)).take(corners_of)
@@ -464,12 +476,14 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float,
         raise AnimationError(f"{path}: a GIF palette has 2 to 255 colours besides transparency, got {colours}")
     if len(frames) == 0:
         raise AnimationError(f"{path}: no frames to write")
-    delay_cs = int(round(100.0 / fps))
-    if delay_cs < GIF_MIN_DELAY_CS or abs(100.0 / delay_cs - fps) > 1e-6:
-        raise AnimationError(f"{path}: a GIF cannot play at {fps} frames/s; use gif_fps() to pick a rate")
+    delay_cs = _gif_delay_cs(path, fps)
     palette = palette or gif_palette(frames, colours)
     height, width = frames[0].shape[:2]
     parts = _gif_parts(len(frames)) if parts is None else max(1, min(int(parts), len(frames)))
+    if native is not None:
+        from amateur_drawings.animate.gif import write_native_gif
+
+        return write_native_gif(path, frames, delay_cs, palette, threads=parts)
     bounds = np.linspace(0, len(frames), parts + 1).round().astype(int)
 
     def start(tmp: Path):
@@ -701,21 +715,25 @@ def write_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float,
 
 
 class FrameSink:
-    """One output file that takes frames one at a time while they are rendered: a thread quantises / composites
-    each frame and pipes it to an ffmpeg process, which encodes it while this process renders the next (the file
-    appears, atomically, when :meth:`close` returns; any error, raised by :meth:`write` or :meth:`close`, leaves no
-    file). Use as a context manager, or call :meth:`close` (:meth:`abort` on failure)."""
+    """One output file that takes frames one at a time while they are rendered: a thread encodes each frame (this
+    process's C LZW for a GIF, :mod:`amateur_drawings.animate.gif`; or piped to an ffmpeg process) while the
+    rendering thread draws the next (the file appears, atomically, when :meth:`close` returns; any error, raised by
+    :meth:`write` or :meth:`close`, leaves no file). Use as a context manager, or call :meth:`close` (:meth:`abort`
+    on failure).
 
-    #: Frames waiting for the feeding thread at most (a few, so rendering runs ahead of a busy ffmpeg briefly).
+    ``start(tmp)`` is called here, in the calling thread (it may start an ffmpeg process: processes are started
+    from one thread), and returns ``consume(frames)``, which the feeding thread runs over the frames written: it
+    writes ``tmp`` and raises :class:`AnimationError` naming ``path`` for a bad frame."""
+
+    #: Frames waiting for the feeding thread at most (a few, so rendering runs ahead of a busy encoder briefly).
     QUEUE_FRAMES = 8
 
-    def __init__(self, path: str | os.PathLike, size_wh: tuple[int, int], fps: float | Fraction, pix_fmt_in: str,
-                 codec: str, pix_fmt_out: str, output_params: list[str], encode, suffix: str):
-        self.path, self.size_wh, self.codec = Path(path), size_wh, codec
+    def __init__(self, path: str | os.PathLike, suffix: str, start):
+        self.path = Path(path)
         self._stack = contextlib.ExitStack()
         tmp = self._stack.enter_context(atomic_path(path, suffix=suffix))
         try:
-            writer = _ffmpeg_start(path, tmp, size_wh, fps, pix_fmt_in, codec, pix_fmt_out, output_params)
+            consume = start(tmp)
         except BaseException as error:
             self._stack.__exit__(type(error), error, error.__traceback__)
             raise
@@ -723,30 +741,48 @@ class FrameSink:
         self._error: BaseException | None = None
         self._ended = False
         self._closed = False
-        self._thread = threading.Thread(target=self._feed, args=(writer, encode), name=f"ffmpeg {self.path.name}",
+        self._thread = threading.Thread(target=self._feed, args=(consume,), name=f"encode {self.path.name}",
                                         daemon=True)
         self._thread.start()
 
     def _frames(self):
-        while (frame := self._queue.get()) is not None:
+        """The frames written, each one's ``done`` called once the consumer asks for the next (it has finished
+        with it then: the GIF encoder has encoded it, ffmpeg's pipe has taken it)."""
+        while (item := self._queue.get()) is not None:
+            self._finished()
+            frame, self._pending = item
             yield frame
+        self._finished()
         self._ended = True
 
-    def _feed(self, writer, encode) -> None:
+    def _finished(self) -> None:
+        done, self._pending = self._pending, None
+        if done is not None:
+            done()
+
+    def _feed(self, consume) -> None:
+        self._pending = None
         try:
-            _ffmpeg_feed(self.path, writer, self._frames(), self.size_wh, self.codec, encode)
+            consume(self._frames())
         except BaseException as error:  # handed to the rendering thread by write() / close()
             self._error = error
-            while not self._ended and self._queue.get() is not None:  # unblock a writer waiting on a full queue
-                pass
+            self._finished()
+            # Unblock a writer waiting on a full queue, and hand back every frame still queued.
+            while not self._ended and (item := self._queue.get()) is not None:
+                if item[1] is not None:
+                    item[1]()
 
-    def write(self, frame: np.ndarray) -> None:
+    def write(self, frame: np.ndarray, done=None) -> None:
+        """Queue ``frame`` for encoding; ``done()`` (when given) is called, from the feeding thread, once the frame
+        is no longer needed, so its buffer may be drawn over again."""
         if self._error is not None:
+            if done is not None:
+                done()
             raise self._error
-        self._queue.put(frame)
+        self._queue.put((frame, done))
 
     def close(self) -> Path:
-        """Wait for ffmpeg to finish and move the file into place."""
+        """Wait for the encoder to finish and move the file into place."""
         if self._closed:
             return self.path
         self._closed = True
@@ -760,7 +796,7 @@ class FrameSink:
         return self.path
 
     def abort(self, error: BaseException | None = None) -> None:
-        """Stop ffmpeg and remove the unfinished file."""
+        """Stop the encoder and remove the unfinished file."""
         if self._closed:
             return
         self._closed = True
@@ -780,15 +816,36 @@ class FrameSink:
             self.abort(error)
 
 
-def open_gif(path: str | os.PathLike, size_wh: tuple[int, int], fps: float, palette: GifPalette) -> FrameSink:
-    """A :class:`FrameSink` writing a looping, transparent GIF with ``palette`` (as :func:`write_gif` writes it
-    with one ffmpeg process; the palette must be known before the first frame: :func:`gif_palette` of the frames
-    :func:`gif_palette_samples` picks)."""
+def _ffmpeg_sink(path: str | os.PathLike, size_wh: tuple[int, int], fps: float | Fraction, pix_fmt_in: str,
+                 codec: str, pix_fmt_out: str, output_params: list[str], encode, suffix: str) -> FrameSink:
+    """A :class:`FrameSink` piping ``encode(frame)``'s buffers to an ffmpeg process."""
+    def start(tmp: Path):
+        writer = _ffmpeg_start(path, tmp, size_wh, fps, pix_fmt_in, codec, pix_fmt_out, output_params)
+        return lambda frames: _ffmpeg_feed(path, writer, frames, size_wh, codec, encode)
+
+    return FrameSink(path, suffix, start)
+
+
+def _gif_delay_cs(path: str | os.PathLike, fps: float) -> int:
+    """A GIF frame's delay in centiseconds for ``fps``, which must be one :func:`gif_fps` returns."""
     delay_cs = int(round(100.0 / fps))
     if delay_cs < GIF_MIN_DELAY_CS or abs(100.0 / delay_cs - fps) > 1e-6:
         raise AnimationError(f"{path}: a GIF cannot play at {fps} frames/s; use gif_fps() to pick a rate")
-    return FrameSink(path, size_wh, Fraction(100, delay_cs), "pal8", "gif", "pal8", ["-loop", "0", "-f", "gif"],
-                     lambda frame: [palette.indices(frame), palette.ffmpeg_palette], ".gif")
+    return delay_cs
+
+
+def open_gif(path: str | os.PathLike, size_wh: tuple[int, int], fps: float, palette: GifPalette) -> FrameSink:
+    """A :class:`FrameSink` writing a looping, transparent GIF with ``palette`` (as :func:`write_gif` writes it;
+    the palette must be known before the first frame: :func:`gif_palette` of the frames :func:`gif_palette_samples`
+    picks). Encoded in this process by the C LZW where it is built (:mod:`amateur_drawings.animate.gif`), else by
+    one ffmpeg process."""
+    delay_cs = _gif_delay_cs(path, fps)
+    if native is not None:
+        from amateur_drawings.animate.gif import gif_consumer
+
+        return FrameSink(path, ".gif", lambda tmp: gif_consumer(path, tmp, size_wh, delay_cs, palette))
+    return _ffmpeg_sink(path, size_wh, Fraction(100, delay_cs), "pal8", "gif", "pal8", ["-loop", "0", "-f", "gif"],
+                        lambda frame: [palette.indices(frame), palette.ffmpeg_palette], ".gif")
 
 
 def open_mp4(path: str | os.PathLike, size_wh: tuple[int, int], fps: float,
@@ -797,10 +854,10 @@ def open_mp4(path: str | os.PathLike, size_wh: tuple[int, int], fps: float,
     width, height = size_wh
     if width % 2 or height % 2:
         raise AnimationError(f"{path}: H.264 needs even frame sides, got {width}x{height}")
-    return FrameSink(path, size_wh, fps, "rgb24", "libx264", "yuv420p",
-                     ["-movflags", "+faststart", "-preset", "veryfast"],
-                     lambda frame: [np.ascontiguousarray(composite(frame, background) if frame.shape[2] == 4
-                                                         else frame)], ".mp4")
+    return _ffmpeg_sink(path, size_wh, fps, "rgb24", "libx264", "yuv420p",
+                        ["-movflags", "+faststart", "-preset", "veryfast"],
+                        lambda frame: [np.ascontiguousarray(composite(frame, background) if frame.shape[2] == 4
+                                                            else frame)], ".mp4")
 
 
 def side_by_side(left: Sequence[np.ndarray], right: Sequence[np.ndarray], gap_px: int = 8) -> list[np.ndarray]:

@@ -7,7 +7,9 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
+import os
 from pathlib import Path
 
 
@@ -59,6 +61,21 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # An animation's matrices are small: OpenBLAS's worker threads would only spin beside the encoding thread (read
+    # when NumPy loads, which in this command happens below).
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # One bounded job whose imports and frames make no garbage cycles worth collecting: the collector's passes over
+    # the imported modules' objects cost about a tenth of the command's CPU (measured with perf).
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        return _run(args)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _run(args: argparse.Namespace) -> int:
     from amateur_drawings.animate import AnimationError, animate_character_folder, animate_photo
     from amateur_drawings.images import load_image
 

@@ -1,0 +1,20 @@
+"""The optional C extension (everything else is in pyproject.toml).
+
+``amateur_drawings.animate._native`` holds the animation's per-frame inner loops (mesh rasterising, GIF LZW). It is
+optional: where no C compiler is found the install goes on without it and the package uses its numpy + OpenCV
+renderer and ffmpeg's GIF encoder instead (``amateur_drawings/animate/native.py``).
+"""
+
+from setuptools import Extension, setup
+
+setup(
+    ext_modules=[
+        Extension(
+            "amateur_drawings.animate._native",
+            sources=["amateur_drawings/animate/_native.c"],
+            # -O2: faster than -O3 here (measured). No fused multiply-adds and no fast-math: the float32 steps must round as numpy's do.
+            extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno"],
+            optional=True,
+        )
+    ]
+)

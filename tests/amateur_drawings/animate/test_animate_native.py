@@ -1,0 +1,212 @@
+"""The animation's C inner loops (``_native``) against the numpy + OpenCV renderer and the GIF decoders of Pillow and
+ffmpeg: the same frames, and GIFs that decode to exactly the quantised frames."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from amateur_drawings.animate import render as render_module
+from amateur_drawings.animate.animation import animate, rig_character
+from amateur_drawings.animate.character import load_character
+from amateur_drawings.animate.errors import AnimationError
+from amateur_drawings.animate.native import native
+from amateur_drawings.animate.render import GifPalette, fit_canvas, gif_fps, gif_palette, open_gif, write_gif
+from amateur_drawings.sample_data import sample_character
+
+needs_native = pytest.mark.skipif(native is None, reason="the C extension is not built")
+
+
+def test_the_extension_is_built_where_a_c_compiler_is():
+    """The extension is optional (no compiler: the fallbacks run); where one is, a failed build must not go
+    unnoticed as a slower package."""
+    headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
+    if not (shutil.which("cc") or shutil.which("gcc")) or not headers.exists():
+        pytest.skip("no C compiler or Python headers here: the fallbacks are the package")
+    if os.environ.get("AMATEUR_DRAWINGS_NATIVE", "1") == "0":
+        pytest.skip("switched off by AMATEUR_DRAWINGS_NATIVE=0")
+    assert native is not None, "amateur_drawings.animate._native is not built: reinstall (pip install -e .)"
+
+
+def test_the_extension_can_be_switched_off():
+    code = "from amateur_drawings.animate.native import native; print(native is None)"
+    out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, AMATEUR_DRAWINGS_NATIVE="0"),
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "True"
+
+
+@pytest.fixture(scope="module")
+def clips():
+    """Per real character: the rig, some frames' vertices and draw orders of ``dab``, and its canvas."""
+    out = {}
+    for name in ("char1", "char2", "char3"):
+        rigged = rig_character(load_character(sample_character(name)))
+        clip = animate(rigged, "dab", max_frames=40, max_size_px=400)
+        vertices = rigged.deform(clip.retargeted[0].joint_positions)
+        out[name] = (rigged, vertices, clip.retargeted[0].draw_order, fit_canvas([vertices], max_size_px=400))
+    return out
+
+
+def _both(monkeypatch, renderer, vertices, order, canvas):
+    monkeypatch.setattr(render_module, "native", None)
+    fallback = renderer.render(vertices, order, canvas)
+    monkeypatch.setattr(render_module, "native", native)
+    return fallback, renderer.render(vertices, order, canvas)
+
+
+@needs_native
+@pytest.mark.parametrize("name", ["char1", "char2", "char3"])
+def test_c_renderer_draws_the_numpy_renderers_frames(clips, name, monkeypatch):
+    rigged, vertices, orders, canvas = clips[name]
+    differing, drawn = 0, 0
+    for f in range(0, len(vertices), 3):
+        fallback, ours = _both(monkeypatch, rigged.renderer, vertices[f], orders[f], canvas)
+        difference = np.abs(fallback.astype(np.int16) - ours)
+        assert difference.max() <= 1  # float32 rounding in OpenCV's SIMD bilinear sampling, at most one level
+        assert np.array_equal(fallback[..., 3] > 0, ours[..., 3] > 0)  # the same pixels covered
+        differing += int((difference > 0).any(axis=2).sum())
+        drawn += int((fallback[..., 3] > 0).sum())
+    assert drawn > 10_000 and differing <= drawn * 1e-3
+
+
+@needs_native
+def test_c_renderer_clips_to_the_frame_and_the_texture_and_skips_degenerate_triangles(clips, monkeypatch):
+    rigged, vertices, orders, canvas = clips["char2"]
+    shifted = vertices[5] + np.array([-0.6, 0.45]) * np.ptp(vertices[5], axis=0)  # partly off the canvas
+    collapsed = vertices[5].copy()
+    collapsed[rigged.mesh.triangles[:200].ravel()] = collapsed[rigged.mesh.triangles[0, 0]]  # zero-area triangles
+    for points in (shifted, collapsed, vertices[5] * 3.0):
+        fallback, ours = _both(monkeypatch, rigged.renderer, points, orders[5], canvas)
+        assert np.abs(fallback.astype(np.int16) - ours).max() <= 1
+        assert np.array_equal(fallback[..., 3] > 0, ours[..., 3] > 0)
+    broken = vertices[5].copy()
+    broken[rigged.mesh.triangles[:50].ravel()] = np.nan
+    frame = rigged.renderer.render(broken, orders[5], canvas)  # no crash; the rest drawn
+    assert frame.shape == (canvas.height, canvas.width, 4) and (frame[..., 3] > 0).any()
+
+
+@needs_native
+def test_c_renderer_refuses_bad_buffers():
+    texture = np.zeros((4, 4, 4), np.uint8)
+    frame = np.zeros((8, 8, 4), np.uint8)
+    corners = np.array([[0], [1], [5]], np.int64)  # vertex 5 of 3
+    uv = np.zeros((3, 1), np.float32)
+    vertices = np.zeros((3, 2))
+    with pytest.raises(ValueError, match="corner 2 names vertex 5 of 3"):
+        native.render_mesh(frame, 8, 8, vertices, 0.0, 0.0, 1.0, corners, uv, uv, texture, 4, 4, 0.5)
+    with pytest.raises(ValueError, match="frame: 256 bytes, expected 1024"):
+        native.render_mesh(frame, 16, 16, vertices, 0.0, 0.0, 1.0, corners[:, :0], uv, uv, texture, 4, 4, 0.5)
+
+
+def _decoded(path: Path) -> list[np.ndarray]:
+    with Image.open(path) as image:
+        out = []
+        for index in range(image.n_frames):
+            image.seek(index)
+            out.append(np.array(image.convert("RGBA")))
+    return out
+
+
+def _expected(palette: GifPalette, frame: np.ndarray) -> np.ndarray:
+    indices = palette.indices(frame)
+    out = np.zeros(frame.shape, np.uint8)
+    opaque = indices != 255
+    out[opaque, :3] = palette.colours[indices[opaque]]
+    out[opaque, 3] = 255
+    return out
+
+
+def _hard_frames() -> list[np.ndarray]:
+    """Frames that exercise the encoder: empty, one opaque pixel, noise of 200 colours (12-bit codes and full string
+    tables), a flat colour (long strings), a figure with holes."""
+    rng = np.random.default_rng(5)
+    height, width = 90, 70
+    frames = [np.zeros((height, width, 4), np.uint8)]
+    single = np.zeros((height, width, 4), np.uint8)
+    single[89, 69] = (10, 200, 30, 255)
+    frames.append(single)
+    noise = rng.integers(0, 256, (height, width, 4), dtype=np.uint8)
+    noise[..., 3] = np.where(rng.random((height, width)) < 0.9, 255, 0)
+    frames.append(noise)
+    flat = np.zeros((height, width, 4), np.uint8)
+    flat[5:80, 3:60] = (250, 240, 10, 255)
+    frames.append(flat)
+    holes = flat.copy()
+    holes[20:40, 10:30, 3] = 100  # below the opacity threshold: transparent
+    frames.append(holes)
+    return frames
+
+
+@needs_native
+def test_c_gif_decodes_to_the_quantised_frames_in_pillow_and_ffmpeg(tmp_path):
+    import imageio_ffmpeg
+
+    frames = _hard_frames()
+    palette = gif_palette(frames, colours=200)
+    path = write_gif(tmp_path / "hard.gif", frames, 25.0, palette=palette, parts=1)
+    expected = [_expected(palette, frame) for frame in frames]
+    decoded = _decoded(path)
+    assert len(decoded) == len(frames)
+    for got, want in zip(decoded, expected):
+        assert np.array_equal(got, want)
+    reader = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgba", bpp=4)
+    meta = next(reader)
+    assert tuple(meta["size"]) == (70, 90)
+    by_ffmpeg = [np.frombuffer(raw, np.uint8).reshape(90, 70, 4) for raw in reader]
+    assert len(by_ffmpeg) == len(frames)
+    for got, want in zip(by_ffmpeg, expected):
+        opaque = want[..., 3] == 255
+        assert np.array_equal(got[..., 3] == 255, opaque) and np.array_equal(got[opaque], want[opaque])
+    with Image.open(path) as image:
+        assert image.info["loop"] == 0 and image.info["duration"] == 40
+
+
+@needs_native
+def test_c_gif_of_a_clip_matches_ffmpegs_gif_of_it(tmp_path, monkeypatch):
+    rigged = rig_character(load_character(sample_character("char3")))
+    clip = animate(rigged, "jumping", fps=gif_fps(25.0), max_frames=30, max_size_px=300)
+    palette = gif_palette(clip.frames)
+    ours = write_gif(tmp_path / "ours.gif", clip.frames, clip.fps, palette=palette)
+    threaded = write_gif(tmp_path / "threaded.gif", clip.frames, clip.fps, palette=palette, parts=2)
+    assert ours.read_bytes() == threaded.read_bytes()
+    monkeypatch.setattr(render_module, "native", None)
+    ffmpeg = write_gif(tmp_path / "ffmpeg.gif", clip.frames, clip.fps, palette=palette, parts=1)
+    for a, b in zip(_decoded(ours), _decoded(ffmpeg), strict=True):
+        assert np.array_equal(a, b)
+
+
+@needs_native
+def test_c_gif_stream_refuses_a_frame_of_another_size_naming_the_file(tmp_path):
+    frames = _hard_frames()
+    with pytest.raises(AnimationError, match=r"odd\.gif: frame 1 is 70x89, the clip 70x90"):
+        with open_gif(tmp_path / "odd.gif", (70, 90), 25.0, gif_palette(frames)) as sink:
+            sink.write(frames[0])
+            sink.write(frames[1][:-1])
+            for _ in range(20):
+                sink.write(frames[2])
+    assert not list(tmp_path.iterdir())
+
+
+@needs_native
+def test_streamed_clip_not_kept_writes_the_same_files(tmp_path):
+    from amateur_drawings.animate.animation import animate_to
+
+    rigged = rig_character(load_character(sample_character("char1")))
+    options = dict(fps=gif_fps(25.0), max_frames=30, max_size_px=200)
+    kept, _ = animate_to(rigged, "dab", [tmp_path / "kept.gif"], **options)
+    dropped, _ = animate_to(rigged, "dab", [tmp_path / "dropped.gif", tmp_path / "dropped.mp4"], keep_frames=False,
+                            **options)
+    assert dropped.frames == [] and dropped.num_frames == kept.num_frames == 30
+    assert dropped.size_wh == kept.size_wh == (kept.frames[0].shape[1], kept.frames[0].shape[0])
+    assert (tmp_path / "kept.gif").read_bytes() == (tmp_path / "dropped.gif").read_bytes()
+    assert (tmp_path / "dropped.mp4").stat().st_size > 1000
+    with pytest.raises(AnimationError, match="keep_frames=False needs sinks"):
+        animate(rigged, "dab", keep_frames=False, **options)
