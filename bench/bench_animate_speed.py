@@ -170,13 +170,24 @@ def bench_drawing(runs: int) -> None:
     worst = int(max(np.abs(a.astype(np.int16) - b).max() for a, b in zip(old_frames, new_frames)))
     compare(f"render char1 dab, {frames} frames {width}x{height}, per frame (frames agree: mean abs difference "
             f"{mad:.4f} levels, max {worst})", old, new, per=frames)
-    # Today's numpy fallback against the C renderer (both into fresh frames, as a kept clip's block would be).
-    render_all = lambda: [rigged.renderer.render(deformed[f], orders[f], canvas) for f in range(frames)]
-    numpy_render, c_render = timed_pair(fallback(render_all), render_all, runs)
-    c_mad = float(np.mean([np.abs(a.astype(np.int16) - b).mean() for a, b in zip(numpy_render["result"],
-                                                                                   c_render["result"])]))
-    compare(f"render per frame, numpy fallback vs C extension ({'built' if render_module.native else 'NOT BUILT'}; "
-            f"frames differ by {c_mad:.5f} levels on average)", numpy_render, c_render, per=frames)
+    # Today's numpy fallback against the C renderer, both drawing into one reused buffer (as a streamed clip that
+    # is not kept draws: animate_to(keep_frames=False), the CLI's way), and both into fresh frames.
+    buffer = np.zeros((canvas.height, canvas.width, 4), np.uint8)
+
+    def render_reused():
+        for f in range(frames):
+            buffer.fill(0)
+            rigged.renderer.render(deformed[f], orders[f], canvas, out=buffer)
+
+    render_fresh = lambda: [rigged.renderer.render(deformed[f], orders[f], canvas) for f in range(frames)]
+    numpy_render, c_render = timed_pair(fallback(render_reused), render_reused, runs)
+    compare(f"render per frame into a reused buffer, numpy fallback vs C extension "
+            f"({'built' if render_module.native else 'NOT BUILT'})", numpy_render, c_render, per=frames)
+    numpy_fresh, c_fresh = timed_pair(fallback(render_fresh), render_fresh, runs)
+    c_mad = float(np.mean([np.abs(a.astype(np.int16) - b).mean() for a, b in zip(numpy_fresh["result"],
+                                                                                   c_fresh["result"])]))
+    compare(f"render per frame into fresh frames, numpy fallback vs C extension (frames differ by {c_mad:.5f} "
+            f"levels on average)", numpy_fresh, c_fresh, per=frames)
 
     palette = gif_palette(new_frames, 64)
     with tempfile.TemporaryDirectory() as folder:
@@ -225,8 +236,8 @@ def bench_drawing(runs: int) -> None:
                                for k in ("wall", "wall_min", "cpu", "cpu_min")}
     fallback_total = {k: numpy_render[k] + with_children(ffmpeg_gif)[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}
     c_total = {k: c_render[k] + with_children(c_gif)[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}
-    compare("drawing a 512-px frame: render + GIF encoding, numpy + ffmpeg fallback vs C extension (cpu incl. "
-            "ffmpeg's)", fallback_total, c_total, per=frames, goal_ms=2.0)
+    compare("drawing a 512-px frame as the streamed job does: render into a reused buffer + GIF encoding, numpy + "
+            "ffmpeg fallback vs C extension (cpu incl. ffmpeg's)", fallback_total, c_total, per=frames, goal_ms=2.0)
     for label, old_write, new_write in (("GIF", old_gif, new_gif), ("MP4", old_mp4, new_mp4)):
         total_old = {k: old[k] + old_write[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}
         total_new = {k: new[k] + new_write[k] for k in ("wall", "wall_min", "cpu", "cpu_min")}

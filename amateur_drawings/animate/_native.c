@@ -130,7 +130,7 @@ static inline float slope(float x0, float y0, float x1, float y1) {
  * (render._span_coordinates), each sampled and written over what earlier triangles wrote. */
 PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], const float U[3], const float V[3], float expand,
                                 int box_w, int box_h, uint32_t *frame, Py_ssize_t frame_width, int x0, int y0,
-                                const Texture *texture) {
+                                const Texture *texture, uint8_t *drawn) {
     for (int k = 0; k < 3; k++)
         if (!isfinite(X[k]) || !isfinite(Y[k])) return 0;
     float sx0 = X[0], sy0 = Y[0];
@@ -179,18 +179,23 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
         float xf = (float)c0, yf = (float)row;
         float first_u = a00 * xf + a01 * yf + b0, first_v = a10 * xf + a11 * yf + b1;
         uint32_t *out = frame + (Py_ssize_t)(row + y0) * frame_width + c0 + x0;
+        uint8_t *done = drawn + (Py_ssize_t)row * box_w + c0;
         int last = c1 - c0;
         float end_u = a00 * (float)last + first_u, end_v = a10 * (float)last + first_v;
         /* The coordinate is linear along the span: both ends inside means every pixel's neighbourhood is. */
         if (HAVE_SAMPLE_INSIDE && first_u >= 0.0f && end_u >= 0.0f && first_v >= 0.0f && end_v >= 0.0f &&
             first_u < inside_u && end_u < inside_u && first_v < inside_v && end_v < inside_v) {
             for (int place = 0; place <= last; place++) {
+                if (done[place]) continue;
                 float along = (float)place;
+                done[place] = 1;
                 out[place] = sample_inside(texture->pixels, stride, a00 * along + first_u, a10 * along + first_v);
             }
         } else {
             for (int place = 0; place <= last; place++) {
+                if (done[place]) continue;
                 float along = (float)place;
+                done[place] = 1;
                 out[place] = sample(texture, a00 * along + first_u, a10 * along + first_v);
             }
         }
@@ -267,6 +272,7 @@ static PyObject *render_mesh(PyObject *self, PyObject *args) {
         PyErr_NoMemory();
         goto fail;
     }
+    int out_of_memory = 0;
     Py_BEGIN_ALLOW_THREADS
     /* render(): screen coordinates in float32, the figure's box (a pixel's margin, clipped to the frame), corners
      * relative to it. */
@@ -284,11 +290,14 @@ static PyObject *render_mesh(PyObject *self, PyObject *args) {
         box[b] = bounds[b] != bounds[b] ? 0 : (int)(bounds[b] < 0.0 ? 0.0 : bounds[b] > side ? side : bounds[b]);
     }
     int x0 = box[0], y0 = box[1], box_w = box[2] - box[0], box_h = box[3] - box[1];
-    if (box_w > 0 && box_h > 0) {
+    /* Triangles are drawn last first, each pixel by the first that covers it (the one drawn last in draw order:
+     * the same frame as painting in order, sampling each pixel once). */
+    uint8_t *drawn = box_w > 0 && box_h > 0 ? calloc((size_t)box_w * box_h, 1) : NULL;
+    if (drawn) {
         float fx0 = (float)x0, fy0 = (float)y0;
         const float *fu = us.buf, *fv = vs.buf;
         Texture tex = {texture.buf, (int)texture_width, (int)texture_height};
-        for (Py_ssize_t t = 0; t < count; t++) {
+        for (Py_ssize_t t = count - 1; t >= 0; t--) {
             float X[3], Y[3], U[3], V[3];
             for (int k = 0; k < 3; k++) {
                 int64_t corner = index[k * count + t];
@@ -296,10 +305,16 @@ static PyObject *render_mesh(PyObject *self, PyObject *args) {
                 U[k] = fu[k * count + t], V[k] = fv[k * count + t];
             }
             covered += draw_triangle(X, Y, U, V, expand, box_w, box_h, (uint32_t *)frame.buf, frame_width, x0, y0,
-                                     &tex);
+                                     &tex, drawn);
         }
     }
+    out_of_memory = box_w > 0 && box_h > 0 && !drawn;
+    free(drawn);
     Py_END_ALLOW_THREADS
+    if (out_of_memory) {
+        PyErr_NoMemory();
+        goto fail;
+    }
 done:
     free(screen);
     for (int i = 0; i < got; i++) PyBuffer_Release(views[i]);
@@ -312,31 +327,15 @@ fail:
 
 /* ------------------------------------------------------------------------------------------------ GIF LZW */
 
+/* GIF LZW with the usual string table (a hash table), except for runs of transparent pixels (the box around a
+ * figure is half transparent), which skip it: LZW's dictionary holds every prefix of its strings, so the strings of
+ * n transparent indices in it are exactly n = 1..K, and a run of r more is matched by one array lookup, or by one
+ * new code for each string it outgrows. The table is cleared when it reaches LZW_MAX_CODES codes. */
 #define LZW_MAX_CODES 4096
-#define HASH_BITS 13
+/* Alpha >= 128: the top bit of an RGBA pixel read as a little-endian 32-bit word. */
+#define OPAQUE_BIT 0x80000000u
+#define HASH_BITS 14
 #define HASH_SIZE (1 << HASH_BITS)
-
-typedef struct {
-    uint8_t *out;
-    size_t length, capacity;
-    uint64_t bits;
-    int count;
-    /* The string table: (prefix << 8 | byte) << 12 | code in one 32-bit word (codes are >= 258, so 0 is empty), 8192
-     * of them (32 KB, at most half full): each pixel's lookup depends on the previous one's, so it must hit L1. */
-    uint32_t table[HASH_SIZE];
-} Lzw;
-
-static inline void put_code(Lzw *z, unsigned code, int width) {
-    z->bits |= (uint64_t)code << z->count;
-    z->count += width;
-    while (z->count >= 8) {
-        z->out[z->length++] = (uint8_t)z->bits;
-        z->bits >>= 8;
-        z->count -= 8;
-    }
-}
-
-/* LZW of `count` indices read through `next` into z->out (which holds at least 2 bytes per index + 16). */
 #define CLEAR_CODE 256
 #define END_CODE 257
 
@@ -345,54 +344,173 @@ typedef struct {
     const uint8_t *lookup; /* 65536 */
     Py_ssize_t stride;     /* bytes per frame row */
     int x, y, w, h;
+    int clear;             /* the index of every transparent pixel (alpha < 128), or -1 if the lookup has none */
 } Crop;
 
-static inline uint8_t index_at(const Crop *c, int col, int row) {
-    const uint8_t *p = c->frame + (Py_ssize_t)(c->y + row) * c->stride + (Py_ssize_t)(c->x + col) * 4;
-    unsigned key = (p[3] >= 128 ? 1u << 15 : 0u) | (unsigned)(p[0] >> 3) << 10 | (unsigned)(p[1] >> 3) << 5 |
-                   (unsigned)(p[2] >> 3);
-    return c->lookup[key];
+typedef struct {
+    uint8_t *out; /* at least 2 bytes per pixel + 16 */
+    size_t length;
+    uint64_t bits;
+    int count, width;
+    unsigned next, prefix;
+    unsigned run, longest; /* the prefix is `run` transparent indices (0: it is not); the dictionary has 1..longest */
+    const Crop *crop;
+    uint16_t run_code[LZW_MAX_CODES + 1]; /* run_code[n]: the code of n transparent indices */
+    /* (prefix << 8 | byte) << 12 | code in one word (codes are >= 258, so 0 is empty), at most a quarter full
+     * (64 KB: of 12- to 15-bit tables, the fastest on the bench's frames). */
+    uint32_t table[HASH_SIZE];
+} Lzw;
+
+/* Codes are packed from the low bits up; whole 32-bit words are stored (little-endian), the rest kept in `bits`. */
+static inline void put_code(Lzw *z, unsigned code, int width) {
+    z->bits |= (uint64_t)code << z->count;
+    z->count += width;
+    if (z->count >= 32) {
+        uint32_t word = (uint32_t)z->bits;
+        uint8_t bytes[4] = {(uint8_t)word, (uint8_t)(word >> 8), (uint8_t)(word >> 16), (uint8_t)(word >> 24)};
+        memcpy(z->out + z->length, bytes, 4);
+        z->length += 4;
+        z->bits >>= 32;
+        z->count -= 32;
+    }
 }
 
-static void lzw_encode(Lzw *z, const Crop *c) {
-    int width = 9;
-    unsigned next = END_CODE + 1;
-    memset(z->table, 0, sizeof z->table);
-    put_code(z, CLEAR_CODE, width);
-    unsigned prefix = index_at(c, 0, 0);
-    int first = 1;
-    for (int row = 0; row < c->h; row++) {
-        for (int col = first; col < c->w; col++) {
-            unsigned byte = index_at(c, col, row);
-            uint32_t string = prefix << 8 | byte, key = string << 12;
-            uint32_t slot = (string * 2654435761u) >> (32 - HASH_BITS); /* Fibonacci hashing */
-            uint32_t entry;
-            while ((entry = z->table[slot]) != 0 && (entry & ~0xFFFu) != key) slot = (slot + 1) & (HASH_SIZE - 1);
-            if (entry) {
-                prefix = entry & 0xFFFu;
-                continue;
-            }
-            put_code(z, prefix, width);
-            z->table[slot] = key | next++;
-            if (next > (1u << width) && width < 12) width++;
-            if (next == LZW_MAX_CODES) { /* table full: start again */
-                put_code(z, CLEAR_CODE, width);
-                memset(z->table, 0, sizeof z->table);
-                width = 9;
-                next = END_CODE + 1;
-            }
-            prefix = byte;
-        }
-        first = 0;
-    }
-    put_code(z, prefix, width);
-    /* The decoder adds an entry for that last code too, and may widen before reading the end code. */
-    if (next < LZW_MAX_CODES && ++next > (1u << width) && width < 12) width++;
-    put_code(z, END_CODE, width);
-    if (z->count > 0) {
+/* The bits still held, as whole bytes (the last one padded with zeros). */
+static inline void flush_bits(Lzw *z) {
+    while (z->count > 0) {
         z->out[z->length++] = (uint8_t)z->bits;
-        z->bits = 0;
-        z->count = 0;
+        z->bits >>= 8;
+        z->count -= 8;
+    }
+    z->bits = 0, z->count = 0;
+}
+
+static inline void lzw_reset(Lzw *z) {
+    memset(z->table, 0, sizeof z->table);
+    z->width = 9;
+    z->next = END_CODE + 1;
+    z->longest = 1;
+    z->run_code[1] = (uint16_t)(z->crop->clear < 0 ? 0 : z->crop->clear);
+}
+
+/* GifPalette's 16-bit key of an RGBA pixel (read as a little-endian word): opaque << 15 | r5 << 10 | g5 << 5 | b5. */
+static inline unsigned key_of(uint32_t pixel) {
+    return (pixel >> 16 & 0x8000u) | (pixel << 7 & 0x7C00u) | (pixel >> 6 & 0x3E0u) | (pixel >> 19 & 0x1Fu);
+}
+
+static inline const uint32_t *row_of(const Crop *c, int row) {
+    return (const uint32_t *)(c->frame + (Py_ssize_t)(c->y + row) * c->stride + (Py_ssize_t)c->x * 4);
+}
+
+/* After a new code: the width the decoder will read the next code with, and a clear when the table is full. */
+static inline void lzw_added(Lzw *z) {
+    if (z->next > (1u << z->width)) z->width++;
+    if (z->next == LZW_MAX_CODES) { /* table full: start again */
+        put_code(z, CLEAR_CODE, z->width);
+        lzw_reset(z);
+    }
+}
+
+/* The stream, starting with its clear code, at the crop's first pixel. */
+static void lzw_start(Lzw *z, const Crop *c, uint8_t *out) {
+    z->out = out, z->length = 0, z->bits = 0, z->count = 0;
+    z->crop = c;
+    lzw_reset(z);
+    put_code(z, CLEAR_CODE, 9);
+    z->prefix = c->lookup[key_of(row_of(c, 0)[0])];
+    z->run = (int)z->prefix == c->clear;
+}
+
+/* One pixel through the string table. */
+static inline void lzw_push(Lzw *z, unsigned byte) {
+    uint32_t string = z->prefix << 8 | byte, key = string << 12;
+    uint32_t slot = (string * 2654435761u) >> (32 - HASH_BITS);
+    uint32_t entry;
+    while ((entry = z->table[slot]) != 0 && (entry & ~0xFFFu) != key) slot = (slot + 1) & (HASH_SIZE - 1);
+    if (entry) {
+        z->prefix = entry & 0xFFFu;
+        z->run = 0; /* a run growing by a transparent index goes through lzw_run */
+        return;
+    }
+    put_code(z, z->prefix, z->width);
+    z->table[slot] = key | z->next++;
+    lzw_added(z);
+    z->prefix = byte;
+    z->run = (int)byte == z->crop->clear;
+}
+
+/* `more` transparent pixels after a prefix that is `run` of them. */
+static inline void lzw_run(Lzw *z, unsigned more) {
+    while (more > 0) {
+        unsigned k = z->run;
+        if (k + more <= z->longest) { /* all in the dictionary */
+            z->run = k + more;
+            z->prefix = z->run_code[z->run];
+            return;
+        }
+        more -= z->longest - k + 1; /* the longest run in the dictionary, and the pixel it cannot take */
+        put_code(z, z->run_code[z->longest], z->width);
+        z->run_code[++z->longest] = (uint16_t)z->next++;
+        lzw_added(z);
+        z->prefix = (unsigned)z->crop->clear;
+        z->run = 1;
+    }
+}
+
+/* The stream's last string, then `code` (the clear code before another stream, or the end code). */
+static void lzw_finish(Lzw *z, unsigned code) {
+    put_code(z, z->prefix, z->width);
+    /* The decoder adds an entry for that last code too, and may widen before reading the next. */
+    if (++z->next > (1u << z->width) && z->width < 12) z->width++;
+    put_code(z, code, z->width);
+}
+
+/* The crop's LZW data (clear code first, end code last) into `out`; its length. */
+static size_t lzw_encode(Lzw *z, const Crop *c, uint8_t *out) {
+    const uint8_t *lookup = c->lookup;
+    lzw_start(z, c, out);
+    for (int r = 0; r < c->h; r++) {
+        const uint32_t *row = row_of(c, r);
+        int col = r == 0;
+        while (col < c->w) {
+            uint32_t pixel = row[col];
+            if (z->run && !(pixel & OPAQUE_BIT)) { /* the rest of a transparent run, to the end of the row */
+                int end = col + 1;
+                while (end < c->w && !(row[end] & OPAQUE_BIT)) end++;
+                lzw_run(z, (unsigned)(end - col));
+                col = end;
+            } else {
+                lzw_push(z, lookup[key_of(pixel)]);
+                col++;
+            }
+        }
+    }
+    lzw_finish(z, END_CODE);
+    flush_bits(z);
+    return z->length;
+}
+
+/* The box of the pixels with alpha >= 128, or none (x1 < x0). Each row is or-ed together first (a loop the
+ * compiler vectorises); only rows with such a pixel are searched, and only outside the box found so far. */
+static void opaque_box(const uint8_t *pixels, int width, int height, int *x0, int *y0, int *x1, int *y1) {
+    *x0 = width, *x1 = -1, *y0 = height, *y1 = -1;
+    for (int row = 0; row < height; row++) {
+        const uint32_t *p = (const uint32_t *)(pixels + (size_t)row * width * 4);
+        uint32_t any = 0;
+        for (int col = 0; col < width; col++) any |= p[col];
+        if (!(any & OPAQUE_BIT)) continue;
+        if (row < *y0) *y0 = row;
+        *y1 = row;
+        for (int col = 0; col < *x0; col++)
+            if (p[col] & OPAQUE_BIT) {
+                *x0 = col;
+                break;
+            }
+        for (int col = width - 1; col > *x1; col--)
+            if (p[col] & OPAQUE_BIT) {
+                *x1 = col;
+                break;
+            }
     }
 }
 
@@ -420,49 +538,37 @@ static PyObject *gif_frame(PyObject *self, PyObject *args) {
     Lzw *z = malloc(sizeof(Lzw));
     uint8_t *raw = NULL;
     PyObject *result = NULL;
-    Crop crop = {frame.buf, lookup.buf, width * 4, 0, 0, 1, 1};
+    Crop crop = {frame.buf, lookup.buf, width * 4, 0, 0, 1, 1, -1};
+    size_t length = 0;
     if (!z) {
         PyErr_NoMemory();
         goto done;
     }
-    int x0 = (int)width, x1 = -1, y0 = (int)height, y1 = -1;
-    size_t capacity = 0;
     Py_BEGIN_ALLOW_THREADS
-    const uint8_t *pixels = frame.buf;
-    for (int row = 0; row < height; row++) {
-        const uint8_t *p = pixels + (Py_ssize_t)row * width * 4 + 3;
-        int seen = 0;
-        for (int col = 0; col < width; col++, p += 4) {
-            if (*p >= 128) {
-                if (col < x0) x0 = col;
-                if (col > x1) x1 = col;
-                seen = 1;
-            }
-        }
-        if (seen) {
-            if (row < y0) y0 = row;
-            y1 = row;
-        }
-    }
+    int x0, y0, x1, y1;
+    opaque_box(frame.buf, (int)width, (int)height, &x0, &y0, &x1, &y1);
     if (x1 >= 0) crop.x = x0, crop.y = y0, crop.w = x1 - x0 + 1, crop.h = y1 - y0 + 1;
-    capacity = (size_t)crop.w * crop.h * 2 + 64;
+    /* Codes are at most 12 bits a pixel (plus clear and end codes): 2 bytes a pixel. */
+    size_t capacity = (size_t)crop.w * crop.h * 2 + 64;
     raw = malloc(capacity);
-    if (raw) {
-        z->out = raw, z->length = 0, z->capacity = capacity, z->bits = 0, z->count = 0;
-        lzw_encode(z, &crop);
-    }
+    /* Transparent pixels' runs are taken whole where the lookup gives all of them one index (GifPalette's 255). */
+    const uint8_t *table = lookup.buf;
+    crop.clear = table[0];
+    for (int key = 1; key < 1 << 15 && crop.clear >= 0; key++)
+        if (table[key] != table[0]) crop.clear = -1;
+    if (raw) length = lzw_encode(z, &crop, raw);
     Py_END_ALLOW_THREADS
     if (!raw) {
         PyErr_NoMemory();
         goto done;
     }
-    size_t blocks = (z->length + 254) / 255;
-    PyObject *data = PyBytes_FromStringAndSize(NULL, (Py_ssize_t)(1 + z->length + blocks + 1));
+    size_t blocks = (length + 254) / 255;
+    PyObject *data = PyBytes_FromStringAndSize(NULL, (Py_ssize_t)(1 + length + blocks + 1));
     if (!data) goto done;
     uint8_t *out = (uint8_t *)PyBytes_AS_STRING(data);
     *out++ = 8;
-    for (size_t at = 0; at < z->length; at += 255) {
-        size_t size = z->length - at < 255 ? z->length - at : 255;
+    for (size_t at = 0; at < length; at += 255) {
+        size_t size = length - at < 255 ? length - at : 255;
         *out++ = (uint8_t)size;
         memcpy(out, raw + at, size);
         out += size;

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+from pathlib import Path
 from types import ModuleType
 
 logger = logging.getLogger(__name__)
@@ -23,6 +24,12 @@ def _load() -> ModuleType | None:
     except ImportError as error:  # not built: no compiler when the package was installed
         logger.debug("animation C loops not built (%s): numpy renderer and ffmpeg GIF encoder", error)
         return None
+    # In a checkout, a failed rebuild (the extension is optional, so pip goes on) leaves the last one in place.
+    source = Path(__file__).with_name("_native.c")
+    if source.exists() and source.stat().st_mtime > Path(_native.__file__).stat().st_mtime:
+        logger.warning("%s is older than %s: the C loops in use are stale; rebuild with `pip install -e .` "
+                       "(or `python setup.py build_ext --inplace`, which shows the compiler's errors)",
+                       _native.__file__, source)
     return _native
 
 
