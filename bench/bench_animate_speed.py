@@ -140,6 +140,14 @@ def bench_bvh(runs: int) -> None:
     compare(f"BVH parse + forward kinematics, zombie.bvh (positions agree to {difference:.1e})", old_fk, new_fk)
 
 
+def machine_speed() -> str:
+    """A fixed workload's time, to compare runs on a shared (virtual) machine whose speed drifts: the absolute
+    figures of two runs compare only when this does (the ratios, baseline and ours alternating, hold anyway)."""
+    values = np.random.default_rng(0).random(10_000_000).astype(np.float32)
+    best = min(timed_samples(values.sum, 5)[0])
+    return f"machine speed check: float32 sum {best / values.size * 1e9:.3f} ns an element (lower is faster)"
+
+
 def fallback(function):
     """``function`` run with the C extension switched off (today's numpy renderer and ffmpeg GIF encoder)."""
     def call():
@@ -181,6 +189,15 @@ def bench_drawing(runs: int) -> None:
 
     render_fresh = lambda: [rigged.renderer.render(deformed[f], orders[f], canvas) for f in range(frames)]
     numpy_render, c_render = timed_pair(fallback(render_reused), render_reused, runs)
+    if render_module.native is not None:
+        visits = [render_module.native.render_mesh(buffer, canvas.width, canvas.height,
+                                                   np.ascontiguousarray(deformed[f]), canvas.origin[0],
+                                                   canvas.origin[1], canvas.scale, *rigged.renderer._ordered(orders[f]),
+                                                   rigged.renderer.texture, rigged.renderer.texture.shape[1],
+                                                   rigged.renderer.texture.shape[0], 0.5) for f in range(frames)]
+        opaque = np.mean([(frame[..., 3] >= 128).sum() for frame in clip.frames])
+        print(f"per frame: {len(rigged.mesh.triangles)} triangles, {np.mean(visits):.0f} pixels covered (with "
+              f"overlaps), {opaque:.0f} opaque pixels")
     compare(f"render per frame into a reused buffer, numpy fallback vs C extension "
             f"({'built' if render_module.native else 'NOT BUILT'})", numpy_render, c_render, per=frames)
     numpy_fresh, c_fresh = timed_pair(fallback(render_fresh), render_fresh, runs)
@@ -301,7 +318,7 @@ def main() -> None:
     args = parser.parse_args()
     BASELINE_COMMIT = args.baseline
     print(f"{os.cpu_count()} CPUs; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, OpenCV threads "
-          f"{cv2.getNumThreads()}; baseline {BASELINE_COMMIT}; load average before: {load()}")
+          f"{cv2.getNumThreads()}; baseline {BASELINE_COMMIT}; load average before: {load()}; {machine_speed()}")
     bench_bvh(max(args.runs, 15))
     bench_drawing(args.runs)
     if not args.no_job:

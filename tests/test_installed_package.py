@@ -13,13 +13,22 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-#: What a source distribution of the project holds: the packages, the shipped configs and the project files.
-SOURCE = ("pyproject.toml", "README.md", "amateur_drawings", "training", "eval", "filtering", "configs")
+#: What a source distribution of the project holds: the packages, the shipped configs and the project files
+#: (setup.py: the optional C extension, built by the install where a compiler is found).
+SOURCE = ("pyproject.toml", "setup.py", "README.md", "amateur_drawings", "training", "eval", "filtering", "configs")
+
+
+def compiler_found() -> bool:
+    """Whether this machine can build the C extension (a C compiler and Python's headers)."""
+    import sysconfig
+
+    headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
+    return bool(shutil.which("cc") or shutil.which("gcc")) and headers.exists()
 
 
 def _source_copy(destination: Path) -> Path:
     """The project's source (no tests, notebooks, benches or build leftovers), links kept as links."""
-    leftovers = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    leftovers = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "*.so")  # the build's own, not ours
     for name in SOURCE:
         source, target = REPO / name, destination / name
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -53,7 +62,10 @@ def test_a_plain_install_runs_the_quickstart_data_steps_and_finds_its_configs_fr
              "sweep = load_config('configs/sweep/quickstart.yaml', SweepConfig).model\n"
              "for task in sweep.tasks.values():\n"
              "    path = resolve_config_path(task.config)\n"
-             "    assert str(path).startswith(root) and path.is_file(), path\n")
+             "    assert str(path).startswith(root) and path.is_file(), path\n"
+             "from amateur_drawings.animate.native import native\n"
+             f"if {compiler_found()}:\n"
+             "    assert native is not None and native.__file__.startswith(root), native\n")
     completed = subprocess.run([sys.executable, "-c", check], cwd=elsewhere, env=env, capture_output=True, text=True)
     assert completed.returncode == 0, completed.stderr[-3000:]
 
