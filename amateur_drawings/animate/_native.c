@@ -118,6 +118,31 @@ static inline float slope(float x0, float y0, float x1, float y1) {
     return dy <= 1e-6f ? 0.0f : (x1 - x0) / dy;
 }
 
+/* One row's span of a triangle: `last + 1` pixels from `out` (and their `done` flags), the texture coordinate
+ * (first_u, first_v) + place * (a00, a10); pixels a triangle drawn before covers are left as they are. */
+static inline void draw_span(uint32_t *out, uint8_t *done, int last, float a00, float a10, float first_u,
+                             float first_v, float end_u, float end_v, const Texture *texture, float inside_u,
+                             float inside_v) {
+    /* The coordinate is linear along the span: both ends inside means every pixel's neighbourhood is. */
+    if (HAVE_SAMPLE_INSIDE && first_u >= 0.0f && end_u >= 0.0f && first_v >= 0.0f && end_v >= 0.0f &&
+        first_u < inside_u && end_u < inside_u && first_v < inside_v && end_v < inside_v) {
+        const size_t stride = (size_t)texture->width * 4;
+        for (int place = 0; place <= last; place++) {
+            if (done[place]) continue;
+            float along = (float)place;
+            done[place] = 1;
+            out[place] = sample_inside(texture->pixels, stride, a00 * along + first_u, a10 * along + first_v);
+        }
+    } else {
+        for (int place = 0; place <= last; place++) {
+            if (done[place]) continue;
+            float along = (float)place;
+            done[place] = 1;
+            out[place] = sample(texture, a00 * along + first_u, a10 * along + first_v);
+        }
+    }
+}
+
 /* x86-64's baseline (SSE2) has no rounding instruction: floorf and ceilf per pixel row take a dozen instructions
  * there, one with SSE4.1, which nearly every x86-64 CPU has; a copy for each, picked at load time. */
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
@@ -166,7 +191,51 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
     Py_ssize_t covered = 0;
     /* Largest coordinates (exclusive) whose 2 x 2 neighbourhood is inside the texture, a margin short of it. */
     const float inside_u = (float)(texture->width - 1) - 1e-3f, inside_v = (float)(texture->height - 1) - 1e-3f;
-    const size_t stride = (size_t)texture->width * 4;
+#ifdef __SSE2__
+    /* Four rows at a time: the scalar loop's float32 steps per lane (its ceil and floor as truncation and a
+     * correction: the same integers for coordinates of this size), then each row's span. */
+    const __m128 one = _mm_set1_ps(1.0f), zero = _mm_setzero_ps();
+    const __m128 v_ay = _mm_set1_ps(ay), v_by = _mm_set1_ps(by), v_cy = _mm_set1_ps(cy), v_ax = _mm_set1_ps(ax);
+    const __m128 v_bx = _mm_set1_ps(bx), v_ac = _mm_set1_ps(ac), v_ab = _mm_set1_ps(ab), v_bc = _mm_set1_ps(bc);
+    const __m128 v_expand = _mm_set1_ps(expand), v_last_col = _mm_set1_ps((float)(box_w - 1));
+    const __m128 v_a00 = _mm_set1_ps(a00), v_a01 = _mm_set1_ps(a01), v_b0 = _mm_set1_ps(b0);
+    const __m128 v_a10 = _mm_set1_ps(a10), v_a11 = _mm_set1_ps(a11), v_b1 = _mm_set1_ps(b1);
+    for (int block = row0; block <= row1; block += 4) {
+        __m128 rows = _mm_setr_ps((float)block, (float)(block + 1), (float)(block + 2), (float)(block + 3));
+        __m128 y = _mm_min_ps(_mm_max_ps(rows, v_ay), v_cy);
+        __m128 below = _mm_sub_ps(y, v_ay);
+        __m128 x_long = _mm_add_ps(v_ax, _mm_mul_ps(below, v_ac));
+        __m128 upper = _mm_add_ps(v_ax, _mm_mul_ps(below, v_ab));
+        __m128 lower = _mm_add_ps(v_bx, _mm_mul_ps(_mm_sub_ps(y, v_by), v_bc));
+        __m128 above_b = _mm_cmplt_ps(y, v_by);
+        __m128 x_short = _mm_or_ps(_mm_and_ps(above_b, upper), _mm_andnot_ps(above_b, lower));
+        __m128 low = _mm_sub_ps(_mm_min_ps(x_long, x_short), v_expand);
+        __m128 high = _mm_add_ps(_mm_max_ps(x_long, x_short), v_expand);
+        __m128 t_low = _mm_cvtepi32_ps(_mm_cvttps_epi32(low)), t_high = _mm_cvtepi32_ps(_mm_cvttps_epi32(high));
+        __m128 left = _mm_add_ps(t_low, _mm_and_ps(_mm_cmplt_ps(t_low, low), one));      /* ceil */
+        __m128 right = _mm_sub_ps(t_high, _mm_and_ps(_mm_cmpgt_ps(t_high, high), one)); /* floor */
+        __m128 c0f = _mm_max_ps(left, zero), c1f = _mm_min_ps(right, v_last_col);
+        __m128i c0 = _mm_cvttps_epi32(c0f), c1 = _mm_cvttps_epi32(c1f);
+        __m128 first_u = _mm_add_ps(_mm_add_ps(_mm_mul_ps(v_a00, c0f), _mm_mul_ps(v_a01, rows)), v_b0);
+        __m128 first_v = _mm_add_ps(_mm_add_ps(_mm_mul_ps(v_a10, c0f), _mm_mul_ps(v_a11, rows)), v_b1);
+        __m128 last = _mm_cvtepi32_ps(_mm_sub_epi32(c1, c0));
+        __m128 end_u = _mm_add_ps(_mm_mul_ps(v_a00, last), first_u), end_v = _mm_add_ps(_mm_mul_ps(v_a10, last), first_v);
+        int32_t lane_c0[4], lane_c1[4];
+        float lane_fu[4], lane_fv[4], lane_eu[4], lane_ev[4];
+        _mm_storeu_si128((__m128i *)lane_c0, c0);
+        _mm_storeu_si128((__m128i *)lane_c1, c1);
+        _mm_storeu_ps(lane_fu, first_u), _mm_storeu_ps(lane_fv, first_v);
+        _mm_storeu_ps(lane_eu, end_u), _mm_storeu_ps(lane_ev, end_v);
+        for (int lane = 0; lane < 4 && block + lane <= row1; lane++) {
+            int row = block + lane, start = lane_c0[lane], span = lane_c1[lane] - start;
+            if (span < 0) continue;
+            draw_span(frame + (Py_ssize_t)(row + y0) * frame_width + start + x0, drawn + (Py_ssize_t)row * box_w + start,
+                      span, a00, a10, lane_fu[lane], lane_fv[lane], lane_eu[lane], lane_ev[lane], texture, inside_u,
+                      inside_v);
+            covered += span + 1;
+        }
+    }
+#else
     for (int row = row0; row <= row1; row++) {
         float y = smaller(larger((float)row, ay), cy);
         float below = y - ay;
@@ -178,29 +247,13 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
         if (c1 < c0) continue;
         float xf = (float)c0, yf = (float)row;
         float first_u = a00 * xf + a01 * yf + b0, first_v = a10 * xf + a11 * yf + b1;
-        uint32_t *out = frame + (Py_ssize_t)(row + y0) * frame_width + c0 + x0;
-        uint8_t *done = drawn + (Py_ssize_t)row * box_w + c0;
         int last = c1 - c0;
         float end_u = a00 * (float)last + first_u, end_v = a10 * (float)last + first_v;
-        /* The coordinate is linear along the span: both ends inside means every pixel's neighbourhood is. */
-        if (HAVE_SAMPLE_INSIDE && first_u >= 0.0f && end_u >= 0.0f && first_v >= 0.0f && end_v >= 0.0f &&
-            first_u < inside_u && end_u < inside_u && first_v < inside_v && end_v < inside_v) {
-            for (int place = 0; place <= last; place++) {
-                if (done[place]) continue;
-                float along = (float)place;
-                done[place] = 1;
-                out[place] = sample_inside(texture->pixels, stride, a00 * along + first_u, a10 * along + first_v);
-            }
-        } else {
-            for (int place = 0; place <= last; place++) {
-                if (done[place]) continue;
-                float along = (float)place;
-                done[place] = 1;
-                out[place] = sample(texture, a00 * along + first_u, a10 * along + first_v);
-            }
-        }
+        draw_span(frame + (Py_ssize_t)(row + y0) * frame_width + c0 + x0, drawn + (Py_ssize_t)row * box_w + c0, last,
+                  a00, a10, first_u, first_v, end_u, end_v, texture, inside_u, inside_v);
         covered += c1 - c0 + 1;
     }
+#endif
     return covered;
 }
 
