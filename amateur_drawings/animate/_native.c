@@ -118,6 +118,9 @@ static inline float slope(float x0, float y0, float x1, float y1) {
     return dy <= 1e-6f ? 0.0f : (x1 - x0) / dy;
 }
 
+/* |coordinates| beyond this (in pixels) are clamped to it before they are rounded to pixel indices. */
+#define COORDINATE_LIMIT 1073741824.0f
+
 /* One row's span of a triangle: `last + 1` pixels from `out` (and their `done` flags), the texture coordinate
  * (first_u, first_v) + place * (a00, a10); pixels a triangle drawn before covers are left as they are. */
 static inline void draw_span(uint32_t *out, uint8_t *done, int last, float a00, float a10, float first_u,
@@ -186,7 +189,10 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
         ax = lo, bx = hi, cx = hi;
     }
     float ac = slope(ax, ay, cx, cy), ab = slope(ax, ay, bx, by), bc = slope(bx, by, cx, cy);
-    float top = ceilf(ay - expand), bottom = smaller(floorf(cy + expand), (float)(box_h - 1));
+    /* Rows and columns are clamped to the box (and coordinates to +-2^30) before they become integers: a vertex
+     * far outside the frame must not overflow a conversion into an index. */
+    float top = smaller(ceilf(ay - expand), (float)box_h);
+    float bottom = larger(smaller(floorf(cy + expand), (float)(box_h - 1)), -1.0f);
     int row0 = top > 0.0f ? (int)top : 0, row1 = (int)bottom;
     Py_ssize_t covered = 0;
     /* Largest coordinates (exclusive) whose 2 x 2 neighbourhood is inside the texture, a margin short of it. */
@@ -198,6 +204,7 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
     const __m128 v_ay = _mm_set1_ps(ay), v_by = _mm_set1_ps(by), v_cy = _mm_set1_ps(cy), v_ax = _mm_set1_ps(ax);
     const __m128 v_bx = _mm_set1_ps(bx), v_ac = _mm_set1_ps(ac), v_ab = _mm_set1_ps(ab), v_bc = _mm_set1_ps(bc);
     const __m128 v_expand = _mm_set1_ps(expand), v_last_col = _mm_set1_ps((float)(box_w - 1));
+    const __m128 v_limit_low = _mm_set1_ps(-COORDINATE_LIMIT), v_limit_high = _mm_set1_ps(COORDINATE_LIMIT);
     const __m128 v_a00 = _mm_set1_ps(a00), v_a01 = _mm_set1_ps(a01), v_b0 = _mm_set1_ps(b0);
     const __m128 v_a10 = _mm_set1_ps(a10), v_a11 = _mm_set1_ps(a11), v_b1 = _mm_set1_ps(b1);
     for (int block = row0; block <= row1; block += 4) {
@@ -209,8 +216,8 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
         __m128 lower = _mm_add_ps(v_bx, _mm_mul_ps(_mm_sub_ps(y, v_by), v_bc));
         __m128 above_b = _mm_cmplt_ps(y, v_by);
         __m128 x_short = _mm_or_ps(_mm_and_ps(above_b, upper), _mm_andnot_ps(above_b, lower));
-        __m128 low = _mm_sub_ps(_mm_min_ps(x_long, x_short), v_expand);
-        __m128 high = _mm_add_ps(_mm_max_ps(x_long, x_short), v_expand);
+        __m128 low = _mm_max_ps(_mm_sub_ps(_mm_min_ps(x_long, x_short), v_expand), v_limit_low);
+        __m128 high = _mm_min_ps(_mm_add_ps(_mm_max_ps(x_long, x_short), v_expand), v_limit_high);
         __m128 t_low = _mm_cvtepi32_ps(_mm_cvttps_epi32(low)), t_high = _mm_cvtepi32_ps(_mm_cvttps_epi32(high));
         __m128 left = _mm_add_ps(t_low, _mm_and_ps(_mm_cmplt_ps(t_low, low), one));      /* ceil */
         __m128 right = _mm_sub_ps(t_high, _mm_and_ps(_mm_cmpgt_ps(t_high, high), one)); /* floor */
@@ -241,7 +248,9 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
         float below = y - ay;
         float x_long = ax + below * ac;
         float x_short = y < by ? ax + below * ab : bx + (y - by) * bc;
-        float left = ceilf(smaller(x_long, x_short) - expand), right = floorf(larger(x_long, x_short) + expand);
+        float low = larger(smaller(x_long, x_short) - expand, -COORDINATE_LIMIT);
+        float high = smaller(larger(x_long, x_short) + expand, COORDINATE_LIMIT);
+        float left = ceilf(low), right = floorf(high);
         int c0 = left > 0.0f ? (int)left : 0;
         int c1 = right < (float)(box_w - 1) ? (int)right : box_w - 1;
         if (c1 < c0) continue;

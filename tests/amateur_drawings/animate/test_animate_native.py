@@ -91,6 +91,15 @@ def test_c_renderer_clips_to_the_frame_and_the_texture_and_skips_degenerate_tria
     broken[rigged.mesh.triangles[:50].ravel()] = np.nan
     frame = rigged.renderer.render(broken, orders[5], canvas)  # no crash; the rest drawn
     assert frame.shape == (canvas.height, canvas.width, 4) and (frame[..., 3] > 0).any()
+    for far in (1e6, 3e9, 1e20, -1e20):  # a vertex far off the frame: no integer overflow into an index
+        wild = vertices[5].copy()
+        wild[rigged.mesh.triangles[7, 0]] = (far, -far)
+        guard = np.zeros((canvas.height + 2, canvas.width, 4), np.uint8)
+        inner = guard[1:-1]
+        assert inner.flags.c_contiguous
+        frame = rigged.renderer.render(wild, orders[5], canvas, out=inner)
+        assert not guard[0].any() and not guard[-1].any()  # nothing written outside the frame
+        assert (frame[..., 3] > 0).sum() > 1000
 
 
 @needs_native
