@@ -105,8 +105,11 @@ static inline uint32_t sample_inside(const uint8_t *pixels, size_t stride, float
     value = _mm_packs_epi32(value, value);
     return (uint32_t)_mm_cvtsi128_si32(_mm_packus_epi16(value, value));
 }
-#else
-static inline uint32_t sample_inside(const uint8_t *pixels, size_t stride, float u, float v);
+#else /* never called without SSE2 (HAVE_SAMPLE_INSIDE is 0): sample() does every pixel */
+static inline uint32_t sample_inside(const uint8_t *pixels, size_t stride, float u, float v) {
+    (void)pixels, (void)stride, (void)u, (void)v;
+    return 0;
+}
 #endif
 
 /* numpy's minimum and maximum of two finite numbers (libm's fminf / fmaxf are calls). */
