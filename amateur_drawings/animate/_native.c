@@ -562,7 +562,13 @@ static void opaque_box(const uint8_t *pixels, int width, int height, int *x0, in
     for (int row = 0; row < height; row++) {
         const uint32_t *p = (const uint32_t *)(pixels + (size_t)row * width * 4);
         uint32_t any = 0;
-        for (int col = 0; col < width; col++) any |= p[col];
+        int col = 0;
+#ifdef __SSE2__
+        __m128i lanes = _mm_setzero_si128();
+        for (; col + 4 <= width; col += 4) lanes = _mm_or_si128(lanes, _mm_loadu_si128((const __m128i *)(p + col)));
+        any = _mm_movemask_ps(_mm_castsi128_ps(lanes)) ? OPAQUE_BIT : 0; /* each lane's top bit: alpha >= 128 */
+#endif
+        for (; col < width; col++) any |= p[col];
         if (!(any & OPAQUE_BIT)) continue;
         if (row < *y0) *y0 = row;
         *y1 = row;
@@ -618,9 +624,9 @@ static PyObject *gif_frame(PyObject *self, PyObject *args) {
     raw = malloc(capacity);
     /* Transparent pixels' runs are taken whole where the lookup gives all of them one index (GifPalette's 255). */
     const uint8_t *table = lookup.buf;
-    crop.clear = table[0];
-    for (int key = 1; key < 1 << 15 && crop.clear >= 0; key++)
-        if (table[key] != table[0]) crop.clear = -1;
+    crop.clear = memcmp(table, table + 1, 4095) == 0 ? table[0] : -1; /* the first 4096 keys alike */
+    for (int key = 4096; key < 1 << 15 && crop.clear >= 0; key += 4096)
+        if (memcmp(table + key, table, 4096) != 0) crop.clear = -1;
     if (raw) length = lzw_encode(z, &crop, raw);
     Py_END_ALLOW_THREADS
     if (!raw) {
