@@ -38,11 +38,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from PIL import Image
 
 from amateur_drawings.animate.animation import animate, builtin_motions, rig_character
 from amateur_drawings.animate.bvh import parse_bvh
 from amateur_drawings.animate.character import load_character
+from amateur_drawings.animate.gif import decode_gif
 from amateur_drawings.animate import render as render_module
 from amateur_drawings.animate.render import _gif_parts, fit_canvas, gif_palette, write_gif, write_mp4
 from amateur_drawings.sample_data import sample_character
@@ -113,15 +113,6 @@ def compare(label: str, old: dict, new: dict, per: int = 1, goal_ms: float | Non
     print(f"{label}: baseline wall {ms(o['wall'])} (min {ms(o['wall_min'])}), cpu {ms(o['cpu'])} | ours wall "
           f"{ms(n['wall'])} (min {ms(n['wall_min'])}), cpu {ms(n['cpu'])} | {o['wall'] / n['wall']:.1f}x wall, "
           f"{o['cpu'] / n['cpu']:.1f}x cpu{goal}")
-
-
-def decoded_gif(path: Path) -> list[np.ndarray]:
-    with Image.open(path) as image:
-        frames = []
-        for index in range(image.n_frames):
-            image.seek(index)
-            frames.append(np.array(image.convert("RGBA")))
-    return frames
 
 
 def bench_bvh(runs: int) -> None:
@@ -213,7 +204,7 @@ def bench_drawing(runs: int) -> None:
                                       lambda: write_gif(folder / "new.gif", new_frames, clip.fps), runs)
         ffmpeg_gif = new_gif["children"] / frames
         palette_s = timed(lambda: gif_palette(new_frames, 64), runs)["cpu"]
-        decoded_old, decoded_new = decoded_gif(folder / "old.gif"), decoded_gif(folder / "new.gif")
+        decoded_old, decoded_new = decode_gif(folder / "old.gif"), decode_gif(folder / "new.gif")
         gif_mad = float(np.mean([np.abs(a.astype(np.int16) - b).mean() for a, b in zip(decoded_old, decoded_new)]))
         source_mad = float(np.mean([np.abs(a.astype(np.int16) - b)[b[..., 3] >= 128].mean()
                                     for a, b in zip(decoded_new, new_frames)]))
@@ -225,8 +216,8 @@ def bench_drawing(runs: int) -> None:
         # Ours alone: one ffmpeg process against two (the default where a second core is idle), alternating.
         one, parts = timed_pair(lambda: write_gif(folder / "one.gif", new_frames, clip.fps, parts=1),
                                 lambda: write_gif(folder / "parts.gif", new_frames, clip.fps, parts=2), runs)
-        equal = all(np.array_equal(a, b) for a, b in zip(decoded_gif(folder / "one.gif"),
-                                                          decoded_gif(folder / "parts.gif")))
+        equal = all(np.array_equal(a, b) for a, b in zip(decode_gif(folder / "one.gif"),
+                                                          decode_gif(folder / "parts.gif")))
         print(f"ours, GIF in one ffmpeg process vs 2 (default now: {_gif_parts(frames)}), the clip: wall "
               f"{one['wall']:.3f} vs "
               f"{parts['wall']:.3f} s (min {one['wall_min']:.3f} vs {parts['wall_min']:.3f}), this process's cpu "
@@ -237,8 +228,8 @@ def bench_drawing(runs: int) -> None:
                                                                   palette=palette, parts=1)),
                                        lambda: write_gif(folder / "c.gif", new_frames, clip.fps, palette=palette,
                                                          parts=1), runs)
-        same = all(np.array_equal(a, b) for a, b in zip(decoded_gif(folder / "ffmpeg.gif"),
-                                                         decoded_gif(folder / "c.gif")))
+        same = all(np.array_equal(a, b) for a, b in zip(decode_gif(folder / "ffmpeg.gif"),
+                                                         decode_gif(folder / "c.gif")))
         ffmpeg_cpu = (ffmpeg_gif["cpu"] + ffmpeg_gif["children"]) / frames
         compare(f"GIF encoding per frame, ffmpeg (fallback; cpu incl. ffmpeg's {ms(ffmpeg_cpu)}) vs C LZW in this "
                 f"process (decoded frames equal: {same}; {(folder / 'ffmpeg.gif').stat().st_size / 1e6:.1f} vs "
@@ -261,7 +252,8 @@ def bench_drawing(runs: int) -> None:
         # The encoder's own process counts too: CPU with ffmpeg's added (the baseline's GIF LZW ran in-process).
         with_ffmpeg = ((total_old["cpu"] + old_write["children"]) / frames,
                        (total_new["cpu"] + new_write["children"]) / frames)
-        compare(f"drawing a 512-px frame: render + {label} encoding (cpu incl. ffmpeg's: baseline "
+        compare(f"drawing a 512-px frame, kept clip (fresh frames; write_gif's default threads): render + {label} "
+                f"encoding (cpu incl. ffmpeg's: baseline "
                 f"{ms(with_ffmpeg[0])}, ours {ms(with_ffmpeg[1])})", total_old, total_new, per=frames, goal_ms=2.0)
 
 

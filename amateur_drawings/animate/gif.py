@@ -75,6 +75,18 @@ def gif_consumer(path: str | os.PathLike, tmp: Path, size_wh: tuple[int, int], d
     return consume
 
 
+def decode_gif(path: str | os.PathLike) -> list[np.ndarray]:
+    """Every frame of a GIF as shown, ``(H, W, 4)`` RGBA (Pillow's decoder: disposal and transparency applied)."""
+    from PIL import Image
+
+    with Image.open(path) as image:
+        frames = []
+        for index in range(image.n_frames):
+            image.seek(index)
+            frames.append(np.array(image.convert("RGBA")))
+    return frames
+
+
 def write_native_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], delay_cs: int, palette,
                      threads: int = 1) -> Path:
     """The GIF of finished ``frames`` (``(H, W, 4)`` RGBA), written atomically, encoded by ``threads`` threads

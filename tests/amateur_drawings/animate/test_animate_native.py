@@ -18,6 +18,7 @@ from amateur_drawings.animate import render as render_module
 from amateur_drawings.animate.animation import animate, rig_character
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
+from amateur_drawings.animate.gif import decode_gif
 from amateur_drawings.animate.native import native
 from amateur_drawings.animate.render import GifPalette, fit_canvas, gif_fps, gif_palette, open_gif, write_gif
 from amateur_drawings.sample_data import sample_character
@@ -115,15 +116,6 @@ def test_c_renderer_refuses_bad_buffers():
         native.render_mesh(frame, 16, 16, vertices, 0.0, 0.0, 1.0, corners[:, :0], uv, uv, texture, 4, 4, 0.5)
 
 
-def _decoded(path: Path) -> list[np.ndarray]:
-    with Image.open(path) as image:
-        out = []
-        for index in range(image.n_frames):
-            image.seek(index)
-            out.append(np.array(image.convert("RGBA")))
-    return out
-
-
 def _expected(palette: GifPalette, frame: np.ndarray) -> np.ndarray:
     indices = palette.indices(frame)
     out = np.zeros(frame.shape, np.uint8)
@@ -162,7 +154,7 @@ def test_c_gif_decodes_to_the_quantised_frames_in_pillow_and_ffmpeg(tmp_path):
     palette = gif_palette(frames, colours=200)
     path = write_gif(tmp_path / "hard.gif", frames, 25.0, palette=palette, parts=1)
     expected = [_expected(palette, frame) for frame in frames]
-    decoded = _decoded(path)
+    decoded = decode_gif(path)
     assert len(decoded) == len(frames)
     for got, want in zip(decoded, expected):
         assert np.array_equal(got, want)
@@ -188,7 +180,7 @@ def test_c_gif_of_a_clip_matches_ffmpegs_gif_of_it(tmp_path, monkeypatch):
     assert ours.read_bytes() == threaded.read_bytes()
     monkeypatch.setattr(render_module, "native", None)
     ffmpeg = write_gif(tmp_path / "ffmpeg.gif", clip.frames, clip.fps, palette=palette, parts=1)
-    for a, b in zip(_decoded(ours), _decoded(ffmpeg), strict=True):
+    for a, b in zip(decode_gif(ours), decode_gif(ffmpeg), strict=True):
         assert np.array_equal(a, b)
 
 
