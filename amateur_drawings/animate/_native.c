@@ -177,16 +177,19 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
     float b0 = tx0 - a00 * sx0 - a01 * sy0, b1 = ty0 - a10 * sx0 - a11 * sy0;
 
     /* Corners by y: top a, middle b, bottom c (the numpy code's three-swap network). */
-    float px[3] = {X[0], X[1], X[2]}, py[3] = {Y[0], Y[1], Y[2]};
-    static const int pairs[3][2] = {{0, 1}, {1, 2}, {0, 1}};
-    for (int s = 0; s < 3; s++) {
-        int i = pairs[s][0], j = pairs[s][1];
-        if (py[j] < py[i]) {
-            float tx = px[i], ty = py[i];
-            px[i] = px[j], py[i] = py[j], px[j] = tx, py[j] = ty;
-        }
-    }
-    float ax = px[0], ay = py[0], bx = px[1], by = py[1], cx = px[2], cy = py[2];
+    float x0_ = X[0], y0_ = Y[0], x1_ = X[1], y1_ = Y[1], x2_ = X[2], y2_ = Y[2];
+    /* Each swap as selects, not a branch: which way it goes is a coin toss per triangle. */
+#define SWAP_IF_BELOW(xa, ya, xb, yb)                                                                                \
+    do {                                                                                                           \
+        int swap = yb < ya;                                                                                        \
+        float nxa = swap ? xb : xa, nya = swap ? yb : ya, nxb = swap ? xa : xb, nyb = swap ? ya : yb;             \
+        xa = nxa, ya = nya, xb = nxb, yb = nyb;                                                                    \
+    } while (0)
+    SWAP_IF_BELOW(x0_, y0_, x1_, y1_);
+    SWAP_IF_BELOW(x1_, y1_, x2_, y2_);
+    SWAP_IF_BELOW(x0_, y0_, x1_, y1_);
+#undef SWAP_IF_BELOW
+    float ax = x0_, ay = y0_, bx = x1_, by = y1_, cx = x2_, cy = y2_;
     if (cy - ay <= 1e-6f) { /* all on one row: from the leftmost to the rightmost */
         float lo = smaller(smaller(X[0], X[1]), X[2]), hi = larger(larger(X[0], X[1]), X[2]);
         ax = lo, bx = hi, cx = hi;
