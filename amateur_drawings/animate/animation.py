@@ -265,10 +265,12 @@ def animate_to(
     timings_s: dict[str, float] | None = None,
     **options,
 ) -> tuple[Clip, list[Path]]:
-    """:func:`animate` (same ``options``) writing ``outputs`` while it renders: each frame is piped to every
-    output's ffmpeg as soon as it is drawn, so encoding runs on another core beside rendering instead of after it.
-    A GIF's palette is :func:`gif_palette` of the same sample frames :func:`write_gif` would read (rendered first),
-    so the files are the ones :func:`write_clip` writes from the finished clip (a GIF in one ffmpeg process).
+    """:func:`animate` (same ``options``) writing ``outputs`` while it renders: each frame goes to every output's
+    encoding thread (the C LZW for a GIF, or an ffmpeg process) as soon as it is drawn, so encoding runs on another
+    core beside rendering instead of after it. A GIF's palette is :func:`gif_palette` of the same sample frames
+    :func:`write_gif` would read (rendered first), so the files are the ones :func:`write_clip` writes from the
+    finished clip. ``keep_frames=False`` (an option of :func:`animate`) returns the clip without its frames, which are
+    then drawn into a few reused buffers (a fraction of the memory, and no fresh pages to fault in).
     ``timings_s`` (when given) gets two stages: ``retarget, ARAP, palette frames`` (up to the writers' start) and
     ``render+encode`` (the other frames drawn and piped, until the last file is complete)."""
     outputs = [Path(out) for out in outputs]

@@ -1,10 +1,13 @@
-"""Software rendering of the deformed, textured mesh (numpy + OpenCV, no OpenGL), and GIF / MP4 writers.
+"""Software rendering of the deformed, textured mesh (no OpenGL), and GIF / MP4 writers.
 
-A frame is rasterised span by span: every triangle's rows are scan-converted at once with array operations
+Where the C extension is built (:mod:`amateur_drawings.animate.native`), ``_native.render_mesh`` draws a frame and
+``_native.gif_frame`` LZW-encodes it (:mod:`amateur_drawings.animate.gif`). Otherwise, and as the reference they
+are tested against, numpy + OpenCV: every triangle's rows are scan-converted at once with array operations
 (:func:`_spans`), each covered pixel gets its texture coordinate along its span (:func:`_span_coordinates`), the
 texture is sampled bilinearly at those coordinates only (one ``cv2.remap`` over the compact list) and the colours
-are written in the frame's draw order (later groups, and later triangles, cover earlier ones). GIFs are quantised
-with one palette per clip by a table lookup and LZW-encoded by ffmpeg (``imageio-ffmpeg``), as MP4s are.
+are written in the frame's draw order (later groups, and later triangles, cover earlier ones); GIFs are quantised
+with one palette per clip by a table lookup and LZW-encoded by ffmpeg (``imageio-ffmpeg``). MP4s are always
+ffmpeg's (H.264).
 """
 
 from __future__ import annotations
@@ -465,12 +468,13 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float,
     ``fps`` must be one :func:`gif_fps` returns; resample the motion to it first, so the clip plays at its speed.
     ``colours`` (at most 255; one index is transparency) sets the shared palette (:func:`gif_palette`, computed
     once from a few frames, or ``palette`` when given): 64 keeps a drawing's ink and paper and lets LZW compress
-    paper grain, several times smaller than 255 colours. Each frame is quantised by one table lookup and the LZW
-    encoding runs in the ffmpeg that ``imageio-ffmpeg`` ships (``pal8`` frames in, GIF out: the indices are kept
-    exactly, and ffmpeg crops each frame to its figure), beside this process rather than in it; a long clip is cut
-    into ``parts`` consecutive runs of frames (default: 2 where a second core is idle and each part has at least
-    :data:`GIF_FRAMES_PER_PART` frames, else 1), encoded by that many ffmpeg processes at once and spliced into one
-    file (the decoded frames are the same).
+    paper grain, several times smaller than 255 colours. Each frame is quantised by one table lookup and
+    LZW-encoded by the C extension on ``parts`` threads (:func:`amateur_drawings.animate.gif.write_native_gif`), or,
+    without it, by the ffmpeg that ``imageio-ffmpeg`` ships (``pal8`` frames in, GIF out: the indices are kept
+    exactly, and ffmpeg crops each frame to its figure), a long clip cut into ``parts`` consecutive runs of frames
+    encoded by that many ffmpeg processes at once and spliced into one file (the decoded frames are the same).
+    ``parts`` defaults to 2 where a second core is idle and each part has at least :data:`GIF_FRAMES_PER_PART`
+    frames, else 1.
     """
     if not 2 <= colours <= 255:
         raise AnimationError(f"{path}: a GIF palette has 2 to 255 colours besides transparency, got {colours}")
