@@ -129,7 +129,10 @@ def _animate(data: QuickstartResult, chain: ChainConfig, models: dict[str, Path]
     jobs: list[tuple[str, dict, object]] = []
     dataset = load_coco(data.annotations)
     val = load_split(data.splits_index.parent / "val.json", dataset.image_ids)
-    for image_id in val.image_ids[:chain.num_photos]:
+    # Photos of one drawn figure first (in the split's order): the photo path animates the detector's best box, and
+    # on a page of several figures a small model's box can take in two of them.
+    single_first = sorted(val.image_ids, key=lambda image_id: len(dataset.annotations_for(image_id)) != 1)
+    for image_id in single_first[:chain.num_photos]:
         photo = data.images_dir / dataset.image(image_id).file_name
         name = f"photo_{image_id}"
         inputs = {"photo": _stamp(photo), "models": {t: _stamp(p) for t, p in models.items()}}
