@@ -211,3 +211,35 @@ def test_streamed_clip_not_kept_writes_the_same_files(tmp_path):
     assert (tmp_path / "dropped.mp4").stat().st_size > 1000
     with pytest.raises(AnimationError, match="keep_frames=False needs sinks"):
         animate(rigged, "dab", keep_frames=False, **options)
+
+
+def test_a_writer_failing_mid_stream_with_reused_buffers_raises_and_leaves_nothing(tmp_path, monkeypatch):
+    """keep_frames=False hands buffers back through every writer's ``done``: a writer whose encoder dies mid-clip
+    must not leave the renderer waiting for a buffer, nor any file behind."""
+    import threading
+
+    from amateur_drawings.animate.animation import animate_to
+
+    def dying_feed(path, writer, frames, size_wh, codec, encode):
+        for number, _ in enumerate(frames):
+            if number == 3:
+                writer.close()
+                raise AnimationError(f"{path}: ffmpeg could not write the {codec} file: stand-in failure")
+
+    monkeypatch.setattr(render_module, "_ffmpeg_feed", dying_feed)
+    rigged = rig_character(load_character(sample_character("char2")))
+    outcome = {}
+
+    def run():
+        try:
+            animate_to(rigged, "dab", [tmp_path / "good.gif", tmp_path / "bad.mp4"], keep_frames=False,
+                       fps=gif_fps(25.0), max_frames=60, max_size_px=160)
+        except AnimationError as error:
+            outcome["error"] = str(error)
+
+    worker = threading.Thread(target=run, daemon=True)
+    worker.start()
+    worker.join(120)
+    assert not worker.is_alive(), "animate_to hung after a writer failed"
+    assert "bad.mp4" in outcome.get("error", "") and "stand-in failure" in outcome["error"]
+    assert not list(tmp_path.iterdir())
