@@ -184,6 +184,7 @@ def animate(
         return side_by_side([views[0]], [views[1]])[0]
 
     frames: list[np.ndarray] = [None] * len(indices)  # type: ignore[list-item]
+    size_wh = (0, 0)
     if sinks is None:
         frames[:] = [render(f) for f in range(len(indices))]
     else:
@@ -233,6 +234,8 @@ def _stream(frames: list[np.ndarray], render, sinks, pool: _FramePool | None = N
     frames :func:`gif_palette_samples` picks (rendered first, for a GIF's palette) and returns the open
     :class:`FrameSink` writers. With a ``pool``, the other frames are drawn into its buffers and none is kept in
     ``frames``. Returns the frames' (width, height)."""
+    if not frames:
+        raise AnimationError("animate: the motion gives no frames to write")
     samples = {f: render(f) for f in gif_palette_samples(len(frames))}
     opened = sinks([samples[f] for f in sorted(samples)])
     try:
