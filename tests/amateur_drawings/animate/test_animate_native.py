@@ -26,15 +26,15 @@ from amateur_drawings.sample_data import sample_character
 needs_native = pytest.mark.skipif(native is None, reason="the C extension is not built")
 
 
-def test_the_extension_is_built_where_a_c_compiler_is():
-    """The extension is optional (no compiler: the fallbacks run); where one is, a failed build must not go
-    unnoticed as a slower package."""
+def test_the_extension_is_used_exactly_where_it_can_be_built():
+    """The extension is optional (no compiler: the fallbacks are the package); where one is, a failed build must not
+    go unnoticed as a slower package, and AMATEUR_DRAWINGS_NATIVE=0 switches it off."""
     headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
-    if not (shutil.which("cc") or shutil.which("gcc")) or not headers.exists():
-        pytest.skip("no C compiler or Python headers here: the fallbacks are the package")
-    if os.environ.get("AMATEUR_DRAWINGS_NATIVE", "1") == "0":
-        pytest.skip("switched off by AMATEUR_DRAWINGS_NATIVE=0")
-    assert native is not None, "amateur_drawings.animate._native is not built: reinstall (pip install -e .)"
+    buildable = bool(shutil.which("cc") or shutil.which("gcc")) and headers.exists()
+    switched_off = os.environ.get("AMATEUR_DRAWINGS_NATIVE", "1") == "0"
+    assert (native is not None) == (buildable and not switched_off), (
+        "amateur_drawings.animate._native is not built: reinstall (pip install -e .)" if buildable else
+        "an extension is in use where no compiler could have built it")
 
 
 def test_the_extension_can_be_switched_off():

@@ -102,9 +102,9 @@ def test_the_portable_build_gives_the_same_frames_and_gif_data(tmp_path):
 
 
 def test_an_address_sanitizer_build_finds_no_bad_memory_access(tmp_path):
+    # GCC ships its AddressSanitizer runtime (Debian's gcc depends on libasan); the name alone means it has none.
     runtime = subprocess.run([COMPILER, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
-    if not os.path.isabs(runtime) or not Path(runtime).exists():
-        pytest.skip("no AddressSanitizer runtime for this compiler")
+    assert os.path.isabs(runtime) and Path(runtime).exists(), f"{COMPILER} has no AddressSanitizer runtime"
     checked = _build(tmp_path, "asan", "-g", "-fsanitize=address", "-fno-omit-frame-pointer")
     script = STRESS + textwrap.dedent(f"""
         import importlib.util

@@ -11,6 +11,7 @@ from PIL import Image
 from amateur_drawings.animate.animation import animate, builtin_motions, rig_character, write_clip
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
+from amateur_drawings.animate.native import native
 from amateur_drawings.animate.render import Canvas, gif_fps, rasterize_triangles, write_gif
 
 
@@ -255,15 +256,13 @@ def test_frames_of_another_size_are_refused(tmp_path):
         assert not (tmp_path / name).exists()
 
 
-@pytest.mark.parametrize("encoder", ["c", "ffmpeg"])
+@pytest.mark.parametrize("encoder", ["ffmpeg"] + (["c"] if native is not None else []))  # the C one where built
 def test_gif_encoded_in_parts_decodes_to_the_same_frames(rigged, tmp_path, encoder, monkeypatch):
     from amateur_drawings.animate import render
     from amateur_drawings.animate.render import _gif_blocks, gif_palette
 
     if encoder == "ffmpeg":  # parts: ffmpeg processes, spliced
         monkeypatch.setattr(render, "native", None)
-    elif render.native is None:
-        pytest.skip("the C extension is not built")
 
     clip = animate(rigged["char1"], "dab", fps=gif_fps(25.0), max_frames=9, max_size_px=160)
     # An empty frame in the middle and at a part's start: nothing of the frame before may show through.
