@@ -13,7 +13,6 @@ import sysconfig
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import amateur_drawings.animate as animate_package
