@@ -6,8 +6,10 @@
  * the numpy code's arithmetic step by step, in float32 and in the same order, so a frame is the same either way
  * (tests/amateur_drawings/animate/test_animate_native.py compares them):
  *
- *   render_mesh  = render._affines + render._spans + render._span_coordinates + cv2.remap (INTER_LINEAR, 5
- *                  sub-pixel bits, 15-bit fixed-point weights, constant zero border) + the draw-order write.
+ *   render_mesh  = MeshRenderer.render's screen placement and box + render._affines + render._spans +
+ *                  render._span_coordinates + cv2.remap (INTER_LINEAR as OpenCV 5 computes it for float maps: in
+ *                  float32, rounded to nearest; constant zero border) + the draw-order write (done last-first here,
+ *                  each pixel by the first triangle that covers it).
  *   gif_frame    = GifPalette.indices (5-5-5 key, one table lookup) + GIF LZW (8-bit minimum code size, variable
  *                  code width, a clear code when the table is full) in 255-byte sub-blocks, cropped to the frame's
  *                  opaque pixels.
