@@ -7,7 +7,7 @@ Model: :mod:`character` (folders), :mod:`rig`, :mod:`mesh`, :mod:`bvh`. Controll
 (motion, retarget, MVC scene): :mod:`reference_configs`, :mod:`scene` (:func:`animate_scene`).
 """
 
-import importlib
+from amateur_drawings.lazy_exports import lazy_exports
 
 #: Each public name and the module that defines it: imported on first use (PEP 562), so that importing one light
 #: module of this package (``amateur_drawings.animate.bvh``, ``.errors``) does not import SciPy, OpenCV and pydantic.
@@ -20,20 +20,8 @@ _EXPORTS = {
     "errors": ("AnimationError", "BvhError", "CharacterError"),
     "scene": ("animate_scene", "load_scene"),
 }
-_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
-
-
-def __getattr__(name: str):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_MODULE_OF))
+_MODULE_OF = {name: f"{__name__}.{module}" for module, names in _EXPORTS.items() for name in names}
+__getattr__, __dir__ = lazy_exports(globals(), _MODULE_OF)
 
 
 __all__ = [

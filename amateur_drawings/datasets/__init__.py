@@ -7,15 +7,14 @@ for the ONNX animation path.
 
 from __future__ import annotations
 
-import importlib
 import os
-from typing import Any
 
 import numpy as np
 
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.errors import ImageLoadError
 from amateur_drawings.images import image_path, load_image
+from amateur_drawings.lazy_exports import lazy_exports
 
 _LAZY = {
     "DrawingsDetectionDataset": "amateur_drawings.datasets.detection",
@@ -49,14 +48,4 @@ def load_dataset_image(dataset: CocoDataset, images_dir: str | os.PathLike, imag
     return image
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_exports(globals(), _LAZY)
