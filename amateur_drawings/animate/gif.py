@@ -60,6 +60,13 @@ def _encoder(path: str | os.PathLike, size_wh: tuple[int, int], lookup: np.ndarr
     return encode
 
 
+def _write_file(out, size_wh: tuple[int, int], palette, images: Iterable[bytes]) -> None:
+    """A whole GIF into the open binary file ``out``: header, the encoded frames, trailer."""
+    out.write(gif_header(size_wh, palette.colours))
+    out.writelines(images)
+    out.write(b";")
+
+
 def gif_consumer(path: str | os.PathLike, tmp: Path, size_wh: tuple[int, int], delay_cs: int, palette):
     """A :class:`~amateur_drawings.animate.render.FrameSink` consumer: ``consume(frames)`` writes ``tmp`` as the
     GIF of the frames, each encoded as it arrives."""
@@ -67,10 +74,7 @@ def gif_consumer(path: str | os.PathLike, tmp: Path, size_wh: tuple[int, int], d
 
     def consume(frames: Iterable[np.ndarray]) -> None:
         with open(tmp, "wb") as out:
-            out.write(gif_header(size_wh, palette.colours))
-            for numbered in enumerate(frames):
-                out.write(encode(numbered))
-            out.write(b";")
+            _write_file(out, size_wh, palette, map(encode, enumerate(frames)))
 
     return consume
 
@@ -96,11 +100,9 @@ def write_native_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], dela
     height, width = frames[0].shape[:2]
     encode = _encoder(path, (width, height), palette.lookup, delay_cs)
     with atomic_path(path, suffix=".gif") as tmp, open(tmp, "wb") as out:
-        out.write(gif_header((width, height), palette.colours))
         if threads > 1:
             with ThreadPoolExecutor(threads) as pool:
-                out.writelines(pool.map(encode, enumerate(frames)))
+                _write_file(out, (width, height), palette, pool.map(encode, enumerate(frames)))
         else:
-            out.writelines(map(encode, enumerate(frames)))
-        out.write(b";")
+            _write_file(out, (width, height), palette, map(encode, enumerate(frames)))
     return Path(path)

@@ -27,6 +27,7 @@ import numpy as np
 from PIL import Image
 
 from amateur_drawings.animate.errors import AnimationError
+from amateur_drawings.animate.gif import gif_consumer, write_native_gif
 from amateur_drawings.animate.mesh import Mesh
 from amateur_drawings.animate.native import native
 from amateur_drawings.fileio import atomic_path
@@ -485,8 +486,6 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float,
     height, width = frames[0].shape[:2]
     parts = _gif_parts(len(frames)) if parts is None else max(1, min(int(parts), len(frames)))
     if native is not None:
-        from amateur_drawings.animate.gif import write_native_gif
-
         return write_native_gif(path, frames, delay_cs, palette, threads=parts)
     bounds = np.linspace(0, len(frames), parts + 1).round().astype(int)
 
@@ -845,8 +844,6 @@ def open_gif(path: str | os.PathLike, size_wh: tuple[int, int], fps: float, pale
     one ffmpeg process."""
     delay_cs = _gif_delay_cs(path, fps)
     if native is not None:
-        from amateur_drawings.animate.gif import gif_consumer
-
         return FrameSink(path, ".gif", lambda tmp: gif_consumer(path, tmp, size_wh, delay_cs, palette))
     return _ffmpeg_sink(path, size_wh, Fraction(100, delay_cs), "pal8", "gif", "pal8", ["-loop", "0", "-f", "gif"],
                         lambda frame: [palette.indices(frame), palette.ffmpeg_palette], ".gif")
