@@ -180,15 +180,13 @@ def bench_drawing(runs: int) -> None:
 
     render_fresh = lambda: [rigged.renderer.render(deformed[f], orders[f], canvas) for f in range(frames)]
     numpy_render, c_render = timed_pair(fallback(render_reused), render_reused, runs)
-    if render_module.native is not None:
-        visits = [render_module.native.render_mesh(buffer, canvas.width, canvas.height,
-                                                   np.ascontiguousarray(deformed[f]), canvas.origin[0],
-                                                   canvas.origin[1], canvas.scale, *rigged.renderer._ordered(orders[f]),
-                                                   rigged.renderer.texture, rigged.renderer.texture.shape[1],
-                                                   rigged.renderer.texture.shape[0], 0.5) for f in range(frames)]
-        opaque = np.mean([(frame[..., 3] >= 128).sum() for frame in clip.frames])
-        print(f"per frame: {len(rigged.mesh.triangles)} triangles, {np.mean(visits):.0f} pixels covered (with "
-              f"overlaps), {opaque:.0f} opaque pixels")
+    visits = []
+    for f in range(frames):
+        rigged.renderer.render(deformed[f], orders[f], canvas)
+        visits.append(rigged.renderer.covered_pixels)
+    opaque = np.mean([(frame[..., 3] >= 128).sum() for frame in clip.frames])
+    print(f"per frame: {len(rigged.mesh.triangles)} triangles, {np.mean(visits):.0f} pixels covered (with "
+          f"overlaps), {opaque:.0f} opaque pixels")
     compare(f"render per frame into a reused buffer, numpy fallback vs C extension "
             f"({'built' if render_module.native else 'NOT BUILT'})", numpy_render, c_render, per=frames)
     numpy_fresh, c_fresh = timed_pair(fallback(render_fresh), render_fresh, runs)

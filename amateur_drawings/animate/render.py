@@ -88,6 +88,8 @@ class MeshRenderer:
             spread = np.linalg.norm(centroids[members] - centroids[members].mean(axis=0), axis=1)
             self._group_triangles.append(members[np.argsort(-spread, kind="stable")])
         self._orders: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        #: Pixels the last :meth:`render` covered, a pixel under several triangles counted once for each.
+        self.covered_pixels = 0
 
     def _ordered(self, draw_order: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The triangles in one draw order, corner-major: ``(3, T)`` vertex indices and the corners' texture x and
@@ -116,8 +118,9 @@ class MeshRenderer:
                                  f"frame, got {frame.dtype} {frame.shape}")
         vertices = np.asarray(vertices, dtype=np.float64)
         corners_of, texture_x, texture_y = self._ordered(draw_order)
+        self.covered_pixels = 0
         if native is not None:  # the same steps in C (native.py)
-            native.render_mesh(frame, canvas.width, canvas.height, np.ascontiguousarray(vertices), canvas.origin[0],
+            self.covered_pixels = native.render_mesh(frame, canvas.width, canvas.height, np.ascontiguousarray(vertices), canvas.origin[0],
                                canvas.origin[1], canvas.scale, corners_of, texture_x, texture_y, self.texture,
                                self.texture.shape[1], self.texture.shape[0], RASTER_EXPAND_PX)
             return frame
@@ -139,7 +142,7 @@ class MeshRenderer:
         # Per-pixel arrays go into buffers kept between frames (fresh ones of this size cost page faults each time),
         # the texture x and y into maps already folded into remap rows, padded with an uncovered coordinate.
         work = _workspace()
-        count = int(spans[2].sum()) if len(spans[2]) else 0
+        count = self.covered_pixels = int(spans[2].sum()) if len(spans[2]) else 0
         if count:
             rows = -(-count // _REMAP_ROW)
             map_x, map_y = work.array("map_x", rows * _REMAP_ROW, np.float32), work.array("map_y", rows * _REMAP_ROW,
