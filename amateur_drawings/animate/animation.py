@@ -184,16 +184,14 @@ def animate(
         return side_by_side([views[0]], [views[1]])[0]
 
     frames: list[np.ndarray] = [None] * len(indices)  # type: ignore[list-item]
-    size_wh = (0, 0)
     if sinks is None:
-        frames[:] = [render(f) for f in range(len(indices))]
+        frames[:] = [render(f) for f in range(len(indices))]  # at least one: resample_indices gives one or more
+        size_wh = (frames[0].shape[1], frames[0].shape[0])
     else:
         pool = _FramePool((canvas.height, canvas.width, 4)) if single and not keep_frames else None
-        size_wh = _stream(frames, render, sinks, pool)
-    if frames and frames[0] is not None:
-        size_wh = (frames[0].shape[1], frames[0].shape[0])
-    if not keep_frames:
-        frames = []
+        size_wh = _stream(frames, render, sinks, pool, keep=keep_frames)
+        if not keep_frames:
+            frames = []
     logger.debug("animate: %d frames at %.2f fps, planes %s", len(indices), fps, [r.planes for r in results])
     return Clip(frames=frames, fps=fps, retargeted=results, camera=camera, num_frames=len(indices), size_wh=size_wh)
 
@@ -229,11 +227,12 @@ class _FramePool:
         return done
 
 
-def _stream(frames: list[np.ndarray], render, sinks, pool: _FramePool | None = None) -> tuple[int, int]:
+def _stream(frames: list[np.ndarray], render, sinks, pool: _FramePool | None = None,
+            keep: bool = True) -> tuple[int, int]:
     """Render every frame into ``frames`` and hand each to the writers as it is made: ``sinks(samples)`` gets the
     frames :func:`gif_palette_samples` picks (rendered first, for a GIF's palette) and returns the open
-    :class:`FrameSink` writers. With a ``pool``, the other frames are drawn into its buffers and none is kept in
-    ``frames``. Returns the frames' (width, height)."""
+    :class:`FrameSink` writers. With a ``pool``, the other frames are drawn into its buffers; with ``keep=False``
+    none is kept in ``frames``. Returns the frames' (width, height)."""
     if not frames:
         raise AnimationError("animate: the motion gives no frames to write")
     samples = {f: render(f) for f in gif_palette_samples(len(frames))}
@@ -248,7 +247,7 @@ def _stream(frames: list[np.ndarray], render, sinks, pool: _FramePool | None = N
                 frame, done = render(f, out=buffer), pool.releaser(buffer, len(opened))
             else:
                 frame = render(f)
-            frames[f] = frame if pool is None else None
+            frames[f] = frame if keep else None
             for sink in opened:
                 sink.write(frame, done)
         for sink in opened:
