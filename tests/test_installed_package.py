@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from c_build import can_build_extensions
+
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -16,14 +18,6 @@ REPO = Path(__file__).resolve().parents[1]
 #: What a source distribution of the project holds: the packages, the shipped configs and the project files
 #: (setup.py: the optional C extension, built by the install where a compiler is found).
 SOURCE = ("pyproject.toml", "setup.py", "README.md", "amateur_drawings", "training", "eval", "filtering", "configs")
-
-
-def compiler_found() -> bool:
-    """Whether this machine can build the C extension (a C compiler and Python's headers)."""
-    import sysconfig
-
-    headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
-    return bool(shutil.which("cc") or shutil.which("gcc")) and headers.exists()
 
 
 def _source_copy(destination: Path) -> Path:
@@ -64,7 +58,7 @@ def test_a_plain_install_runs_the_quickstart_data_steps_and_finds_its_configs_fr
              "    path = resolve_config_path(task.config)\n"
              "    assert str(path).startswith(root) and path.is_file(), path\n"
              "from amateur_drawings.animate.native import native\n"
-             f"if {compiler_found()}:\n"
+             f"if {can_build_extensions()}:\n"
              "    assert native is not None and native.__file__.startswith(root), native\n")
     completed = subprocess.run([sys.executable, "-c", check], cwd=elsewhere, env=env, capture_output=True, text=True)
     assert completed.returncode == 0, completed.stderr[-3000:]

@@ -4,14 +4,12 @@ ffmpeg: the same frames, and GIFs that decode to exactly the quantised frames.""
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
-import sysconfig
-from pathlib import Path
 
 import numpy as np
 import pytest
+from c_build import can_build_extensions
 from PIL import Image
 
 from amateur_drawings.animate import render as render_module
@@ -29,8 +27,7 @@ needs_native = pytest.mark.skipif(native is None, reason="the C extension is not
 def test_the_extension_is_used_exactly_where_it_can_be_built():
     """The extension is optional (no compiler: the fallbacks are the package); where one is, a failed build must not
     go unnoticed as a slower package, and AMATEUR_DRAWINGS_NATIVE=0 switches it off."""
-    headers = Path(sysconfig.get_paths()["include"]) / "Python.h"
-    buildable = bool(shutil.which("cc") or shutil.which("gcc")) and headers.exists()
+    buildable = can_build_extensions()
     switched_off = os.environ.get("AMATEUR_DRAWINGS_NATIVE", "1") == "0"
     assert (native is not None) == (buildable and not switched_off), (
         "amateur_drawings.animate._native is not built: reinstall (pip install -e .)" if buildable else

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -14,12 +13,13 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from c_build import c_compiler
 
 import amateur_drawings.animate as animate_package
 from amateur_drawings.animate.native import native
 
 SOURCE = Path(animate_package.__file__).with_name("_native.c")
-COMPILER = shutil.which("gcc") or shutil.which("cc")
+COMPILER = c_compiler()
 pytestmark = pytest.mark.skipif(native is None or COMPILER is None or not SOURCE.exists(),
                                 reason="needs the built extension, its source and a C compiler")
 
