@@ -42,9 +42,12 @@ import numpy as np
 from amateur_drawings.animate.animation import animate, builtin_motions, rig_character
 from amateur_drawings.animate.bvh import parse_bvh
 from amateur_drawings.animate.character import load_character
-from amateur_drawings.animate.gif import decode_gif
 from amateur_drawings.animate import render as render_module
-from amateur_drawings.animate.render import _gif_parts, fit_canvas, gif_palette, write_gif, write_mp4
+from amateur_drawings.animate.output import gif as gif_module
+from amateur_drawings.animate.output.gif import _gif_parts, decode_gif, write_gif
+from amateur_drawings.animate.output.gif_palette import gif_palette
+from amateur_drawings.animate.output.mp4 import write_mp4
+from amateur_drawings.animate.render import fit_canvas
 from amateur_drawings.sample_data import sample_character
 from bench_animate import child_cpu_s, load, timed_samples  # this folder: run as python bench/bench_animate_speed.py
 
@@ -142,11 +145,12 @@ def machine_speed() -> str:
 def fallback(function):
     """``function`` run with the C extension switched off (today's numpy renderer and ffmpeg GIF encoder)."""
     def call():
-        saved, render_module.native = render_module.native, None
+        saved = render_module.native, gif_module.native
+        render_module.native = gif_module.native = None
         try:
             return function()
         finally:
-            render_module.native = saved
+            render_module.native, gif_module.native = saved
     return call
 
 

@@ -2,7 +2,8 @@
 twisted perspective -> GIF / MP4. numpy, SciPy, OpenCV and onnxruntime only: importing this package imports no torch.
 
 Model: :mod:`character` (folders), :mod:`rig`, :mod:`mesh`, :mod:`bvh`. Controller: :mod:`arap`, :mod:`retarget`,
-:mod:`animation`. View: :mod:`render`. Photo path: :mod:`pipeline`. One call to written files with timings:
+:mod:`animation`. View: :mod:`render` (frames), :mod:`output` (GIF, MP4 and the sink that encodes while the next
+frame is drawn). Photo path: :mod:`pipeline`. One call to written files with timings:
 :func:`animate_character_folder` and :func:`animate_photo` (:mod:`api`). The AnimatedDrawings reference's configs
 (motion, retarget, MVC scene): :mod:`reference_configs`, :mod:`scene` (:func:`animate_scene`).
 """

@@ -18,10 +18,11 @@ from amateur_drawings.animate.bvh import BvhMotion, load_bvh
 from amateur_drawings.animate.character import Character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.mesh import DEFAULT_TARGET_VERTICES, Mesh, build_mesh
-from amateur_drawings.animate.render import (
-    FrameSink, MeshRenderer, composite, fit_canvas, gif_fps, gif_palette, gif_palette_samples, open_gif, open_mp4,
-    side_by_side, write_gif, write_mp4,
-)
+from amateur_drawings.animate.output.gif import gif_fps, open_gif, write_gif
+from amateur_drawings.animate.output.gif_palette import gif_palette, gif_palette_samples
+from amateur_drawings.animate.output.mp4 import open_mp4, write_mp4
+from amateur_drawings.animate.output.sink import FrameSink
+from amateur_drawings.animate.render import MeshRenderer, composite, fit_canvas, side_by_side
 from amateur_drawings.sample_data import MOTIONS_DIR  # the shipped clips live with the sample data
 from amateur_drawings.animate.retarget import (
     Facing, MotionSettings, Projection, Retargeted, RetargetConfig, RetargetPlan, plan_for_motion, prepare_motion,

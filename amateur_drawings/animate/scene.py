@@ -26,7 +26,9 @@ from amateur_drawings.animate.animation import Motion, RiggedCharacter, load_mot
 from amateur_drawings.animate.character import CONFIG_FILE, load_character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.reference_configs import MvcConfig, load_mvc_config, resolve_reference_path
-from amateur_drawings.animate.render import Canvas, composite, gif_fps, write_gif, write_mp4
+from amateur_drawings.animate.output.gif import gif_fps, write_gif
+from amateur_drawings.animate.output.mp4 import write_mp4
+from amateur_drawings.animate.render import Canvas, composite
 from amateur_drawings.animate.retarget import (
     RetargetPlan, Retargeted, plan_for_motion, prepare_motion, resample_indices, retarget,
 )

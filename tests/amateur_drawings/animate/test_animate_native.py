@@ -13,12 +13,15 @@ from c_build import can_build_extensions
 from PIL import Image
 
 from amateur_drawings.animate import render as render_module
+from amateur_drawings.animate.output import ffmpeg as ffmpeg_module
+from amateur_drawings.animate.output import gif as gif_module
 from amateur_drawings.animate.animation import animate, rig_character
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
-from amateur_drawings.animate.gif import decode_gif
+from amateur_drawings.animate.output.gif import decode_gif, gif_fps, open_gif, write_gif
+from amateur_drawings.animate.output.gif_palette import GifPalette, gif_palette
 from amateur_drawings.animate.native import native
-from amateur_drawings.animate.render import GifPalette, fit_canvas, gif_fps, gif_palette, open_gif, write_gif
+from amateur_drawings.animate.render import fit_canvas
 from amateur_drawings.sample_data import sample_character
 
 needs_native = pytest.mark.skipif(native is None, reason="the C extension is not built")
@@ -175,7 +178,7 @@ def test_c_gif_of_a_clip_matches_ffmpegs_gif_of_it(tmp_path, monkeypatch):
     ours = write_gif(tmp_path / "ours.gif", clip.frames, clip.fps, palette=palette)
     threaded = write_gif(tmp_path / "threaded.gif", clip.frames, clip.fps, palette=palette, parts=2)
     assert ours.read_bytes() == threaded.read_bytes()
-    monkeypatch.setattr(render_module, "native", None)
+    monkeypatch.setattr(gif_module, "native", None)
     ffmpeg = write_gif(tmp_path / "ffmpeg.gif", clip.frames, clip.fps, palette=palette, parts=1)
     for a, b in zip(decode_gif(ours), decode_gif(ffmpeg), strict=True):
         assert np.array_equal(a, b)
@@ -223,7 +226,7 @@ def test_a_writer_failing_mid_stream_with_reused_buffers_raises_and_leaves_nothi
                 writer.close()
                 raise AnimationError(f"{path}: ffmpeg could not write the {codec} file: stand-in failure")
 
-    monkeypatch.setattr(render_module, "_ffmpeg_feed", dying_feed)
+    monkeypatch.setattr(ffmpeg_module, "feed_writer", dying_feed)
     rigged = rig_character(load_character(sample_character("char2")))
     outcome = {}
 

@@ -48,13 +48,16 @@ STRESS = textwrap.dedent("""
     import sys
     import numpy as np
     from amateur_drawings.animate import render
+    from amateur_drawings.animate.output import gif
+    from amateur_drawings.animate.output.gif_palette import gif_palette
     from amateur_drawings.animate.animation import animate, rig_character
     from amateur_drawings.animate.character import load_character
     from amateur_drawings.sample_data import sample_character
 
     def stress(native, collect):
         rng = np.random.default_rng(0)
-        saved, render.native = render.native, native
+        saved = render.native, gif.native
+        render.native = gif.native = native
         try:
             for name in ("char1", "char2", "char3"):
                 rigged = rig_character(load_character(sample_character(name)))
@@ -67,7 +70,7 @@ STRESS = textwrap.dedent("""
                         if far is not None:
                             wild[rng.integers(0, len(wild), 5)] = (far, -far)
                         collect(rigged.renderer.render(wild, clip.retargeted[0].draw_order[f], canvas).tobytes())
-                palette = render.gif_palette(clip.frames)
+                palette = gif_palette(clip.frames)
                 height, width = clip.frames[0].shape[:2]
                 for frame in clip.frames:
                     collect(repr(native.gif_frame(frame, width, height, palette.lookup)))
@@ -80,10 +83,10 @@ STRESS = textwrap.dedent("""
                         frame[..., 3] = 255
                     elif kind == 3:
                         frame[..., 3] = np.where(rng.random((height, width)) < 0.5, 255, 0)
-                    lookup = render.gif_palette([frame], colours=255).lookup
+                    lookup = gif_palette([frame], colours=255).lookup
                     collect(repr(native.gif_frame(frame, width, height, lookup)))
         finally:
-            render.native = saved
+            render.native, gif.native = saved
 """)
 
 

@@ -12,7 +12,8 @@ from amateur_drawings.animate.animation import animate, builtin_motions, rig_cha
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.native import native
-from amateur_drawings.animate.render import Canvas, gif_fps, rasterize_triangles, write_gif
+from amateur_drawings.animate.output.gif import gif_fps, write_gif
+from amateur_drawings.animate.render import Canvas, rasterize_triangles
 
 
 @pytest.fixture(scope="module")
@@ -207,7 +208,7 @@ def test_texture_coordinates_follow_the_id_buffer():
 
 
 def test_gif_frames_decode_to_the_quantised_frames(rigged, tmp_path):
-    from amateur_drawings.animate.render import gif_palette
+    from amateur_drawings.animate.output.gif_palette import gif_palette
 
     clip = animate(rigged["char3"], "wave_hello", fps=gif_fps(25.0), max_frames=8, max_size_px=150)
     (gif,) = write_clip(clip, [tmp_path / "wave.gif"])
@@ -229,7 +230,7 @@ def test_gif_frames_decode_to_the_quantised_frames(rigged, tmp_path):
 
 
 def test_gif_palette_lookup_is_the_nearest_colour_of_each_cell():
-    from amateur_drawings.animate.render import gif_palette
+    from amateur_drawings.animate.output.gif_palette import gif_palette
 
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 256, (40, 50, 4), dtype=np.uint8)
@@ -245,7 +246,7 @@ def test_gif_palette_lookup_is_the_nearest_colour_of_each_cell():
 
 
 def test_frames_of_another_size_are_refused(tmp_path):
-    from amateur_drawings.animate.render import write_mp4
+    from amateur_drawings.animate.output.mp4 import write_mp4
 
     frames = [np.zeros((20, 30, 4), np.uint8), np.zeros((22, 30, 4), np.uint8)]
     frames[0][5:10, 5:10] = 255
@@ -258,11 +259,12 @@ def test_frames_of_another_size_are_refused(tmp_path):
 
 @pytest.mark.parametrize("encoder", ["ffmpeg"] + (["c"] if native is not None else []))  # the C one where built
 def test_gif_encoded_in_parts_decodes_to_the_same_frames(rigged, tmp_path, encoder, monkeypatch):
-    from amateur_drawings.animate import render
-    from amateur_drawings.animate.render import _gif_blocks, gif_palette
+    from amateur_drawings.animate.output import gif
+    from amateur_drawings.animate.output.gif import _gif_blocks
+    from amateur_drawings.animate.output.gif_palette import gif_palette
 
     if encoder == "ffmpeg":  # parts: ffmpeg processes, spliced
-        monkeypatch.setattr(render, "native", None)
+        monkeypatch.setattr(gif, "native", None)
 
     clip = animate(rigged["char1"], "dab", fps=gif_fps(25.0), max_frames=9, max_size_px=160)
     # An empty frame in the middle and at a part's start: nothing of the frame before may show through.
@@ -290,15 +292,15 @@ def test_gif_encoded_in_parts_decodes_to_the_same_frames(rigged, tmp_path, encod
 
 
 def test_a_gif_is_split_only_where_a_second_core_is_idle(monkeypatch):
-    from amateur_drawings.animate import render
+    from amateur_drawings.animate.output import gif
 
-    monkeypatch.setattr(render.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.setattr(gif.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
     for load, frames, parts in ((0.3, 282, 2), (0.3, 150, 1), (6.0, 282, 1)):
-        monkeypatch.setattr(render.os, "getloadavg", lambda load=load: (load, load, load))
-        assert render._gif_parts(frames) == parts
-    monkeypatch.setattr(render.os, "sched_getaffinity", lambda pid: {0}, raising=False)
-    monkeypatch.setattr(render.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
-    assert render._gif_parts(1000) == 1
+        monkeypatch.setattr(gif.os, "getloadavg", lambda load=load: (load, load, load))
+        assert gif._gif_parts(frames) == parts
+    monkeypatch.setattr(gif.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    monkeypatch.setattr(gif.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert gif._gif_parts(1000) == 1
 
 
 def test_streamed_outputs_are_the_files_written_from_the_finished_clip(rigged, tmp_path):
@@ -325,7 +327,8 @@ def test_streamed_outputs_are_the_files_written_from_the_finished_clip(rigged, t
 
 
 def test_a_failing_stream_raises_naming_the_file_and_leaves_nothing(rigged, tmp_path):
-    from amateur_drawings.animate.render import gif_palette, open_gif
+    from amateur_drawings.animate.output.gif import open_gif
+    from amateur_drawings.animate.output.gif_palette import gif_palette
 
     clip = animate(rigged["char1"], "dab", fps=gif_fps(25.0), max_frames=3, max_size_px=120)
     height, width = clip.frames[0].shape[:2]
