@@ -4,7 +4,7 @@ Baseline: pHash (OpenCV's ``img_hash.PHash`` of the whole image) with Hamming di
 components (the largest image kept), and k-means on colour histograms (HSV 8 x 4 x 4, Hellinger) with the same
 number of clusters, gallery and simulated reviewer as the pipeline (discard a cluster when most of its shown
 members are out of domain; no mixed mark, no image page). Both are scored by
-:func:`filtering.pipeline.selection_scores`: distinct drawings lost, out-of-domain and near-duplicate precision
+:func:`filtering.scoring.selection_scores`: distinct drawings lost, out-of-domain and near-duplicate precision
 and recall, and wall time (the pipeline's includes embedding training, extraction and the image signals).
 
     python bench/bench_curation.py --stream runs/bench_stream --num 1500 --seed 101 [--long-side-px 224]
@@ -84,12 +84,14 @@ def previous_keep_rule(config, labels: list[dict], kept_as_drawings: set[int]) -
     """The pipeline's own duplicate groups with the kept copy chosen as before issue 15's best-copy change
     (resolution and sharpness alone: :func:`filtering.signals.image_statistics`'s quality), scored like ours."""
     from amateur_drawings.images import load_image
-    from filtering import pipeline
+    from filtering.extract import load_embeddings
+    from filtering.layout import Paths
+    from filtering.scoring import selection_scores
     from filtering.signals import analysis_size, image_statistics
 
-    paths = pipeline.Paths(config.work_dir)
+    paths = Paths(config.work_dir)
     groups = json.loads((paths.dedup / "groups.json").read_text())["groups"]
-    _, manifest = pipeline.load_embeddings(paths.features)
+    _, manifest = load_embeddings(paths.features)
     removed = set()
     for group in groups:
         quality = []
@@ -98,7 +100,7 @@ def previous_keep_rule(config, labels: list[dict], kept_as_drawings: set[int]) -
             quality.append(image_statistics(analysis_size(rgb), rgb.shape[1], rgb.shape[0])[1])
         keep = group["members"][int(np.argmax(quality))]
         removed.update(r for r in group["members"] if r != keep)
-    return pipeline.selection_scores(labels, kept_as_drawings, removed)["kept_copies"]
+    return selection_scores(labels, kept_as_drawings, removed)["kept_copies"]
 
 
 def _line(name: str, scores: dict, seconds: float) -> str:
@@ -125,10 +127,12 @@ def main() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from amateur_drawings.config import load_config
     from amateur_drawings.synth import SynthConfig
+    from amateur_drawings.synth.uploads import load_truth, stream_mix, write_upload_stream
     from filtering import pipeline
     from filtering.config import FilterRunConfig
     from filtering.extract import load_embeddings
-    from filtering.upload_stream import load_truth, stream_mix, write_upload_stream
+    from filtering.layout import Paths
+    from filtering.scoring import selection_scores
 
     stream = Path(args.stream)
     if not (stream / "truth.json").exists():
@@ -143,16 +147,16 @@ def main() -> None:
     ours_s = time.perf_counter() - start
     ours = report["scores"]
     truth = load_truth(config.input.truth_file)
-    _, manifest = load_embeddings(pipeline.Paths(config.work_dir).features)
+    _, manifest = load_embeddings(Paths(config.work_dir).features)
     entries = manifest["entries"]
     labels = [truth[e["file_name"]] for e in entries]
-    num_clusters = json.loads((pipeline.Paths(config.work_dir).cluster / "clustering.json").read_text())["num_clusters"]
+    num_clusters = json.loads((Paths(config.work_dir).cluster / "clustering.json").read_text())["num_clusters"]
     gallery = config.cluster.gallery
     start = time.perf_counter()
     kept, removed, facts = phash_baseline(config.input.images_dir, entries, labels, num_clusters, gallery.nearest,
                                           gallery.median, gallery.farthest)
     baseline_s = time.perf_counter() - start
-    baseline = pipeline.selection_scores(labels, kept, removed, facts.pop("pairs"))
+    baseline = selection_scores(labels, kept, removed, facts.pop("pairs"))
     counts = json.loads((stream / "truth.json").read_text())["counts"]
     print(f"stream {stream}: {len(truth)} uploads, {json.dumps(counts)}")
     print(f"{'method':<34}{'distinct drawings lost':<22}{'OOD P':>6}{'OOD R':>8}{'dup P':>9}{'dup R':>8}"
@@ -165,9 +169,9 @@ def main() -> None:
         f"{k} {v['found']}/{v['uploads']}" for k, v in sorted(baseline["near_duplicates_by_transform"].items())))
     print("re-uploads found by transform, ours:     " + ", ".join(
         f"{k} {v['found']}/{v['uploads']}" for k, v in sorted(ours["near_duplicates_by_transform"].items())))
-    domain = pipeline.Paths(config.work_dir).image_review / "retained.json"
+    domain = Paths(config.work_dir).image_review / "retained.json"
     if not config.image_review.enabled:
-        domain = pipeline.Paths(config.work_dir).cluster / "retained.json"
+        domain = Paths(config.work_dir).cluster / "retained.json"
     previous = previous_keep_rule(config, labels, set(json.loads(domain.read_text())["rows"]))
     for name, kept in (("baseline", baseline["kept_copies"]), ("ours", ours["kept_copies"]),
                        ("ours' groups, kept by resolution and sharpness alone (the previous rule)", previous)):

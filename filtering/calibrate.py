@@ -29,15 +29,16 @@ from filtering.config import FilterRunConfig
 def calibration_split(config: FilterRunConfig) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, int]:
     """Candidate pairs among the stream's in-domain rows, their features, their truth and the number of true
     duplicate pairs among those rows."""
+    from amateur_drawings.synth.uploads import load_truth
     from filtering import pipeline
     from filtering.extract import load_embeddings
-    from filtering.upload_stream import load_truth
+    from filtering.layout import Paths
 
-    paths = pipeline.Paths(config.work_dir)
+    paths = Paths(config.work_dir)
     embeddings, manifest = load_embeddings(paths.features)
     truth = load_truth(config.input.truth_file)
     labels = [truth[e["file_name"]] for e in manifest["entries"]]
-    record, signals = pipeline._signals(config)
+    record, signals = pipeline.image_signals(config)
     rows = np.array([r for r, t in enumerate(labels) if t["in_domain"]], np.int64)
     pairs, features, _ = pipeline.dedup_pair_features(config, embeddings, manifest, rows, record, signals)
     group = [t["duplicate_group"] for t in labels]
@@ -88,15 +89,16 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
     from pathlib import Path
 
     from amateur_drawings.images import load_image
+    from amateur_drawings.synth.uploads import load_truth
     from filtering import pipeline
     from filtering.extract import load_embeddings
+    from filtering.layout import Paths
     from filtering.signals import analysis_size, copy_terms, image_statistics, verified_homography
-    from filtering.upload_stream import load_truth
 
-    _, manifest = load_embeddings(pipeline.Paths(config.work_dir).features)
+    _, manifest = load_embeddings(Paths(config.work_dir).features)
     truth = load_truth(config.input.truth_file)
     labels = [truth[e["file_name"]] for e in manifest["entries"]]
-    _, signals = pipeline._signals(config)
+    _, signals = pipeline.image_signals(config)
     groups: dict = {}
     for row, label in enumerate(labels):
         if label["in_domain"] and label["duplicate_group"] is not None:

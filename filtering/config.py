@@ -245,7 +245,7 @@ class InputConfig(StrictModel):
 
     images_dir: str
     coco_file: str | None = None
-    #: The upload stream's truth file, to score the funnel (``filtering.upload_stream``); optional.
+    #: The upload stream's truth file, to score the funnel (``amateur_drawings.synth.uploads``); optional.
     truth_file: str | None = None
 
 
@@ -256,7 +256,7 @@ class ClusterReviewConfig(StrictModel):
     it is missing. ``simulated``: a reviewer who sees exactly the gallery members of each cluster (``nearest``,
     ``median``, ``farthest`` of ``cluster.gallery``) and discards the cluster when more than half of those shown
     members are out of domain by the truth file; it reads no other member's label (for scoring the method on
-    synthetic streams only; :func:`filtering.pipeline.simulated_cluster_decisions`).
+    synthetic streams only; :func:`filtering.simulated_reviewer.simulated_cluster_decisions`).
     """
 
     source: Literal["file", "simulated"] = "file"

@@ -1,23 +1,8 @@
-"""The curation funnel end to end (paper, Amateur Drawing Dataset): embed -> image signals -> cluster -> apply
-cluster decisions -> per-image out-of-domain review -> near-duplicates -> manual review, with a report of counts
-per stage and, on a synthetic upload stream, the distinct drawings lost and the precision and recall of the
-out-of-domain filter and of duplicate removal against the stream's truth.
-
-Work directory layout (nothing outside it is written; images are only read):
-
-- ``config.resolved.yaml``;
-- ``embed/train/``: the one trainer's run directory (``latest.pth``, ``metrics.jsonl``, ``best.pth``...) and
-  ``embedding_model.pt``; ``embed/features/`` (shards + ``manifest.json``);
-- ``signals/``: per-image hashes, ORB key points and statistics (:mod:`filtering.signals`);
-- ``cluster/``: arrays, ``clustering.json``, ``gallery.html``, ``decisions.jsonl``, ``retained.json``;
-- ``image_review/``: ``scores.npy`` (in-domain score per row, :mod:`filtering.ood`), ``images.html``,
-  ``page.json``, ``decisions.jsonl``, ``retained.json`` (cluster decisions with the per-image ones on top);
-- ``dedup/``: ``pairs.npy``, ``groups.json``, ``histogram.png``, ``groups.png``, ``retained.json`` (the
-  threshold used, its rule and calibration, and what the configured threshold would have removed);
-- ``review/``: ``batch_NNN.html``, ``review.json``, ``decisions.jsonl``, ``final.json``, ``exclusions.json``;
-- ``report.json`` and ``report.md``.
-
-Every ``retained.json`` / ``final.json`` is a manifest: the embedding rows kept and their files and boxes.
+"""The curation stages end to end (paper, Amateur Drawing Dataset): embed -> image signals -> cluster -> apply
+cluster decisions -> per-image out-of-domain review -> near-duplicates -> manual review. The work directory's
+layout is :mod:`filtering.layout`; the report (the funnel and, on a synthetic upload stream, the scores against its
+truth) is :mod:`filtering.report` and :mod:`filtering.scoring`. Every ``retained.json`` / ``final.json`` is a
+manifest: the embedding rows kept and their files and boxes.
 """
 
 from __future__ import annotations
@@ -29,43 +14,25 @@ from pathlib import Path
 
 import faiss
 import numpy as np
-from amateur_drawings.progress import progress_bar
 
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.fileio import atomic_write_json
+from amateur_drawings.progress import progress_bar
 from amateur_drawings.visualize import make_gallery, save_png
 from filtering import cluster as clustering
 from filtering import dedup as duplicates
+from filtering import simulated_reviewer
 from filtering.config import FilterRunConfig
 from filtering.embed_train import train_embedding
 from filtering.extract import extract_embeddings, load_embeddings
 from filtering.items import Item, list_items, load_crop
+from filtering.layout import Paths, read_json
+from filtering.report import write_report
 from filtering.review_html import (REASONS, DecisionError, import_cluster_decisions, import_image_decisions,
                                    import_review_decisions, read_decision_log, thumbnail_data_uri,
                                    write_cluster_gallery, write_image_page, write_review_batch)
 
 logger = logging.getLogger(__name__)
-
-
-class Paths:
-    def __init__(self, work_dir: str | Path):
-        root = Path(work_dir)
-        self.root = root
-        self.train = root / "embed" / "train"
-        self.features = root / "embed" / "features"
-        self.features_whole = root / "embed" / "features_whole"
-        self.cluster = root / "cluster"
-        self.signals = root / "signals"
-        self.image_review = root / "image_review"
-        self.dedup = root / "dedup"
-        self.review = root / "review"
-
-
-def _read_json(path: Path, what: str) -> dict:
-    if not path.exists():
-        raise ConfigError(f"{path}: no {what} yet; run the earlier stage first")
-    with open(path, encoding="utf-8") as handle:
-        return json.load(handle)
 
 
 def _retained_manifest(stage: str, rows: np.ndarray, manifest: dict, **extra) -> dict:
@@ -83,7 +50,6 @@ def _tile(images_dir: str, entry: dict, size_px: int) -> str:
     return thumbnail_data_uri(crop, size_px)
 
 
-# --- stages -----------------------------------------------------------------------------------------------------
 def stage_embed(config: FilterRunConfig, progress: bool = True) -> Path:
     """Train the embedding (unless ``config.checkpoint``) and extract features; returns the manifest path."""
     paths = Paths(config.work_dir)
@@ -177,47 +143,8 @@ def _cluster_features(config: FilterRunConfig, embeddings: np.ndarray) -> np.nda
         return embeddings
     from filtering.ood import image_features
 
-    _, signals = _signals(config)
+    _, signals = image_signals(config)
     return image_features(signals["statistics"], embeddings)
-
-
-def simulated_cluster_decisions(config: FilterRunConfig, out_path: Path) -> Path:
-    """A simulated reviewer, for scoring the method on a synthetic stream only.
-
-    What it uses, exactly: for each cluster, the members the gallery shows (``cluster.gallery``: the ``nearest``
-    to the centroid, ``median`` around the median distance and the ``farthest``; the same
-    :func:`filtering.cluster.gallery_members` call that builds ``gallery.html``) and, for those members only, the
-    truth file's ``in_domain`` label, as a human looking at those thumbnails would see it. It discards the
-    cluster when more than half of the shown members are out of domain, and keeps it otherwise. It never looks at
-    the labels of members the gallery does not show, nor at the cluster's true composition; the cluster size and
-    mean distance (also on the card) are not used. When the minority among the shown members (drawings or not) is
-    at least ``cluster_review.simulated_mixed_share``, it marks the cluster ``mixed`` instead."""
-    from filtering.upload_stream import load_truth
-
-    paths = Paths(config.work_dir)
-    truth = load_truth(config.input.truth_file)
-    _, manifest = load_embeddings(paths.features)
-    record = clustering.load_clustering(paths.cluster)
-    arrays = clustering.load_cluster_arrays(paths.cluster)
-    gallery = config.cluster.gallery
-    decisions = []
-    for cluster in range(record["num_clusters"]):
-        members = clustering.gallery_members(arrays["assignments"], arrays["distances"], cluster, gallery.nearest,
-                                             gallery.median, gallery.farthest)
-        shown = [r for group in members.values() for r in group]
-        if not shown:
-            continue
-        out_of_domain = np.mean([not truth[manifest["entries"][r]["file_name"]]["in_domain"] for r in shown])
-        if min(out_of_domain, 1 - out_of_domain) >= config.cluster_review.simulated_mixed_share:
-            decision = "mixed"
-        else:
-            decision = "discard" if out_of_domain > 0.5 else "keep"
-        decisions.append({"cluster": cluster, "decision": decision})
-    export = {"kind": "cluster_decisions", "run_id": record["clustering_id"], "batch": 0,
-              "reviewer": "simulated: majority of the shown gallery members out of domain, mixed when the minority "
-                          "is large (their truth only)",
-              "decisions": decisions}
-    return atomic_write_json(out_path, export, indent=1)
 
 
 def stage_apply_clusters(config: FilterRunConfig, decisions_files: list[str] | None = None) -> dict:
@@ -227,7 +154,7 @@ def stage_apply_clusters(config: FilterRunConfig, decisions_files: list[str] | N
     log = paths.cluster / "decisions.jsonl"
     files = list(decisions_files or [])
     if not files and config.cluster_review.source == "simulated":
-        files = [str(simulated_cluster_decisions(config, paths.cluster / "simulated_decisions.json"))]
+        files = [str(simulated_reviewer.simulated_cluster_decisions(config, paths.cluster / "simulated_decisions.json"))]
     elif not files and config.cluster_review.decisions_file:
         files = [config.cluster_review.decisions_file]
     for path in files:
@@ -261,27 +188,13 @@ def stage_signals(config: FilterRunConfig, progress: bool = True) -> dict:
     return compute_signals(config.input.images_dir, manifest["entries"], paths.signals, progress=progress)
 
 
-def _signals(config: FilterRunConfig) -> tuple[dict, dict[str, np.ndarray]]:
+def image_signals(config: FilterRunConfig) -> tuple[dict, dict[str, np.ndarray]]:
     from filtering.signals import load_signals
 
     paths = Paths(config.work_dir)
     if load_signals(paths.signals, required=False) is None:
         stage_signals(config, progress=False)
     return load_signals(paths.signals)
-
-
-def simulated_image_decisions(config: FilterRunConfig, page: dict, out_path: Path) -> Path:
-    """The simulated reviewer of the image page: for each image the page shows (and only those), keep when its
-    truth says in domain, discard otherwise, as a person looking at that one thumbnail would."""
-    from filtering.upload_stream import load_truth
-
-    truth = load_truth(config.input.truth_file)
-    _, manifest = load_embeddings(Paths(config.work_dir).features)
-    decisions = [{"row": int(r), "decision": "keep" if truth[manifest["entries"][r]["file_name"]]["in_domain"]
-                  else "discard"} for r in page["rows"]]
-    export = {"kind": "image_decisions", "run_id": page["page_id"], "batch": 0,
-              "reviewer": "simulated: each shown image by its truth only", "decisions": decisions}
-    return atomic_write_json(out_path, export, indent=1)
 
 
 def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | None = None) -> dict:
@@ -292,7 +205,7 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
     paths = Paths(config.work_dir)
     review = config.image_review
     embeddings, manifest = load_embeddings(paths.features)
-    cluster_kept = _read_json(paths.cluster / "retained.json", "cluster decisions applied")
+    cluster_kept = read_json(paths.cluster / "retained.json", "cluster decisions applied")
     record = clustering.load_clustering(paths.cluster)
     assignments = clustering.load_cluster_arrays(paths.cluster)["assignments"]
     num_rows = len(assignments)
@@ -300,7 +213,7 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
     kept[np.array(cluster_kept["rows"], np.int64)] = True
     mixed = np.isin(assignments, cluster_kept.get("mixed_clusters", []))
     decided = ~mixed & ~np.isin(assignments, cluster_kept.get("undecided_clusters", []))
-    _, signals = _signals(config)
+    _, signals = image_signals(config)
     features = image_features(signals["statistics"], embeddings if review.embedding_weight > 0 else None,
                               review.embedding_weight)
     scores = out_of_fold_scores(features, kept.astype(np.int64), assignments, decided, review.folds,
@@ -335,7 +248,7 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
     write_image_page(paths.image_review / "images.html", page_id, items)
     files = list(decisions_files or [])
     if not files and config.cluster_review.source == "simulated":
-        files = [str(simulated_image_decisions(config, page, paths.image_review / "simulated_decisions.json"))]
+        files = [str(simulated_reviewer.simulated_image_decisions(config, page, paths.image_review / "simulated_decisions.json"))]
     elif not files and review.decisions_file:
         files = [review.decisions_file]
     log = paths.image_review / "decisions.jsonl"
@@ -380,12 +293,12 @@ def _domain_retained(config: FilterRunConfig) -> dict:
     paths = Paths(config.work_dir)
     if config.image_review.enabled:
         return stage_image_review(config)
-    return _read_json(paths.cluster / "retained.json", "cluster decisions applied")
+    return read_json(paths.cluster / "retained.json", "cluster decisions applied")
 
 
 def _dedup_by_signals(config: FilterRunConfig, embeddings: np.ndarray, manifest: dict, rows: np.ndarray) -> dict:
     """Candidate pairs, their joined features, the rule and non-chaining groups (``dedup.method: signals``)."""
-    record, signals = _signals(config)
+    record, signals = image_signals(config)
     candidates, features, scales = dedup_pair_features(config, embeddings, manifest, rows, record, signals)
     scale = scales["embedding"]
     is_duplicate = duplicates.rule_matches(config.dedup.rule, features)
@@ -413,7 +326,7 @@ def stage_dedup(config: FilterRunConfig) -> dict:
     paths = Paths(config.work_dir)
     embeddings, manifest = load_embeddings(paths.features)
     record = clustering.load_clustering(paths.cluster)
-    cluster_kept = _read_json(paths.cluster / "retained.json", "cluster decisions applied")
+    cluster_kept = read_json(paths.cluster / "retained.json", "cluster decisions applied")
     if cluster_kept["clustering_id"] != record["clustering_id"]:
         raise DecisionError(f"{paths.cluster / 'retained.json'}: made for another clustering; run `filter apply`")
     kept_drawings = _domain_retained(config)
@@ -500,7 +413,7 @@ def _groups_gallery(config: FilterRunConfig, manifest: dict, groups: list[dict],
 def stage_review_export(config: FilterRunConfig) -> dict:
     """Manual-review batches (``review/batch_NNN.html``) over the dedup stage's retained rows."""
     paths = Paths(config.work_dir)
-    retained = _read_json(paths.dedup / "retained.json", "dedup result")
+    retained = read_json(paths.dedup / "retained.json", "dedup result")
     review_id = hashlib.sha256(json.dumps([retained["embedding_id"], retained["clustering_id"],
                                            retained["rows"]]).encode()).hexdigest()[:16]
     rows = retained["rows"]
@@ -521,7 +434,7 @@ def stage_review_export(config: FilterRunConfig) -> dict:
 
 def review_import(config: FilterRunConfig, files: list[str]) -> int:
     paths = Paths(config.work_dir)
-    record = _read_json(paths.review / "review.json", "review export")
+    record = read_json(paths.review / "review.json", "review export")
     valid = {row for batch in record["batches"] for row in batch["rows"]}
     return sum(import_review_decisions(path, record["review_id"], valid, paths.review / "decisions.jsonl")
                for path in files)
@@ -530,7 +443,7 @@ def review_import(config: FilterRunConfig, files: list[str]) -> int:
 def review_finalize(config: FilterRunConfig) -> dict:
     """The final manifest (accepted rows) and the exclusion-reason table in the paper's form."""
     paths = Paths(config.work_dir)
-    record = _read_json(paths.review / "review.json", "review export")
+    record = read_json(paths.review / "review.json", "review export")
     latest = read_decision_log(paths.review / "decisions.jsonl", "review_id", record["review_id"], "index")
     _, manifest = load_embeddings(paths.features)
     rows = [row for batch in record["batches"] for row in batch["rows"]]
@@ -551,256 +464,6 @@ def review_finalize(config: FilterRunConfig) -> dict:
                                num_pending=len(pending))
     atomic_write_json(paths.review / "final.json", final)
     return {"accepted": len(accepted), "excluded": len(excluded), "pending": len(pending), "reasons": table}
-
-
-# --- report -----------------------------------------------------------------------------------------------------
-def _precision_recall(true_positive: int, predicted: int, actual: int) -> dict:
-    return {"true_positive": true_positive, "predicted": predicted, "actual": actual,
-            "precision": round(true_positive / predicted, 4) if predicted else None,
-            "recall": round(true_positive / actual, 4) if actual else None}
-
-
-def _true_groups(labels: list[dict], rows) -> dict:
-    groups: dict = {}
-    for row in rows:
-        group = labels[row]["duplicate_group"]
-        if group is not None:
-            groups.setdefault(group, []).append(row)
-    return groups
-
-
-def selection_scores(labels: list[dict], kept_as_drawings: set[int], removed: set[int] | None,
-                     pairs: np.ndarray | None = None) -> dict:
-    """Scores of one curation outcome against the truth (``labels``: the truth record of each row): the
-    out-of-domain filter (positives: out-of-domain rows; predicted: rows not in ``kept_as_drawings``), what it
-    discarded by kind, and, when ``removed`` (rows removed as near-duplicates) is given, the distinct drawings
-    lost end to end and duplicate removal (a removal is correct while it removes at most ``n - 1`` of a true group
-    of ``n`` uploads among the kept rows) and, given the predicted duplicate ``pairs`` (rows ``i, j``), the
-    re-uploads found by transform (found: paired with another upload of the same drawing). Any method can be
-    scored with it (``bench/bench_curation.py`` scores the pHash baseline so)."""
-    out_of_domain = np.array([not t["in_domain"] for t in labels])
-    discarded = np.array([i not in kept_as_drawings for i in range(len(labels))])
-    scores: dict = {"out_of_domain": _precision_recall(int((out_of_domain & discarded).sum()), int(discarded.sum()),
-                                                       int(out_of_domain.sum()))}
-    per_kind = {}
-    for kind in sorted({t["kind"] for t in labels}):
-        mask = np.array([t["kind"] == kind for t in labels])
-        per_kind[kind] = {"count": int(mask.sum()), "discarded": int((mask & discarded).sum())}
-    scores["discarded_by_kind"] = per_kind
-    if removed is None:
-        return scores
-
-    def drawing(label: dict):
-        return label.get("drawing", label.get("drawing_index")) if label["in_domain"] else None
-
-    distinct = {drawing(t) for t in labels} - {None}
-    after_filter = {drawing(labels[r]) for r in kept_as_drawings} - {None}
-    after_dedup = {drawing(labels[r]) for r in kept_as_drawings if r not in removed} - {None}
-    scores["distinct_drawings"] = {"total": len(distinct), "lost": len(distinct - after_dedup),
-                                   "lost_to_out_of_domain_filter": len(distinct - after_filter),
-                                   "lost_to_dedup": len(after_filter - after_dedup),
-                                   "lost_fraction": round(len(distinct - after_dedup) / max(1, len(distinct)), 4)}
-    groups = _true_groups(labels, sorted(kept_as_drawings))
-    correct = sum(min(sum(r in removed for r in members), len(members) - 1) for members in groups.values())
-    should = sum(len(members) - 1 for members in groups.values())
-    scores["near_duplicates"] = _precision_recall(int(correct), len(removed), int(should))
-    kept_as: dict = {}
-    for members in groups.values():
-        left = [r for r in members if r not in removed]
-        if len(members) > 1 and len(left) == 1:  # the group was reduced to one copy: which one?
-            label = labels[left[0]]
-            name = (label.get("transform") or "rephotograph") if label["kind"] == "near_duplicate" else "original"
-            kept_as[name] = kept_as.get(name, 0) + 1
-    reduced = sum(kept_as.values())
-    best = kept_as.get("original", 0) + kept_as.get("exact", 0)
-    scores["kept_copies"] = {"groups_reduced_to_one": reduced, "original_or_exact_copy": best,
-                             "share": round(best / reduced, 4) if reduced else None, "by_kept": kept_as}
-    if pairs is not None:
-        found = set()
-        for i, j in np.asarray(pairs)[:, :2].astype(np.int64):
-            group = labels[i]["duplicate_group"]
-            if group is not None and group == labels[j]["duplicate_group"]:
-                found.update((int(i), int(j)))
-        transforms: dict = {}
-        for members in groups.values():
-            for row in members:
-                name = labels[row].get("transform")
-                if name and len(members) > 1:
-                    entry = transforms.setdefault(name, {"uploads": 0, "found": 0})
-                    entry["uploads"] += 1
-                    entry["found"] += int(row in found)
-        scores["near_duplicates_by_transform"] = transforms
-    return scores
-
-
-def score_against_truth(config: FilterRunConfig) -> dict:
-    """Precision/recall of the out-of-domain filter (positives: out-of-domain images among the embedded ones;
-    predicted: rows of discarded clusters) and of duplicate removal (a removal is correct while it removes at most
-    ``n - 1`` of a true group of ``n`` re-uploads; pairs are scored too)."""
-    from filtering.upload_stream import load_truth
-
-    paths = Paths(config.work_dir)
-    truth = load_truth(config.input.truth_file)
-    _, manifest = load_embeddings(paths.features)
-    entries = manifest["entries"]
-    labels = [truth[e["file_name"]] for e in entries]
-    unreadable_truth = [f for f, t in truth.items() if t["kind"] == "unreadable"]
-    failed = {f["file_name"] for f in manifest["failures"]}
-    scores: dict = {"unreadable": {"truth": len(unreadable_truth), "reported": len(failed),
-                                   "matched": len(failed & set(unreadable_truth))}}
-    if not (paths.cluster / "retained.json").exists():
-        return scores  # cluster decisions not applied yet: nothing else to score
-    cluster_kept = set(_read_json(paths.cluster / "retained.json", "cluster stage")["rows"])
-    image_path = paths.image_review / "retained.json"
-    domain = _read_json(image_path, "image review") if config.image_review.enabled and image_path.exists() else None
-    kept_clusters = set(domain["rows"]) if domain else cluster_kept
-    dedup_path = paths.dedup / "retained.json"
-    dedup = _read_json(dedup_path, "dedup") if dedup_path.exists() else None
-    scores.update(selection_scores(labels, kept_clusters, set(dedup["removed_rows"]) if dedup else None,
-                                   np.load(paths.dedup / "pairs.npy") if dedup else None))
-    if domain:
-        scores["out_of_domain_clusters_only"] = selection_scores(labels, cluster_kept, None)["out_of_domain"]
-        scores["image_review"] = {k: domain[k] for k in ("shown", "decided", "rescued", "removed", "pending",
-                                                         "shown_by_section") if k in domain}
-        if domain.get("sub_clusters", {}).get("sub_clusters"):
-            scores["image_review"]["sub_clusters"] = domain["sub_clusters"]
-    if dedup:
-        candidates = sorted(kept_clusters)
-        groups = _true_groups(labels, candidates)
-        pairs = np.load(paths.dedup / "pairs.npy")
-        true_pairs = sum(len(m) * (len(m) - 1) // 2 for m in groups.values())
-        hit = sum(1 for i, j, _ in pairs if labels[int(i)]["duplicate_group"] is not None
-                  and labels[int(i)]["duplicate_group"] == labels[int(j)]["duplicate_group"])
-        scores["near_duplicate_pairs"] = _precision_recall(int(hit), int(len(pairs)), int(true_pairs))
-        if dedup.get("method", "clusters") != "signals":
-            scores["near_duplicate_threshold"] = {"used": dedup["threshold"],
-                                                  "rule": dedup.get("threshold_rule", "fixed"),
-                                                  "configured": config.dedup.threshold,
-                                                  "l2_normalized": dedup.get("l2_normalized")}
-            scores["near_duplicate_threshold_sweep"] = _threshold_sweep(config, labels, candidates, groups,
-                                                                        dedup["threshold"])
-            if dedup.get("threshold_rule", "fixed") != "fixed":
-                scores["near_duplicates_at_configured_threshold"] = _threshold_sweep(
-                    config, labels, candidates, groups, config.dedup.threshold, (1.0,))[0]
-        else:
-            scores["near_duplicate_rule"] = {"rule": dedup["rule"], "candidates": dedup["num_candidates"]}
-        final_rows = dedup["rows"]
-        scores["final_out_of_domain_fraction"] = round(float(np.mean([not labels[r]["in_domain"]
-                                                                      for r in final_rows])), 4) if final_rows else None
-    return scores
-
-
-def _threshold_sweep(config: FilterRunConfig, labels: list[dict], rows: list[int], groups: dict[int, list[int]],
-                     around: float, fractions: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5, 2.0)) -> list[dict]:
-    """Duplicate-removal precision/recall at thresholds around ``around`` (the one used): to see, with the
-    truth, how sensitive the choice is. Reported only; the truth never chooses the threshold."""
-    paths = Paths(config.work_dir)
-    embeddings, manifest = load_embeddings(paths.features)
-    arrays = clustering.load_cluster_arrays(paths.cluster)
-    sizes = np.array([[e["width"], e["height"]] for e in manifest["entries"]], np.int64).reshape(-1, 2)
-    should = sum(len(members) - 1 for members in groups.values())
-    sweep = []
-    for fraction in fractions:
-        threshold = round(around * fraction, 6)
-        result = duplicates.find_duplicates(embeddings, np.array(rows, np.int64), sizes, threshold,
-                                            config.dedup.method, arrays["assignments"], arrays["neighbours"],
-                                            config.dedup.keep_rule, config.dedup.ivf_lists, config.dedup.ivf_probes)
-        removed = set(result["removed"].tolist())
-        correct = sum(min(sum(r in removed for r in members), len(members) - 1) for members in groups.values())
-        sweep.append({"threshold": threshold, **_precision_recall(int(correct), len(removed), int(should))})
-    return sweep
-
-
-def funnel(config: FilterRunConfig) -> dict:
-    paths = Paths(config.work_dir)
-    _, manifest = load_embeddings(paths.features)
-    stages = [("uploads listed", manifest["num_items"]), ("readable (embedded)", manifest["num_embedded"])]
-    if (paths.cluster / "retained.json").exists():
-        cluster_kept = _read_json(paths.cluster / "retained.json", "cluster stage")
-        record = clustering.load_clustering(paths.cluster)
-        stages.append((f"after cluster review ({len(cluster_kept['discarded_clusters'])} of "
-                       f"{record['num_clusters']} clusters discarded, {len(cluster_kept.get('mixed_clusters', []))} "
-                       f"mixed)", cluster_kept["num_rows"]))
-    if config.image_review.enabled and (paths.image_review / "retained.json").exists():
-        images = _read_json(paths.image_review / "retained.json", "image review")
-        stages.append((f"after the image page ({images['shown']} shown, {images['rescued']} rescued, "
-                       f"{images['removed']} removed, {images['pending']} pending)", images["num_rows"]))
-    if (paths.dedup / "retained.json").exists():
-        dedup = _read_json(paths.dedup / "retained.json", "dedup")
-        if dedup.get("method") == "signals":
-            stages.append((f"after near-duplicate removal (joined signals, {len(dedup['rule'])}-clause rule; "
-                           f"{dedup['num_groups']} groups)", dedup["num_rows"]))
-        else:
-            rule = dedup.get("threshold_rule", "fixed")
-            how = "" if rule == "fixed" else f" calibrated by {rule}, configured {config.dedup.threshold:g}"
-            stages.append((f"after near-duplicate removal (distance < {dedup['threshold']:.4g}{how}; "
-                           f"{dedup['num_groups']} groups)", dedup["num_rows"]))
-    if (paths.review / "final.json").exists():
-        final = _read_json(paths.review / "final.json", "review")
-        stages.append((f"after manual review ({final['num_excluded']} excluded, {final['num_pending']} pending)",
-                       final["num_rows"]))
-    return {"stages": [{"stage": name, "count": int(count)} for name, count in stages],
-            "paper": [{"stage": "uploads", "count": 1_700_000}, {"stage": "after cluster review + dedup",
-                                                                 "count": 471_405},
-                      {"stage": "after manual review", "count": 178_166}]}
-
-
-def write_report(config: FilterRunConfig) -> dict:
-    paths = Paths(config.work_dir)
-    report = {"funnel": funnel(config)}
-    if config.input.truth_file:
-        report["scores"] = score_against_truth(config)
-    atomic_write_json(paths.root / "report.json", report, indent=1)
-    atomic_write_text(paths.root / "report.md", format_report(report))
-    return report
-
-
-def format_report(report: dict) -> str:
-    lines = ["# Curation funnel", "", "| stage | images | of uploads |", "|---|---:|---:|"]
-    stages = report["funnel"]["stages"]
-    first = max(1, stages[0]["count"])
-    for stage in stages:
-        lines.append(f"| {stage['stage']} | {stage['count']:,} | {stage['count'] / first:.1%} |")
-    lines += ["", "Paper: 1.7M uploads -> 471,405 after cluster review and dedup -> 178,166 after manual review.", ""]
-    scores = report.get("scores")
-    if scores:
-        lines += ["## Against the stream's truth", ""]
-        if scores.get("distinct_drawings"):
-            d = scores["distinct_drawings"]
-            lines += [f"**Distinct drawings lost: {d['lost']} of {d['total']} ({d['lost_fraction']:.2%})** "
-                      f"({d['lost_to_out_of_domain_filter']} to the out-of-domain filter, {d['lost_to_dedup']} to "
-                      f"near-duplicate removal)", ""]
-        lines += ["| filter | precision | recall | TP / predicted / actual |", "|---|---:|---:|---|"]
-        for name in ("out_of_domain", "out_of_domain_clusters_only", "near_duplicates", "near_duplicate_pairs",
-                     "near_duplicates_at_configured_threshold"):
-            if name in scores:
-                s = scores[name]
-                lines.append(f"| {name} | {s['precision']} | {s['recall']} | {s['true_positive']} / {s['predicted']}"
-                             f" / {s['actual']} |")
-        if scores.get("near_duplicate_threshold"):
-            t = scores["near_duplicate_threshold"]
-            lines += ["", f"Near-duplicate threshold used: {t['used']:.4g} ({t['rule']}; configured "
-                          f"{t['configured']:g}, the paper's 0.5 is for its ResNet-50; features L2-normalised: "
-                          f"{t['l2_normalized']})."]
-        if scores.get("near_duplicate_threshold_sweep"):
-            lines += ["", "Near-duplicate removal at other thresholds: " + "; ".join(
-                f"{s['threshold']:g}: P {s['precision']} R {s['recall']} ({s['predicted']} removed)"
-                for s in scores["near_duplicate_threshold_sweep"])]
-        if scores.get("image_review"):
-            r = scores["image_review"]
-            lines += ["", f"Image page: {r['shown']} images shown, {r['rescued']} rescued from discarded clusters, "
-                          f"{r['removed']} removed from kept ones."]
-        if scores.get("near_duplicates_by_transform"):
-            lines += ["", "Re-uploads found (paired with another upload of their drawing) by transform: " + ", ".join(
-                f"{k} {v['found']}/{v['uploads']}" for k, v in sorted(scores["near_duplicates_by_transform"].items()))]
-        if "discarded_by_kind" in scores:
-            lines += ["", "Discarded by kind: " + ", ".join(f"{k} {v['discarded']}/{v['count']}"
-                                                          for k, v in scores["discarded_by_kind"].items())]
-        lines += [f"Unreadable: {scores['unreadable']['reported']} reported and skipped "
-                  f"({scores['unreadable']['matched']} of {scores['unreadable']['truth']} planted)."]
-        if scores.get("final_out_of_domain_fraction") is not None:
-            lines.append(f"Out-of-domain fraction left after dedup: {scores['final_out_of_domain_fraction']:.2%}")
-    return "\n".join(lines) + "\n"
 
 
 def run_all(config: FilterRunConfig, progress: bool = True) -> dict:

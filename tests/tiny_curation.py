@@ -10,7 +10,7 @@ from pathlib import Path
 def write_tiny_stream(out: Path, num: int, num_unreadable: int = 0) -> Path:
     """``num`` images at 64 px from the synthetic upload stream (seed 3), ``num_unreadable`` of them truncated."""
     from amateur_drawings.synth import SynthConfig
-    from filtering.upload_stream import write_upload_stream
+    from amateur_drawings.synth.uploads import write_upload_stream
 
     write_upload_stream(out, num, seed=3, synth_config=SynthConfig.model_validate({"photo": {"image_long_side_px": 64}}),
                         num_unreadable=num_unreadable, progress=False)

@@ -59,7 +59,7 @@ def register(subparsers) -> None:
 
 def _stream(args: argparse.Namespace) -> int:
     from amateur_drawings.synth import SynthConfig
-    from filtering.upload_stream import stream_mix, write_upload_stream
+    from amateur_drawings.synth.uploads import stream_mix, write_upload_stream
 
     synth_config = SynthConfig.model_validate({"photo": {"image_long_side_px": args.long_side_px}})
     mix = stream_mix(args.profile, characters_dir=args.characters,
@@ -74,7 +74,7 @@ def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from amateur_drawings.config import dump_resolved, load_config
-    from filtering import pipeline
+    from filtering import pipeline, report as curation_report
     from filtering.config import FilterRunConfig
 
     resolved = load_config(args.config, FilterRunConfig, args.overrides)
@@ -84,7 +84,7 @@ def _run(args: argparse.Namespace) -> int:
     stage = args.stage
     if stage == "run":
         report = pipeline.run_all(config)
-        print(pipeline.format_report(report), end="")
+        print(curation_report.format_report(report), end="")
         if "stopped" in report:
             print(f"stopped before dedup: {report['stopped']}")
             return 2
@@ -112,5 +112,5 @@ def _run(args: argparse.Namespace) -> int:
             summary = pipeline.review_finalize(config)
             print(json.dumps(summary, indent=1))
     elif stage == "report":
-        print(pipeline.format_report(pipeline.write_report(config)), end="")
+        print(curation_report.format_report(curation_report.write_report(config)), end="")
     return 0

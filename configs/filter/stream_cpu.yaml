@@ -1,4 +1,4 @@
-# CPU-scale run on a synthetic upload stream (filtering.upload_stream), scored against its truth:
+# CPU-scale run on a synthetic upload stream (amateur_drawings.synth.uploads), scored against its truth:
 #   amateur-drawings filter stream runs/stream3k --num 3000 --seed 0
 #   amateur-drawings filter run configs/filter/stream_cpu.yaml
 # A tiny trunk at 64 px on the uploaders' box crops, SimCLR (NT-Xent, in-batch negatives; set embed.moco.enabled

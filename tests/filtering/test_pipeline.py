@@ -7,6 +7,7 @@ from amateur_drawings.cli.main import main
 from amateur_drawings.config import load_config
 from filtering import pipeline
 from filtering.config import FilterRunConfig
+from filtering.extract import load_embeddings
 from filtering.review_html import DecisionError
 from tiny_curation import write_tiny_filter_config
 
@@ -30,7 +31,7 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
     assert scores["image_review"]["shown"] >= 1 and scores["image_review"]["pending"] == 0
     # the whole images are embedded beside the box crops (the whole_embedding pair feature), row for row
     config = load_config(config_path, FilterRunConfig).model
-    boxes, manifest = pipeline.load_embeddings(work / "embed" / "features")
+    boxes, manifest = load_embeddings(work / "embed" / "features")
     whole = pipeline.whole_image_embeddings(config, boxes, manifest)
     assert whole is not None and whole.shape == boxes.shape and not np.allclose(whole, boxes)
     assert json.loads((work / "dedup" / "groups.json").read_text())["whole_embedding_scale"] > 0

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from amateur_drawings.synth import SynthConfig, generate_sample
+from amateur_drawings.synth.uploads import character_textures, real_drawing, reupload
+from amateur_drawings.synth.uploads.reupload import encode_jpeg
 from filtering.dedup import calibrate_rule, candidate_pairs, leader_groups, pair_features, rule_matches
 from filtering.signals import compute_signals, load_signals, tolerant_distance, verified_matches
-from filtering.upload_stream import _jpeg, character_textures, real_drawing, reupload
 
 
 @pytest.fixture(scope="module")
@@ -18,13 +19,13 @@ def copies_folder(tmp_path_factory, sample_data_dir):
     names, files = [], {}
     for texture in textures[:2]:
         image, _ = real_drawing(texture, 224)
-        files[f"{texture.parent.name}.jpg"] = _jpeg(image)
+        files[f"{texture.parent.name}.jpg"] = encode_jpeg(image)
         for number, transform in enumerate(("rotate", "screen_photo", "crop")):
             copy, _ = reupload(np.random.default_rng(number), image, transform)
-            files[f"{texture.parent.name}_{transform}.jpg"] = _jpeg(copy)
+            files[f"{texture.parent.name}_{transform}.jpg"] = encode_jpeg(copy)
     config = SynthConfig.model_validate({"photo": {"image_long_side_px": 224}})
     for index in range(2):
-        files[f"synth{index}.jpg"] = _jpeg(generate_sample(index, 5, config).image)
+        files[f"synth{index}.jpg"] = encode_jpeg(generate_sample(index, 5, config).image)
     files["synth0_again.jpg"] = files["synth0.jpg"]
     for name, data in files.items():
         (folder / name).write_bytes(data)

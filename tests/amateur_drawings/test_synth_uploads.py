@@ -4,7 +4,8 @@ import pytest
 
 from amateur_drawings.errors import ImageLoadError
 from amateur_drawings.images import load_image
-from filtering.upload_stream import DUPLICATE_TRANSFORMS, OUT_OF_DOMAIN_KINDS, load_truth, plan_stream, stream_mix
+from amateur_drawings.synth.uploads import (DUPLICATE_TRANSFORMS, OUT_OF_DOMAIN_KINDS, load_truth, plan_stream,
+                                            stream_mix)
 
 
 def test_plan_has_the_requested_mix_and_consistent_duplicate_groups():
@@ -50,12 +51,12 @@ def test_stream_has_one_uploader_box_per_image_inside_it(tiny_stream):
 def test_rephotograph_maps_the_figure_box_with_its_homography():
     import numpy as np
 
-    from filtering.upload_stream import _box_through, rephotograph
+    from amateur_drawings.synth.uploads.reupload import box_through, rephotograph
 
     image = np.full((120, 90, 3), 255, np.uint8)
     image[40:80, 30:60] = 0  # a dark "figure"
     new, homography = rephotograph(np.random.default_rng(0), image, strength=0.5)
-    x, y, w, h = _box_through(homography, np.array([30.0, 40.0, 30.0, 40.0]), new.shape[1], new.shape[0])
+    x, y, w, h = box_through(homography, np.array([30.0, 40.0, 30.0, 40.0]), new.shape[1], new.shape[0])
     inside = new[int(y) + 3:int(y + h) - 3, int(x) + 3:int(x + w) - 3].mean()
     assert inside < 90 < new.mean()  # the mapped box lands on the dark patch
 
@@ -90,7 +91,7 @@ def test_every_reupload_transform_keeps_the_figure_inside_the_uploader_box(sampl
     import numpy as np
 
     from amateur_drawings.synth import SynthConfig
-    from filtering.upload_stream import character_textures, render_record
+    from amateur_drawings.synth.uploads import character_textures, render_record
 
     config = SynthConfig.model_validate({"photo": {"image_long_side_px": 96}})
     textures = {p.parent.name: p for p in character_textures(sample_data_dir / "characters")}
