@@ -37,6 +37,7 @@ from amateur_drawings.coco import CocoDataset
 from amateur_drawings.coco.masks import mask_to_rle, polygons_to_mask, rle_to_mask
 from amateur_drawings.coco.schema import CATEGORY_NAME, KEYPOINT_NAMES, SKELETON, category_dict
 from amateur_drawings.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.safety.limits import check_image_size
 
 DIGITS = 6
 LS_RLE_SIZES = (3, 4, 8, 16)
@@ -86,7 +87,12 @@ def _rebuild(images: list[dict], figures: list[tuple[int, dict, dict | None]], s
     annotations = []
     used_ids = {int(s["id"]) for _, _, s in figures if s and "id" in s}
     next_id = 1
-    sizes = {image["id"]: (image["height"], image["width"]) for image in images}
+    sizes = {}
+    for number, image in enumerate(images):
+        if not isinstance(image, dict):
+            raise AnnotateError(f"{source}: image {number}: the coco side record is not an object")
+        width, height = check_image_size(image.get("width"), image.get("height"), f"{source}: image {number}")
+        sizes[image.get("id")] = (height, width)
     for image_id, figure, annotation_side in figures:
         height, width = sizes[image_id]
         record = dict(annotation_side or {})
@@ -167,10 +173,11 @@ def label_studio_rle_decode(rle: list[int], height: int, width: int, where: str 
     total = read(32)
     word_size = read(5) + 1
     sizes = [read(4) + 1 for _ in range(4)]
+    check_image_size(width, height, where, "brush mask")
     if total != height * width * 4:
         raise AnnotateError(f"{where}: brush rle holds {total} values, a {width}x{height} RGBA image has "
                             f"{height * width * 4}")
-    out = np.zeros(total, dtype=np.int64)
+    alpha = np.zeros(height * width, dtype=bool)  # value k of the RGBA raster is alpha when k % 4 == 3
     index = 0
     while index < total:
         repeated = read(1)
@@ -178,12 +185,14 @@ def label_studio_rle_decode(rle: list[int], height: int, width: int, where: str 
         if end > total:
             raise AnnotateError(f"{where}: brush rle runs past the image")
         if repeated:
-            out[index:end] = read(word_size)
+            if read(word_size):
+                alpha[index // 4:end // 4] = True  # the alphas k = 4p + 3 in [index, end)
         else:
             for k in range(index, end):
-                out[k] = read(word_size)
+                if read(word_size) and k % 4 == 3:
+                    alpha[k // 4] = True
         index = end
-    return out.reshape(height, width, 4)[:, :, 3] > 0
+    return alpha.reshape(height, width)
 
 
 # --- Label Studio --------------------------------------------------------------------------------------------
@@ -253,13 +262,42 @@ def write_label_studio(dataset: CocoDataset, path: str | os.PathLike, image_url_
 
 
 def _image_name(task: dict, where: str, prefix_markers: tuple[str, ...] = ("?d=", "/upload/")) -> str:
-    image = (task.get("data") or {}).get("image")
+    image = _mapping(task.get("data"), f"{where}: data").get("image")
     if not isinstance(image, str) or not image:
         raise AnnotateError(f"{where}: data.image is missing")
     for marker in prefix_markers:
         if marker in image:
             return image.split(marker, 1)[1]
     return image.rsplit("/", 1)[-1]
+
+
+def _mapping(value: object, where: str) -> dict:
+    """``value`` when it is a JSON object, ``{}`` when it is missing (null); else :class:`AnnotateError`."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise AnnotateError(f"{where}: expected an object, got {type(value).__name__}")
+    return value
+
+
+def _sequence(value: object, where: str) -> list:
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise AnnotateError(f"{where}: expected a list, got {type(value).__name__}")
+    return value
+
+
+def _finite(value: object, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise AnnotateError(f"{where}: expected a finite number, got {str(value)[:60]!r}")
+    return float(value)
+
+
+def _inside(x: float, y: float, width: int, height: int, where: str, tolerance: float = 1.0) -> None:
+    """Out-of-frame geometry is refused, never moved (``tolerance`` px of rounding allowed)."""
+    if not (-tolerance <= x <= width + tolerance and -tolerance <= y <= height + tolerance):
+        raise AnnotateError(f"{where}: ({x:g}, {y:g}) is outside the {width}x{height} image")
 
 
 def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoDataset:
@@ -271,56 +309,82 @@ def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoData
         where = f"{source}: task {number}"
         if not isinstance(task, dict):
             raise AnnotateError(f"{where}: not a task object")
-        coco = (task.get("data") or {}).get("coco") or {}
+        data = _mapping(task.get("data"), f"{where}: data")
+        coco = _mapping(data.get("coco"), f"{where}: data.coco")
         side = side or ({k: coco[k] for k in ("info", "licenses", "categories") if k in coco} or None)
-        entries = task.get("annotations") or task.get("completions") or []
-        results = [r for entry in entries[-1:] for r in (entry.get("result") or [])] if entries else []
+        entries = _sequence(task.get("annotations") or task.get("completions"), f"{where}: annotations")
+        results = []
+        if entries:
+            entry = _mapping(entries[-1], f"{where}: annotations[{len(entries) - 1}]")
+            results = _sequence(entry.get("result"), f"{where}: annotations[{len(entries) - 1}].result")
+        for k, result in enumerate(results):
+            _mapping(result, f"{where}: result {k}")
         sizes = [(r.get("original_width"), r.get("original_height")) for r in results if r.get("original_width")]
-        image = dict(coco.get("image") or {})
+        image = dict(_mapping(coco.get("image"), f"{where}: data.coco.image"))
         if not image:
             if not sizes:
                 raise AnnotateError(f"{where}: no image size (no coco record and no result with original_width)")
-            image = {"id": int(task.get("id") or number + 1), "file_name": _image_name(task, where),
-                     "width": int(sizes[0][0]), "height": int(sizes[0][1])}
+            task_id = task.get("id")
+            if task_id is not None and (isinstance(task_id, bool) or not isinstance(task_id, int)):
+                raise AnnotateError(f"{where}: id must be an integer, got {task_id!r}")
+            width, height = check_image_size(sizes[0][0], sizes[0][1], f"{where}: original_width/original_height")
+            image = {"id": task_id or number + 1, "file_name": _image_name(task, where), "width": width,
+                     "height": height}
         images.append(image)
-        width, height = image["width"], image["height"]
+        width, height = check_image_size(image.get("width"), image.get("height"), f"{where}: image")
         regions: dict[str, dict] = {}
         order: list[str] = []
-        boxes = [r for r in results if r.get("type") == "rectanglelabels"]
-        for result in boxes:
-            value = result["value"]
-            regions[result["id"]] = {"bbox": [value["x"] * width / 100, value["y"] * height / 100,
-                                              value["width"] * width / 100, value["height"] * height / 100],
+        for result in results:
+            if result.get("type") != "rectanglelabels":
+                continue
+            value = _mapping(result.get("value"), f"{where}: region {result.get('id')!r}: value")
+            x, y, w, h = (_finite(value.get(key), f"{where}: region {result.get('id')!r}: value.{key}")
+                          for key in ("x", "y", "width", "height"))
+            if not isinstance(result.get("id"), str):
+                raise AnnotateError(f"{where}: a rectanglelabels region needs a string id, got {result.get('id')!r}")
+            regions[result["id"]] = {"bbox": [x * width / 100, y * height / 100, w * width / 100, h * height / 100],
                                      "polygons": None, "mask": None, "keypoints": None}
             order.append(result["id"])
         for result in results:
             kind = result.get("type")
             if kind == "rectanglelabels" or kind not in ("polygonlabels", "brushlabels", "keypointlabels"):
                 continue
+            region_where = f"{where}: region {str(result.get('id'))[:40]!r} ({kind})"
             parent = result.get("parentID") or (order[0] if len(order) == 1 else None)
-            if parent not in regions:
-                raise AnnotateError(f"{where}: region {result.get('id')!r} ({kind}) belongs to no box: give it a "
-                                    f"parentID naming its figure's rectangle")
-            figure, value = regions[parent], result["value"]
+            if not isinstance(parent, str) or parent not in regions:
+                raise AnnotateError(f"{region_where} belongs to no box: give it a parentID naming its figure's "
+                                    f"rectangle")
+            figure, value = regions[parent], _mapping(result.get("value"), f"{region_where}: value")
             if kind == "polygonlabels":
-                points = np.asarray(value["points"], float) * (width / 100, height / 100)
-                figure["polygons"] = (figure["polygons"] or []) + [points.reshape(-1)]
+                points = _sequence(value.get("points"), f"{region_where}: value.points")
+                if not all(isinstance(p, list) and len(p) == 2 for p in points):
+                    raise AnnotateError(f"{region_where}: value.points must be a list of [x, y] percentages")
+                xy = np.asarray([[_finite(v, f"{region_where}: value.points") for v in p] for p in points], float)
+                xy = xy.reshape(-1, 2) * (width / 100, height / 100)
+                figure["polygons"] = (figure["polygons"] or []) + [xy.reshape(-1)]
             elif kind == "brushlabels":
-                mask = label_studio_rle_decode(value["rle"], height, width, f"{where}: region {result.get('id')}")
+                mask = label_studio_rle_decode(value.get("rle"), height, width, f"{region_where}: value.rle")
                 figure["mask"] = mask if figure["mask"] is None else figure["mask"] | mask
             else:
-                name = (value.get("keypointlabels") or [""])[0]
+                names = _sequence(value.get("keypointlabels"), f"{region_where}: value.keypointlabels")
+                name = names[0] if names else ""
                 if name not in KEYPOINT_NAMES:
-                    raise AnnotateError(f"{where}: keypoint label {name!r} is not one of {', '.join(KEYPOINT_NAMES)}")
+                    raise AnnotateError(f"{region_where}: keypoint label {str(name)[:40]!r} is not one of "
+                                        f"{', '.join(KEYPOINT_NAMES)}")
                 if figure["keypoints"] is None:
                     figure["keypoints"] = np.zeros((len(KEYPOINT_NAMES), 3))
-                hidden = "hidden" in ((result.get("meta") or {}).get("text") or [])
-                figure["keypoints"][KEYPOINT_NAMES.index(name)] = (value["x"] * width / 100,
-                                                                   value["y"] * height / 100, 1 if hidden else 2)
-        annotation_sides = coco.get("annotations") or {}
+                meta = _mapping(result.get("meta"), f"{region_where}: meta")
+                hidden = "hidden" in _sequence(meta.get("text"), f"{region_where}: meta.text")
+                x = _finite(value.get("x"), f"{region_where}: value.x") * width / 100
+                y = _finite(value.get("y"), f"{region_where}: value.y") * height / 100
+                _inside(x, y, width, height, f"{region_where}: keypoint {name}")
+                figure["keypoints"][KEYPOINT_NAMES.index(name)] = (x, y, 1 if hidden else 2)
+        annotation_sides = _mapping(coco.get("annotations"), f"{where}: data.coco.annotations")
         for region in order:
             annotation_side = annotation_sides.get(region[1:]) if region.startswith("a") else None
-            figures.append((image["id"], regions[region], annotation_side))
+            figures.append((image.get("id"), regions[region], _mapping(annotation_side, f"{where}: data.coco."
+                                                                                          f"annotations[{region[1:]}]")
+                            or None))
     return _rebuild(images, figures, side, source)
 
 
@@ -409,9 +473,40 @@ def write_cvat(dataset: CocoDataset, path: str | os.PathLike) -> Path:
 
 def _points(text: str | None, where: str) -> np.ndarray:
     try:
-        return np.asarray([[float(v) for v in pair.split(",")] for pair in (text or "").split(";") if pair.strip()])
+        pairs = [[float(v) for v in pair.split(",")] for pair in (text or "").split(";") if pair.strip()]
     except ValueError:
-        raise AnnotateError(f"{where}: points must be 'x,y;x,y;...', got {str(text)[:60]!r}") from None
+        pairs = None
+    if pairs is None or not all(len(pair) == 2 for pair in pairs) or not np.isfinite(pairs).all():
+        raise AnnotateError(f"{where}: points must be finite 'x,y;x,y;...', got {str(text)[:60]!r}")
+    return np.asarray(pairs, dtype=np.float64).reshape(-1, 2)
+
+
+def _attribute(child, key: str, where: str, kind: type = float) -> float:
+    """A numeric attribute of a CVAT element: present, a number, finite (``kind=int``: a whole number)."""
+    text = child.get(key)
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise AnnotateError(f"{where}: attribute {key} must be a number, got {text!r}") from None
+    if not np.isfinite(value) or (kind is int and not value.is_integer()):
+        raise AnnotateError(f"{where}: attribute {key} must be a finite {'whole ' if kind is int else ''}number, "
+                            f"got {text!r}")
+    return int(value) if kind is int else value
+
+
+def _cvat_side(root, source: str) -> tuple[dict | None, list, dict]:
+    side_text = root.findtext("meta/coco")
+    if not side_text:
+        return None, [], {}
+    try:
+        side = json.loads(side_text)
+    except (json.JSONDecodeError, RecursionError) as error:
+        raise AnnotateError(f"{source}: meta/coco is not JSON: {str(error)[:120]}") from None
+    side = _mapping(side, f"{source}: meta/coco")
+    images = _sequence(side.get("images"), f"{source}: meta/coco.images")
+    for number, image in enumerate(images):
+        _mapping(image, f"{source}: meta/coco.images[{number}]")
+    return side, images, _mapping(side.get("annotations"), f"{source}: meta/coco.annotations")
 
 
 def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
@@ -422,17 +517,16 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
         raise AnnotateError(f"{source}: not CVAT XML: {error}") from None
     if root.tag != "annotations":
         raise AnnotateError(f"{source}: not CVAT XML (root element <{root.tag}>, expected <annotations>)")
-    side_text = root.findtext("meta/coco")
-    side = json.loads(side_text) if side_text else None
-    side_images = (side or {}).get("images") or []
-    side_annotations = (side or {}).get("annotations") or {}
+    side, side_images, side_annotations = _cvat_side(root, source)
     images, figures = [], []
     for frame, element in enumerate(root.iter("image")):
         where = f"{source}: image {element.get('name')!r}"
         try:
-            width, height = int(element.get("width")), int(element.get("height"))
-        except (TypeError, ValueError):
-            raise AnnotateError(f"{where}: width and height must be integers") from None
+            width, height = (_attribute(element, key, where, int) for key in ("width", "height"))
+        except AnnotateError:
+            raise AnnotateError(f"{where}: width and height must be integers, got {element.get('width')!r}, "
+                                f"{element.get('height')!r}") from None
+        width, height = check_image_size(width, height, where)
         image = dict(side_images[frame]) if frame < len(side_images) else {
             "id": frame + 1, "file_name": element.get("name"), "width": width, "height": height}
         images.append(image)
@@ -449,21 +543,28 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
         for child in element:
             shape_where = f"{where}: <{child.tag}> group {child.get('group_id')}"
             if child.tag == "box":
-                x0, y0, x1, y1 = (float(child.get(k)) for k in ("xtl", "ytl", "xbr", "ybr"))
+                x0, y0, x1, y1 = (_attribute(child, k, shape_where) for k in ("xtl", "ytl", "xbr", "ybr"))
                 group(child)["bbox"] = [x0, y0, x1 - x0, y1 - y0]
             elif child.tag == "polygon":
                 figure = group(child)
                 figure["polygons"] = (figure["polygons"] or []) + [_points(child.get("points"), shape_where).ravel()]
             elif child.tag == "mask":
-                left, top, mask_width, mask_height = (int(float(child.get(k))) for k in ("left", "top", "width",
-                                                                                        "height"))
+                left, top, mask_width, mask_height = (_attribute(child, k, shape_where, int)
+                                                      for k in ("left", "top", "width", "height"))
+                if min(left, top, mask_width, mask_height) < 0 or left + mask_width > width \
+                        or top + mask_height > height:
+                    raise AnnotateError(f"{shape_where}: the mask's box (left {left}, top {top}, {mask_width}x"
+                                        f"{mask_height}) leaves the {width}x{height} image")
                 try:
                     runs = [int(v) for v in (child.get("rle") or "").replace(" ", "").split(",") if v]
                 except ValueError:
                     raise AnnotateError(f"{shape_where}: rle must be comma-separated integers") from None
-                crop = runs_to_mask(runs, mask_height, mask_width, f"{shape_where}: rle")
                 mask = np.zeros((height, width), dtype=bool)
-                mask[top:top + mask_height, left:left + mask_width] = crop
+                if mask_width and mask_height:
+                    crop = runs_to_mask(runs, mask_height, mask_width, f"{shape_where}: rle")
+                    mask[top:top + mask_height, left:left + mask_width] = crop
+                elif any(runs):
+                    raise AnnotateError(f"{shape_where}: rle has pixels but the mask's box is empty")
                 figure = group(child)
                 figure["mask"] = mask if figure["mask"] is None else figure["mask"] | mask
             elif child.tag == "skeleton":
@@ -471,17 +572,22 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
                 for point in child.iter("points"):
                     name = point.get("label")
                     if name not in KEYPOINT_NAMES:
-                        raise AnnotateError(f"{shape_where}: point label {name!r} is not a COCO keypoint")
+                        raise AnnotateError(f"{shape_where}: point label {str(name)[:40]!r} is not a COCO keypoint")
                     if point.get("outside") == "1":
                         continue
-                    x, y = _points(point.get("points"), shape_where)[0]
+                    xy = _points(point.get("points"), shape_where)
+                    if xy.shape != (1, 2):
+                        raise AnnotateError(f"{shape_where}: point {name}: points must be one 'x,y' pair")
+                    x, y = xy[0]
+                    _inside(x, y, width, height, f"{shape_where}: point {name}")
                     keypoints[KEYPOINT_NAMES.index(name)] = (x, y, 1 if point.get("occluded") == "1" else 2)
                 group(child)["keypoints"] = keypoints
         for key in order:
             figure = groups[key]
             if figure["bbox"] is None:
                 raise AnnotateError(f"{where}: group {key} has no <box>: every figure needs one")
-            figures.append((image["id"], figure, side_annotations.get(key)))
+            figures.append((image.get("id"), figure, _mapping(side_annotations.get(key),
+                                                               f"{source}: meta/coco.annotations[{key}]") or None))
     return _rebuild(images, figures, side, source)
 
 

@@ -14,6 +14,7 @@ from typing import Iterable
 import numpy as np
 
 from amateur_drawings.errors import AmateurDrawingsError
+from amateur_drawings.safety.limits import check_image_size
 
 #: The annotation key holding what a person changed in the editor.
 EDITS_KEY = "edits"
@@ -41,13 +42,17 @@ def mask_to_runs(mask: np.ndarray) -> list[int]:
 
 def runs_to_mask(runs: object, height: int, width: int, where: str) -> np.ndarray:
     """Inverse of :func:`mask_to_runs`; :class:`AnnotateError` (naming ``where``) when the runs do not cover
-    exactly ``height * width`` pixels."""
+    exactly ``height * width`` pixels, checked on exact integers before anything is allocated (a run list whose
+    int64 sum wraps round to the right total must not reach ``np.repeat``)."""
+    check_image_size(width, height, where, "mask")
     if not isinstance(runs, list) or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0 for r in runs):
         raise AnnotateError(f"{where}: mask must be a list of non-negative integer run lengths")
-    lengths = np.asarray(runs, dtype=np.int64)
-    if int(lengths.sum()) != height * width:
-        raise AnnotateError(f"{where}: mask runs cover {int(lengths.sum())} pixels, the image has "
-                            f"{width}x{height} = {height * width}")
+    total = sum(runs)  # Python integers: no wrap-round
+    if total != height * width:
+        shown = f"{total}" if total < 10 ** 30 else f"more than 10^30"
+        raise AnnotateError(f"{where}: mask runs cover {shown} pixels, the image has {width}x{height} = "
+                            f"{height * width}")
+    lengths = np.asarray(runs, dtype=np.int64)  # every run is at most height * width here
     values = (np.arange(len(lengths)) % 2).astype(bool)
     return np.repeat(values, lengths).reshape(height, width)
 

@@ -17,6 +17,7 @@ from amateur_drawings.coco.dataset import AnnotationTable, CocoDataset, ImageTab
 from amateur_drawings.coco.problems import Problem, format_problems
 from amateur_drawings.coco.schema import NUM_KEYPOINTS
 from amateur_drawings.errors import AnnotationError
+from amateur_drawings.safety.limits import MAX_IMAGE_PIXELS, MAX_SIDE_PX
 
 _IMAGE_KEYS = {"id", "file_name", "width", "height"}
 _ANNOTATION_KEYS = {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation", "keypoints", "num_keypoints"}
@@ -130,7 +131,8 @@ class DatasetBuilder:
             width, height = record.get("width"), record.get("height")
             if (
                 type(image_id) is int and type(width) is int and type(height) is int and type(name) is str and name
-                and width > 0 and height > 0 and _INT64_MIN <= image_id <= _INT64_MAX
+                and 0 < width <= MAX_SIDE_PX and 0 < height <= MAX_SIDE_PX and width * height <= MAX_IMAGE_PIXELS
+                and _INT64_MIN <= image_id <= _INT64_MAX
             ):
                 self._image_ids.append(image_id)
                 self._image_w.append(width)
@@ -156,6 +158,13 @@ class DatasetBuilder:
             value = record.get(key)
             if not _is_int(value) or value <= 0:
                 bad = self._problem("images", index, key, f"expected a positive integer, got {value!r}", record_id)
+            elif value > MAX_SIDE_PX:
+                bad = self._problem("images", index, key, f"{int(value):,} px is above the limit of {MAX_SIDE_PX:,} "
+                                    "px a side", record_id)
+        if not bad and int(record["width"]) * int(record["height"]) > MAX_IMAGE_PIXELS:
+            bad = self._problem("images", index, "width", f"{int(record['width'])}x{int(record['height'])} = "
+                                f"{int(record['width']) * int(record['height']):,} pixels is above the limit of "
+                                f"{MAX_IMAGE_PIXELS:,} (2^28)", record_id)
         if bad:
             if record_id is not None:
                 self._rejected_image_ids.append(record_id)
@@ -316,6 +325,10 @@ class DatasetBuilder:
             size, counts = segmentation.get("size"), segmentation.get("counts")
             if not (isinstance(size, list) and len(size) == 2 and all(_is_int(v) and v > 0 for v in size)):
                 self._problem("annotations", index, "segmentation.size", f"expected [height, width], got {_short(size)}", record_id)
+                return None, None
+            if max(size) > MAX_SIDE_PX or int(size[0]) * int(size[1]) > MAX_IMAGE_PIXELS:
+                self._problem("annotations", index, "segmentation.size", f"{_short(size)} is above the limits "
+                              f"({MAX_SIDE_PX:,} px a side, {MAX_IMAGE_PIXELS:,} pixels)", record_id)
                 return None, None
             if not isinstance(counts, (str, list)):
                 self._problem("annotations", index, "segmentation.counts", f"expected a string or a list, got {type(counts).__name__}", record_id)

@@ -122,9 +122,11 @@ def _prepared(record: dict, iou_type: str, dataset: CocoDataset) -> dict:
     if key == "segmentation" and isinstance(value, list):
         from pycocotools import mask as coco_mask
 
+        from amateur_drawings.coco.masks import polygons_to_rles
+
         image = dataset.image(record["image_id"])
-        polygons = [list(map(float, p)) for p in value if len(p) >= 6]
-        value = coco_mask.merge(coco_mask.frPyObjects(polygons, image.height, image.width)) if polygons else \
+        rles = polygons_to_rles([list(map(float, p)) for p in value], image.height, image.width)
+        value = coco_mask.merge(rles) if rles else \
             coco_mask.encode(np.zeros((image.height, image.width), np.uint8, order="F"))
     if key == "segmentation" and isinstance(value, dict) and isinstance(value.get("counts"), str):
         value = {**value, "counts": value["counts"].encode("ascii")}

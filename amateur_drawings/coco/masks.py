@@ -11,22 +11,90 @@ import cv2
 import numpy as np
 from pycocotools import mask as coco_mask
 
+from amateur_drawings.errors import AnnotationError
+from amateur_drawings.safety.limits import check_image_size
+
 
 def polygons_to_mask(polygons: Sequence[Sequence[float]], height: int, width: int) -> np.ndarray:
     """Rasterise COCO polygons (pycocotools' rule, so areas agree with COCO's evaluation) into a bool mask."""
-    polygons = [np.asarray(p, dtype=np.float64).ravel().tolist() for p in polygons if len(p) >= 6]
-    if not polygons:
+    height, width = _checked_size(height, width, "polygon mask")
+    rles = polygons_to_rles(polygons, height, width)
+    if not rles:
         return np.zeros((height, width), dtype=bool)
-    rles = coco_mask.frPyObjects(polygons, height, width)
     return coco_mask.decode(coco_mask.merge(rles)).astype(bool)
 
 
+def polygons_to_rles(polygons: Sequence[Sequence[float]], height: int, width: int) -> list:
+    """pycocotools' RLEs of the polygons with at least three vertices (the one way polygons reach its rasteriser).
+
+    Its rasteriser walks every edge pixel by pixel in 32-bit integers, so a vertex at 1e8 px hangs it and one at
+    1e9 px crashes it. A polygon reaching further than the image's own size outside the image is first clipped to
+    ``[-width, 2 width] x [-height, 2 height]`` (Sutherland-Hodgman); every polygon within that range (all real
+    annotations) reaches pycocotools unchanged. A non-finite vertex is an :class:`AnnotationError`."""
+    height, width = _checked_size(height, width, "polygon mask")
+    flat = []
+    for polygon in polygons:
+        polygon = np.asarray(polygon, dtype=np.float64).ravel()
+        if len(polygon) < 6:
+            continue
+        if not np.isfinite(polygon).all():
+            raise AnnotationError("polygon contains NaN or infinity")
+        x, y = polygon[0::2], polygon[1::2]
+        if x.min() < -width or y.min() < -height or x.max() > 2 * width or y.max() > 2 * height:
+            polygon = _clip_polygon(polygon.reshape(-1, 2), width, height).ravel()
+            if len(polygon) < 6:
+                continue
+        flat.append(polygon.tolist())
+    return coco_mask.frPyObjects(flat, height, width) if flat else []
+
+
+def _clip_polygon(points: np.ndarray, width: int, height: int) -> np.ndarray:
+    """``(N, 2)`` polygon clipped to ``[-width, 2 width] x [-height, 2 height]`` (Sutherland-Hodgman, an edge at a
+    time)."""
+    for axis, limit, keep_below in ((0, -width, False), (0, 2 * width, True), (1, -height, False),
+                                    (1, 2 * height, True)):
+        if len(points) == 0:
+            break
+        inside = points[:, axis] <= limit if keep_below else points[:, axis] >= limit
+        out = []
+        for k in range(len(points)):
+            current, previous = points[k], points[k - 1]
+            if inside[k] != inside[k - 1]:
+                t = (limit - previous[axis]) / (current[axis] - previous[axis])
+                out.append(previous + t * (current - previous))
+            if inside[k]:
+                out.append(current)
+        points = np.asarray(out, dtype=np.float64).reshape(-1, 2)
+    return points
+
+
 def rle_to_mask(rle: dict) -> np.ndarray:
-    """Decode a COCO RLE (compressed string or uncompressed list ``counts``) into a bool mask."""
-    height, width = (int(v) for v in rle["size"])
-    if isinstance(rle["counts"], list):
+    """Decode a COCO RLE (compressed string or uncompressed list ``counts``) into a bool mask; an RLE whose size is
+    above the limits or whose counts do not cover it is an :class:`AnnotationError` (pycocotools is never asked)."""
+    try:
+        height, width = (int(v) for v in rle["size"])
+    except (TypeError, ValueError, KeyError):
+        raise AnnotationError(f"RLE size must be [height, width], got {str(rle.get('size'))[:60]}") from None
+    height, width = _checked_size(height, width, "RLE")
+    counts = rle.get("counts")
+    if isinstance(counts, list):
+        if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in counts) \
+                or sum(counts) != height * width:
+            raise AnnotationError(f"RLE counts must be non-negative integers summing to {height}x{width}")
         rle = coco_mask.frPyObjects(rle, height, width)
-    return coco_mask.decode(rle).astype(bool)
+    elif not isinstance(counts, (str, bytes)):
+        raise AnnotationError(f"RLE counts must be a string or a list, got {type(counts).__name__}")
+    try:
+        return coco_mask.decode(rle).astype(bool)
+    except ValueError as error:  # pycocotools: counts that do not cover size, or a malformed string
+        raise AnnotationError(f"RLE of size [{height}, {width}]: {error}") from None
+
+
+def _checked_size(height: int, width: int, what: str) -> tuple[int, int]:
+    """``(height, width)`` within the limits on recorded sizes, checked before pycocotools sees them (its
+    rasteriser's 32-bit arithmetic overflows on larger images)."""
+    width, height = check_image_size(width, height, what)
+    return height, width
 
 
 def mask_to_rle(mask: np.ndarray) -> dict:

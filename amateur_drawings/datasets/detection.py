@@ -24,6 +24,7 @@ from torchvision import tv_tensors
 from torchvision.transforms import v2
 
 from amateur_drawings.coco.dataset import CocoDataset
+from amateur_drawings.coco.masks import polygons_to_rles
 from amateur_drawings.coco.schema import NUM_KEYPOINTS, flip_index
 from amateur_drawings.datasets import load_dataset_image
 from amateur_drawings.errors import AnnotationError
@@ -48,10 +49,10 @@ def _masks(dataset: CocoDataset, rows: np.ndarray, height: int, width: int) -> n
             if isinstance(rle["counts"], list):
                 rle = coco_mask.frPyObjects(rle, height, width)
         else:
-            polygons = [p for p in table.polygons(row) if len(p) >= 6]
-            if not polygons:
+            polygon_rles = polygons_to_rles(table.polygons(row), height, width)
+            if not polygon_rles:
                 continue
-            rle = coco_mask.merge(coco_mask.frPyObjects(polygons, height, width))
+            rle = coco_mask.merge(polygon_rles)
         rles.append(rle)
         positions.append(position)
     masks = np.zeros((len(rows), height, width), dtype=np.uint8)

@@ -49,3 +49,4 @@ def upload_stream(tmp_path_factory) -> Path:
     from tiny_curation import write_tiny_stream
 
     return write_tiny_stream(tmp_path_factory.mktemp("stream"), 8)
+

@@ -1,0 +1,105 @@
+"""Every limit on a size, count or product that sets an allocation, in one place, and the checks that apply them.
+
+Files a command reads are data (annotation files, CVAT / Label Studio exports, character folders, scene configs,
+BVH clips, ONNX metadata): a few hundred bytes must not make the toolkit ask for gigabytes, wrap a 32-bit product
+in pycocotools or spin for hours. Each reader checks the numbers it was given against these limits *before* it
+allocates, and refuses with a :class:`LimitError` naming the file, the field and the limit. The limits are far
+above any real input (the largest real photo we know of is 200 MP; the reference's scenes are 500x500 and its
+clips under 10,000 frames) and are listed, with the reasons, in the safety documentation.
+"""
+
+from __future__ import annotations
+
+import math
+
+from amateur_drawings.errors import AmateurDrawingsError
+
+#: The longest side of an image, mask or rendered frame: GIF stores sides in 16 bits, and pycocotools' and
+#: OpenCV's rasterisers index rows and columns with 32-bit integers.
+MAX_SIDE_PX = 65_535
+#: The most pixels a recorded image (COCO ``width * height``, CVAT / Label Studio sizes, an RLE ``size``) may have:
+#: 2^28 = 268 M pixels, a 268 MB bool mask; pycocotools' polygon rasteriser overflows its 32-bit arithmetic above
+#: 2^31 (its scaled edge coordinates are ``5 * side``).
+MAX_IMAGE_PIXELS = 2 ** 28
+#: The most pixels of one rendered animation frame (window, ``--max-size`` squared): 2^25 = 33.5 M pixels, an 8K
+#: frame (7680x4320 is 33.2 M), 128 MiB of RGBA.
+MAX_FRAME_PIXELS = 2 ** 25
+#: The most frames one animation writes (an hour at 25 fps is 90,000).
+MAX_OUTPUT_FRAMES = 100_000
+#: The most bytes of RGBA frames one clip may hold in memory (frames x width x height x 4).
+MAX_CLIP_BYTES = 4 * 2 ** 30
+#: Output frame rates (``--fps``, ``1 / FRAME_TIME``): a GIF delay is at most 655.35 s; above 1,000 fps no player
+#: shows the frames.
+MIN_FPS, MAX_FPS = 0.01, 1000.0
+#: BVH clips: joints, tree depth, and joints x frames (forward kinematics keeps about 300 bytes per joint and frame:
+#: 2^22 of them is 1.2 GB; a 60-joint mocap clip of 10 minutes at 60 fps is 2.2 M).
+MAX_BVH_JOINTS = 4_096
+MAX_BVH_DEPTH = 256
+MAX_BVH_JOINT_FRAMES = 2 ** 22
+#: YAML: the most nodes aliases may add to a document by repeating what they point at (a "billion laughs" file
+#: of nine lines adds 387 M); configs that use anchors for a few shared blocks add hundreds.
+MAX_YAML_ALIAS_NODES = 100_000
+#: A model's input tensor (ONNX metadata ``input_size_wh``): each side and the pixels of one input.
+MAX_MODEL_INPUT_PIXELS = 2 ** 26
+
+
+class LimitError(AmateurDrawingsError):
+    """An input asks for more than a documented limit (the message names the file, the field and the limit)."""
+
+
+def check_image_size(width: object, height: object, where: str, what: str = "image") -> tuple[int, int]:
+    """``(width, height)`` as ints when both are integers in 1..:data:`MAX_SIDE_PX` and their product is at most
+    :data:`MAX_IMAGE_PIXELS`; else :class:`LimitError` naming ``where``."""
+    sides = []
+    for name, value in (("width", width), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                isinstance(value, int) or (math.isfinite(value) and value.is_integer())):
+            raise LimitError(f"{where}: {what} {name} must be a whole number, got {value!r}")
+        value = int(value)
+        if not 1 <= value <= MAX_SIDE_PX:
+            raise LimitError(f"{where}: {what} {name} {value} is outside 1..{MAX_SIDE_PX:,} px (the limit on a side)")
+        sides.append(value)
+    if sides[0] * sides[1] > MAX_IMAGE_PIXELS:
+        raise LimitError(f"{where}: {what} {sides[0]}x{sides[1]} = {sides[0] * sides[1]:,} pixels is above the limit "
+                         f"of {MAX_IMAGE_PIXELS:,} (2^28)")
+    return sides[0], sides[1]
+
+
+def check_frame_size(width: int, height: int, where: str) -> None:
+    """A rendered frame's size: sides 1..:data:`MAX_SIDE_PX`, at most :data:`MAX_FRAME_PIXELS` pixels."""
+    if not (1 <= width <= MAX_SIDE_PX and 1 <= height <= MAX_SIDE_PX):
+        raise LimitError(f"{where}: a {width}x{height} frame: each side must be 1..{MAX_SIDE_PX:,} px")
+    if width * height > MAX_FRAME_PIXELS:
+        raise LimitError(f"{where}: a {width}x{height} frame = {width * height:,} pixels is above the limit of "
+                         f"{MAX_FRAME_PIXELS:,} (2^25) pixels a frame")
+
+
+def check_fps(fps: object, where: str) -> float:
+    """A frame rate: a finite number in :data:`MIN_FPS`..:data:`MAX_FPS`."""
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps):
+        raise LimitError(f"{where}: frame rate must be a finite number, got {fps!r}")
+    if not MIN_FPS <= fps <= MAX_FPS:
+        raise LimitError(f"{where}: frame rate {fps:g} fps is outside {MIN_FPS:g}..{MAX_FPS:g}")
+    return float(fps)
+
+
+def check_frame_count(frames: int, width: int, height: int, where: str) -> None:
+    """A clip of ``frames`` frames of ``width x height`` RGBA: at most :data:`MAX_OUTPUT_FRAMES` frames and
+    :data:`MAX_CLIP_BYTES` bytes."""
+    if frames > MAX_OUTPUT_FRAMES:
+        raise LimitError(f"{where}: {frames:,} output frames is above the limit of {MAX_OUTPUT_FRAMES:,} (shorten the "
+                         f"clip, lower the frame rate or pass --max-frames)")
+    if frames * width * height * 4 > MAX_CLIP_BYTES:
+        raise LimitError(f"{where}: {frames:,} frames of {width}x{height} RGBA = {frames * width * height * 4:,} bytes "
+                         f"is above the limit of {MAX_CLIP_BYTES:,} bytes a clip (lower the size or the frame rate, "
+                         f"or pass --max-frames)")
+
+
+def checked_int(value: object, where: str, low: int, high: int) -> int:
+    """``value`` as an int when it is a whole number in ``low..high``; else :class:`LimitError` naming ``where``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            isinstance(value, int) or (math.isfinite(value) and value.is_integer())):
+        raise LimitError(f"{where}: expected a whole number, got {value!r}")
+    if not low <= value <= high:
+        raise LimitError(f"{where}: {int(value):,} is outside {low:,}..{high:,}")
+    return int(value)
