@@ -89,7 +89,7 @@ def run_story(name: str, work: Path, env: dict) -> list[str]:
         completed = subprocess.run(["bash", "-c", "set -euo pipefail\n" + command], cwd=work, env=env,
                                    capture_output=True, text=True)
         assert completed.returncode == 0, f"story {name}: {command}\n{completed.stderr[-3000:]}"
-        outputs.append(completed.stdout)
+        outputs.append(completed.stdout + completed.stderr)  # a command's next step may be on stderr (JSON stdout)
     return outputs
 
 
@@ -101,7 +101,11 @@ def test_story_blocks_parse():
 
 def test_reproduce_then_export_and_animate_then_score_a_segmentation_method(workspace):
     work, env = workspace
-    run_story("reproduce", work, env)
+    outputs = run_story("reproduce", work, env)
+    # each long command ends with what it wrote and the next command (the story's own next line)
+    assert "next: amateur-drawings eval success-sweep work_dirs/sweep_synthetic_cpu" in outputs[0]
+    assert "next: amateur-drawings report work_dirs/sweep_synthetic_cpu" in outputs[1]
+    assert "report:   work_dirs/sweep_synthetic_cpu/report.html" in outputs[2]
     sweep = work / "work_dirs" / "sweep_synthetic_cpu"
     report = (sweep / "report.md").read_text()
     assert "Table 1: mAP by training-set size" in report and "Success by failure reason" in report
@@ -120,6 +124,10 @@ def test_reproduce_then_export_and_animate_then_score_a_segmentation_method(work
 
 def test_curate(workspace):
     work, env = workspace
-    run_story("curate", work, env)
+    stream, run = run_story("curate", work, env)
+    assert "next: amateur-drawings filter run configs/filter/stream_cpu.yaml" in stream
+    assert "wrote runs/filter_stream3k/report.md" in run
+    assert "review pages: runs/filter_stream3k/review/batch_000.html" in run
+    assert "then amateur-drawings filter review import configs/filter/stream_cpu.yaml" in run
     report = (work / "runs" / "filter_stream3k" / "report.md").read_text()
     assert "precision" in report.lower() and "recall" in report.lower()

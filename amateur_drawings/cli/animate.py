@@ -17,8 +17,11 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "animate",
         help="animate a drawn figure with a motion clip (GIF / MP4)",
-        description="Rig a character (a character folder, or PHOTO through the detector and pose ONNX models), "
-                    "retarget a BVH motion with twisted perspective and write a transparent GIF and/or an MP4.",
+        description="Rig a character (a character folder or a shipped real drawing with --character; PHOTO "
+                    "through the detector and pose ONNX models, by default the ones `amateur-drawings models build` "
+                    "writes; or every character of an AnimatedDrawings scene config with --scene), retarget a BVH "
+                    "motion with twisted perspective and write a transparent GIF and/or an MP4. Example: "
+                    "amateur-drawings animate --character char1 --motion zombie --out zombie.gif",
     )
     parser.add_argument("photo", nargs="?", help="photo of a drawing (with --detector and --pose, or the built default models)")
     parser.add_argument("--scene", metavar="MVC_YAML",
@@ -82,7 +85,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.scene is not None:
         return run_scene(args)
     if (args.photo is None) == (args.character is None):
-        raise AnimationError("animate: give either PHOTO (with --detector and --pose) or --character DIR")
+        raise AnimationError(nothing_to_animate() if args.photo is None else
+                             "animate: give PHOTO or --character DIR, not both")
     if args.photo is not None and not (args.detector and args.pose):
         args.detector, args.pose = default_photo_models(args.detector, args.pose)
     outputs = args.out or [f"{Path(args.motion).stem}.gif"]
@@ -98,6 +102,21 @@ def _run(args: argparse.Namespace) -> int:
     summary = result.summary()
     print(json.dumps(summary) if args.json else human_summary(summary))
     return 0
+
+
+def nothing_to_animate() -> str:
+    """The message of a bare ``animate``: the three inputs, with an example, and whether the default models of
+    ``animate PHOTO`` are built."""
+    from amateur_drawings.cli.models import BUILD_COMMAND, default_models, default_models_dir
+
+    built = default_models()
+    models = (f"the default models in {default_models_dir()} (built)" if built else
+              f"the default models, not built yet: `{BUILD_COMMAND}` writes them to {default_models_dir()}")
+    return ("animate: nothing to animate; give one of\n"
+            "  --character DIR: a character folder, or a shipped real drawing (char1, char2, char3), e.g.\n"
+            "      amateur-drawings animate --character char1 --motion zombie --out zombie.gif\n"
+            f"  PHOTO: a photo of a drawing, with --detector DET.onnx --pose POSE.onnx or {models}\n"
+            "  --scene MVC_YAML: an AnimatedDrawings scene config (its characters, motions, camera and output)")
 
 
 def run_scene(args: argparse.Namespace) -> int:

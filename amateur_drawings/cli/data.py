@@ -12,7 +12,8 @@ from amateur_drawings.progress import progress_bar
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("data", help="validate, describe, split and show an annotation file")
+    parser = subparsers.add_parser(
+        "data", help="validate, describe, split, merge, compare and show annotation files; the clean-pool review")
     commands = parser.add_subparsers(dest="data_command", metavar="SUBCOMMAND", required=True)
 
     validate = commands.add_parser(

@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
+import sys
 from pathlib import Path
 
 from amateur_drawings.cli.common import add_overrides_argument
@@ -23,7 +25,8 @@ DEFAULT_CRITERIA = shipped_config("eval/success.yaml")
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "eval", help="evaluation harnesses (segmentation scoring, ...)",
+        "eval", help="score models and methods: animation success (Table 2), mAP, segmentation methods, real "
+                     "drawings, review by hand",
         description="Evaluate predictions against ground truth with the paper's animation-success criteria.",
     )
     eval_subparsers = parser.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND", required=True)
@@ -162,7 +165,11 @@ def _run_success_sweep(args: argparse.Namespace) -> int:
 
     report = evaluate_sweep(args.sweep_dir, args.annotations, args.images, args.split, load_criteria(args).model,
                             workers=args.workers, force=args.force)
-    print(json.dumps(report))
+    print(json.dumps(report))  # stdout stays JSON; the next step on stderr
+    folder = shlex.quote(args.sweep_dir)
+    print(f"wrote {Path(args.sweep_dir) / 'success'}/<set>/seed_<s>/success.json\n"
+          f"next: amateur-drawings report {folder} --out {shlex.quote(str(Path(args.sweep_dir) / 'report.html'))}",
+          file=sys.stderr)
     return 0
 
 

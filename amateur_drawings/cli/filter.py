@@ -8,8 +8,33 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
+from pathlib import Path
 
 from amateur_drawings.cli.common import add_overrides_argument
+
+
+#: ``filter run --help``: what the config's input keys mean and which shipped config fits which machine.
+RUN_DESCRIPTION = """\
+The whole funnel: embed -> image signals -> cluster -> apply cluster decisions -> image page -> near-duplicates ->
+review pages -> report (WORK_DIR/report.md). Each stage reuses finished work, so the command can be repeated.
+
+Input keys (in the config, or --set KEY=VALUE):
+  input.images_dir   the uploads: every image file below this folder (or the root of input.coco_file's file_name)
+  input.coco_file    optional COCO file with one box per figure: the box crops are embedded, as the paper does
+  input.truth_file   optional truth.json of a synthetic upload stream (`filter stream`): scores the funnel
+  work_dir           where every stage writes (nothing outside it is written; images are only read)
+
+Shipped configs:
+  configs/filter/stream_cpu.yaml  CPU-sized: a tiny untrained trunk at 64 px and a simulated cluster reviewer, for
+                                  the synthetic stream of `amateur-drawings filter stream runs/stream3k --num 3000`
+  configs/filter/paper.yaml       the paper's: a self-supervised ResNet-50 (20,000 MoCo steps at 224 px: a GPU
+                                  job), clusters reviewed by hand: the run stops after clustering for you to mark
+                                  them in WORK_DIR/cluster/gallery.html, then goes on when run again
+
+Example (your own uploads):
+  amateur-drawings filter run configs/filter/paper.yaml --set input.images_dir=UPLOADS work_dir=runs/curate"""
 
 
 def _add_config(parser: argparse.ArgumentParser) -> None:
@@ -22,8 +47,12 @@ def register(subparsers) -> None:
                                    description="The paper's curation funnel. Nothing is deleted or moved: every "
                                    "stage writes manifests under the config's work_dir.")
     commands = parser.add_subparsers(dest="filter_command", metavar="STAGE", required=True)
-    for name, help_text in (("run", "every stage: embed, cluster, apply decisions, dedup, review export, report"),
-                            ("embed", "train the self-supervised embedding and extract features"),
+    run = commands.add_parser("run", description=RUN_DESCRIPTION,
+                              help="every stage: embed, cluster, apply decisions, dedup, review export, report",
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_config(run)
+    run.set_defaults(handler=_run, stage="run")
+    for name, help_text in (("embed", "train the self-supervised embedding and extract features"),
                             ("cluster", "k-means and the keep/discard cluster gallery"),
                             ("dedup", "near-duplicate pairs, groups, histogram"),
                             ("report", "funnel counts (and precision/recall against a truth file)")):
@@ -59,58 +88,119 @@ def register(subparsers) -> None:
 
 def _stream(args: argparse.Namespace) -> int:
     from amateur_drawings.synth import SynthConfig
-    from amateur_drawings.synth.uploads import stream_mix, write_upload_stream
+    from amateur_drawings.synth.uploads import ANNOTATIONS_FILE, stream_mix, write_upload_stream
 
     synth_config = SynthConfig.model_validate({"photo": {"image_long_side_px": args.long_side_px}})
     mix = stream_mix(args.profile, characters_dir=args.characters,
                      out_of_domain_fraction=args.out_of_domain_fraction,
                      near_duplicate_fraction=args.near_duplicate_fraction)
     path = write_upload_stream(args.out_dir, args.num, args.seed, synth_config, mix=mix)
-    print(f"wrote {path}")
+    print(f"wrote {path} and {path.parent / ANNOTATIONS_FILE} (the uploaders' boxes)")
+    print("next: " + stream_run_command(path.parent))
     return 0
 
 
-def _run(args: argparse.Namespace) -> int:
-    from pathlib import Path
+def stream_run_command(stream_dir: Path) -> str:
+    """``filter run`` of the CPU-sized config on this stream (its own paths unless they are the config's)."""
+    from amateur_drawings.synth.uploads import ANNOTATIONS_FILE, TRUTH_FILE
 
+    command = "amateur-drawings filter run configs/filter/stream_cpu.yaml"
+    if stream_dir.resolve() == Path("runs/stream3k").resolve():
+        return command
+    return command + " --set " + shlex.join([
+        f"input.images_dir={stream_dir}", f"input.coco_file={stream_dir / ANNOTATIONS_FILE}",
+        f"input.truth_file={stream_dir / TRUTH_FILE}", f"work_dir={stream_dir.parent / ('filter_' + stream_dir.name)}"])
+
+
+def _command(args: argparse.Namespace, stage: str, extra: str = "") -> str:
+    """The command line of ``filter STAGE`` on this run's config and overrides (``extra`` appended unquoted, so a
+    ``*`` in it stays a pattern for the shell)."""
+    words = ["amateur-drawings", "filter", *stage.split(), args.config]
+    if args.overrides:
+        words += ["--set", *args.overrides]
+    return shlex.join(words) + (f" {extra}" if extra else "")
+
+
+def _next_steps(args: argparse.Namespace, work: Path, after: str) -> list[str]:
+    """What to open or run after ``after`` (a stage name, or ``stopped`` when the run waits for cluster decisions):
+    the pages a person works through, each with the command that takes their exports."""
+    gallery = f"  open {work / 'cluster' / 'gallery.html'} (k keep, d discard, m mixed, e export the decisions)"
+    if after in ("stopped", "cluster"):
+        return ["next:", gallery,
+                "  then " + _command(args, "apply", "--decisions cluster_decisions_*.json"),
+                "  then " + _command(args, "run") + "   (goes on: image page, dedup, review pages)"]
+    if after == "apply":
+        return ["next: " + _command(args, "run") + "   (image page, dedup, review pages, report)"]
+    if after == "dedup":
+        return [f"groups: {work / 'dedup' / 'groups.png'} (each group's KEEP and its copies)",
+                "next: " + _command(args, "review export")]
+    lines = []
+    image_page = work / "image_review" / "images.html"
+    image_retained = work / "image_review" / "retained.json"
+    if after == "run" and image_page.is_file() and image_retained.is_file():
+        pending = json.loads(image_retained.read_text(encoding="utf-8")).get("pending", 0)
+        if pending:
+            lines += [f"image page: {image_page} ({pending} images undecided: k keep, d discard, e export), then "
+                      + _command(args, "run", "--set image_review.decisions_file=EXPORT.json")]
+    if after in ("run", "review export"):
+        batches = sorted((work / "review").glob("batch_*.html"))
+        if batches:
+            lines += [f"review pages: {batches[0]}" + (f" .. {batches[-1].name}" if len(batches) > 1 else "")
+                      + " (a accept, 1-7 reasons, t note, e export)",
+                      "  then " + _command(args, "review import", "--decisions review_decisions_*.json"),
+                      "  then " + _command(args, "review finalize")]
+    if after == "review import":
+        lines += ["next: " + _command(args, "review finalize") + "   (review/final.json + exclusions.json)"]
+    return lines
+
+
+def _run(args: argparse.Namespace) -> int:
     from amateur_drawings.config import dump_resolved, load_config
     from filtering import pipeline, report as curation_report
     from filtering.config import FilterRunConfig
 
     resolved = load_config(args.config, FilterRunConfig, args.overrides)
     config = resolved.model
-    Path(config.work_dir).mkdir(parents=True, exist_ok=True)
+    work = Path(config.work_dir)
+    work.mkdir(parents=True, exist_ok=True)
     dump_resolved(resolved, config.work_dir)
-    stage = args.stage
+    stage = args.stage if args.stage != "review" else f"review {args.action}"
     if stage == "run":
         report = pipeline.run_all(config)
         print(curation_report.format_report(report), end="")
+        print(f"wrote {work / 'report.md'}")
         if "stopped" in report:
             print(f"stopped before dedup: {report['stopped']}")
+            print("\n".join(_next_steps(args, work, "stopped")))
             return 2
     elif stage == "embed":
         print(f"wrote {pipeline.stage_embed(config)}")
     elif stage == "cluster":
         record = pipeline.stage_cluster(config)
         print(f"clustering {record['clustering_id']}: {record['num_clusters']} clusters of {record['num_points']} "
-              f"points; review {Path(config.work_dir) / 'cluster' / 'gallery.html'}")
+              f"points in {work / 'cluster'}")
     elif stage == "apply":
         retained = pipeline.stage_apply_clusters(config, args.decisions)
-        print(f"kept {retained['num_rows']} rows; discarded clusters {retained['discarded_clusters']}")
+        print(f"kept {retained['num_rows']} rows; discarded clusters {retained['discarded_clusters']}; wrote "
+              f"{work / 'cluster' / 'retained.json'}")
     elif stage == "dedup":
         retained = pipeline.stage_dedup(config)
         print(f"{retained['num_groups']} duplicate groups, {len(retained['removed_rows'])} removed, "
-              f"{retained['num_rows']} kept")
-    elif stage == "review":
-        if args.action == "export":
-            record = pipeline.stage_review_export(config)
-            print(f"review {record['review_id']}: {len(record['batches'])} pages in "
-                  f"{Path(config.work_dir) / 'review'}")
-        elif args.action == "import":
-            print(f"imported {pipeline.review_import(config, args.decisions)} decisions")
-        else:
-            summary = pipeline.review_finalize(config)
-            print(json.dumps(summary, indent=1))
+              f"{retained['num_rows']} kept; wrote {work / 'dedup' / 'retained.json'}")
+    elif stage == "review export":
+        record = pipeline.stage_review_export(config)
+        print(f"review {record['review_id']}: {len(record['batches'])} pages in {work / 'review'}")
+    elif stage == "review import":
+        print(f"imported {pipeline.review_import(config, args.decisions)} decisions into "
+              f"{work / 'review' / 'decisions.jsonl'}")
+    elif stage == "review finalize":
+        summary = pipeline.review_finalize(config)
+        print(json.dumps(summary, indent=1))  # stdout stays JSON; where it went, on stderr
+        print(f"wrote {work / 'review' / 'final.json'} and exclusions.json", file=sys.stderr)
     elif stage == "report":
         print(curation_report.format_report(curation_report.write_report(config)), end="")
+        print(f"wrote {work / 'report.md'}")
+    lines = _next_steps(args, work, stage)
+    if lines:
+        print("\n".join(lines))
     return 0

@@ -13,14 +13,24 @@ from amateur_drawings.errors import AmateurDrawingsError, AnnotationError
 from amateur_drawings.progress import set_progress_mode
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
+DESCRIPTION = """\
+An open toolkit for amateur (mostly children's) drawings of the human figure, after "A Method for Animating
+Children's Drawings of the Human Figure" (Smith et al.): read and validate COCO annotations, generate synthetic
+drawings with exact ground truth, segment figures, train, sweep and export the detector and pose models, evaluate
+them (the paper's Tables 1 and 2), curate a new drawing collection, correct boxes, masks and joints in a browser
+editor (or in Label Studio / CVAT) and animate drawings."""
+EPILOG = """\
+Start here: `amateur-drawings quickstart` (the whole chain on synthetic data, a few minutes on 2 cores), or
+`amateur-drawings animate --character char1 --motion zombie --out zombie.gif` (a shipped real drawing).
+`amateur-drawings COMMAND --help` describes each command."""
 COMMANDS = (quickstart, synth, data, segment, train, sweep, export, filter, models, animate, annotate, evaluate,
             report)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="amateur-drawings",
-        description="Toolkit for amateur drawings of the human figure: data, synthetic drawings, segmentation.",
+        prog="amateur-drawings", description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages (as --log-level debug)")
@@ -31,7 +41,25 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for command in COMMANDS:
         command.register(subparsers)
+    list_commands_when_bare(parser)
     return parser
+
+
+def list_commands_when_bare(parser: argparse.ArgumentParser) -> None:
+    """A command (or command group) given without its subcommand prints its help, the list of its subcommands,
+    instead of argparse's one line "the following arguments are required: COMMAND"."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and action.required:
+            action.required = False
+            parser.set_defaults(handler=lambda args, shown=parser: print_commands(shown))
+            for child in action.choices.values():
+                list_commands_when_bare(child)
+
+
+def print_commands(parser: argparse.ArgumentParser) -> int:
+    """The help of a command group, on stdout; exit status 2 (nothing was run), as a missing argument."""
+    print(parser.format_help(), end="")
+    return 2
 
 
 def configure_output(args: argparse.Namespace) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import shlex
 from pathlib import Path
 
 from amateur_drawings.cli.common import add_overrides_argument
@@ -18,6 +19,11 @@ from amateur_drawings.cli.common import add_overrides_argument
 MODELS_ENV = "AMATEUR_DRAWINGS_MODELS"
 DETECTOR_FILE, POSE_FILE = "detector.onnx", "pose.onnx"
 BUILD_COMMAND = "amateur-drawings models build"
+#: The measured duration of a build (configs/models_build/default.yaml and short.yaml say the same, with the data).
+BUILD_DURATION = ("How long: the default recipe took 23 min 47 s (19.7 CPU minutes) on a shared 2-core machine at "
+                  "a load average of 5-7; --config configs/models_build/short.yaml took 11-15 minutes there "
+                  "(measured in a fresh clone with `/usr/bin/time -v amateur-drawings models build OUT`). A second "
+                  "run with nothing changed only checks what is done.")
 
 
 def default_models_dir() -> Path:
@@ -42,7 +48,8 @@ def register(subparsers) -> None:
         description="Generate the calibrated synthetic drawings, train the detector and the pose model with the "
                     "transfer recipe of configs/models_build/default.yaml, export OUT_DIR/detector.onnx and "
                     "OUT_DIR/pose.onnx with parity files and score them on the shipped real characters "
-                    "(OUT_DIR/eval_real). Each step skips finished work, so the command can simply be repeated.",
+                    "(OUT_DIR/eval_real). Each step skips finished work, so the command can simply be repeated. "
+                    f"{BUILD_DURATION}",
     )
     build.add_argument("out_dir", nargs="?",
                        help=f"output folder (default: ${MODELS_ENV}, else ~/.cache/amateur-drawings/models)")
@@ -61,7 +68,7 @@ def run_build(args: argparse.Namespace) -> int:
     out_dir = Path(args.out_dir) if args.out_dir else default_models_dir()
     overrides = list(args.overrides) + ([f"device={args.device}"] if args.device else [])
     result = build_models_file(args.config, out_dir, overrides, progress=not args.no_progress, evaluate=evaluate_real)
-    print(f"models: {result['models']['detector']} {result['models']['pose']}")
+    print(f"wrote {result['models']['detector']} and {result['models']['pose']}")
     timings = ", ".join(f"{name} {value:.0f} s" for name, value in result["timings_s"].items())
     print(f"took {result['total_s']:.0f} s (steps: {timings}; the two trainings overlap)")
     evaluation = result.get("eval_real")
@@ -70,4 +77,14 @@ def run_build(args: argparse.Namespace) -> int:
             print(f"eval real ({view}, {means['characters']} characters): mask IoU {means['mask_iou']:.3f}, "
                   f"PCK@0.1 {means['pck_0.1']:.3f}, box IoU {means['box_iou']:.3f}")
         print(f"  table: {out_dir / 'eval_real' / 'summary.md'}")
+    print(next_step(out_dir))
     return 0
+
+
+def next_step(out_dir: Path) -> str:
+    """``animate PHOTO`` finds the models by itself when they went to the default folder."""
+    if out_dir.resolve() == default_models_dir().resolve():
+        return "next: amateur-drawings animate PHOTO.jpg --motion zombie --out zombie.gif"
+    return (f"next: amateur-drawings animate PHOTO.jpg --detector {shlex.quote(str(out_dir / DETECTOR_FILE))} "
+            f"--pose {shlex.quote(str(out_dir / POSE_FILE))} --motion zombie --out zombie.gif   (or set "
+            f"{MODELS_ENV}={shlex.quote(str(out_dir))} and leave both out)")

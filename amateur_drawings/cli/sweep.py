@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shlex
 from pathlib import Path
 
 from amateur_drawings.cli.common import add_overrides_argument
@@ -42,6 +43,14 @@ def run(args: argparse.Namespace) -> int:
         files = gather(sweep_dir, plan(resolved.model, sweep_dir))
     else:
         files = run_sweep(resolved, sweep_dir, progress=not args.no_progress)
-    print(f"sweep {sweep_dir}: {files['markdown']}, {files['csv']}, {files['plot']}")
     print(files["markdown"].read_text(encoding="utf-8"), end="")
+    print(f"wrote {files['markdown']}, {files['csv']}, {files['plot']}")
+    print(next_steps(sweep_dir))
     return 0
+
+
+def next_steps(sweep_dir: Path) -> str:
+    """Table 1 is done; Table 2 and the report come from these two commands."""
+    folder = shlex.quote(str(sweep_dir))
+    return (f"next: amateur-drawings eval success-sweep {folder} --workers 2   (animation success: Table 2)\n"
+            f"then: amateur-drawings report {folder} --out {shlex.quote(str(sweep_dir / 'report.html'))}")

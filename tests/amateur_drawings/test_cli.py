@@ -1,6 +1,7 @@
 """The console script, end to end on tiny synthetic data."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -156,3 +157,100 @@ def test_shipped_configs_validate():
         SegmentationParams.reference()
     assert load_config(REPO / "configs" / "segmentation" / "paper.yaml", SegmentationParams).model == \
         SegmentationParams.paper()
+
+
+# --- first contact: the command list, bare commands, the help that names the work ------------------------------------
+COMMANDS_SNAPSHOT = Path(__file__).with_name("cli_commands.txt")
+
+
+def command_tree(parser, prefix="amateur-drawings") -> list[str]:
+    """One line per command and subcommand, ``PREFIX NAME: help``, in the order `--help` lists them."""
+    import argparse
+
+    lines = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            helps = {choice.dest: choice.help for choice in action._choices_actions}
+            for name, child in action.choices.items():
+                lines.append(f"{prefix} {name}: {' '.join((helps.get(name) or '').split())}")
+                lines += command_tree(child, f"{prefix} {name}")
+    return lines
+
+
+def test_the_command_list_matches_its_snapshot():
+    """Every command and subcommand with its one-line help. A command added, renamed or re-described changes this
+    list: rewrite the snapshot with `UPDATE_SNAPSHOTS=1 python -m pytest tests/amateur_drawings/test_cli.py` and
+    read the diff."""
+    from amateur_drawings.cli.main import build_parser
+
+    tree = "\n".join(command_tree(build_parser())) + "\n"
+    if os.environ.get("UPDATE_SNAPSHOTS"):
+        COMMANDS_SNAPSHOT.write_text(tree, encoding="utf-8")
+    assert tree == COMMANDS_SNAPSHOT.read_text(encoding="utf-8")
+
+
+def test_the_description_names_the_work_and_a_bare_command_lists_its_commands(capsys):
+    from amateur_drawings.cli.main import COMMANDS, build_parser
+
+    description = build_parser().description
+    for work in ("synthetic", "segment", "train", "export", "evaluate", "curate", "editor", "Label Studio",
+                 "animate"):
+        assert work in description, work
+    assert main([]) == 2
+    out = capsys.readouterr().out
+    for command in COMMANDS:  # every command module's name appears in the list (eval is evaluate.py)
+        name = {"evaluate": "eval"}.get(command.__name__.rsplit(".", 1)[-1], command.__name__.rsplit(".", 1)[-1])
+        assert f"\n    {name} " in out, name
+    assert "amateur-drawings quickstart" in out
+    assert main(["data"]) == 2 and "validate" in capsys.readouterr().out
+
+
+def test_bare_animate_names_every_input_and_the_default_models(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("AMATEUR_DRAWINGS_MODELS", str(tmp_path / "no_models"))
+    assert main(["animate"]) == 1
+    error = capsys.readouterr().err
+    assert "--character" in error and "char1" in error and "--scene" in error and "--detector" in error
+    assert "amateur-drawings models build" in error and str(tmp_path / "no_models") in error
+    assert "not built yet" in error
+    with pytest.raises(SystemExit):
+        main(["animate", "--help"])
+    assert "--scene" in capsys.readouterr().out
+
+
+def help_text(argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--help"])
+    assert exit_info.value.code == 0
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_filter_run_help_lists_the_input_keys_and_every_shipped_config(capsys):
+    from filtering.config import InputConfig
+
+    text = help_text(["filter", "run"], capsys)
+    for key in InputConfig.model_fields:
+        assert f"input.{key}" in text, key
+    assert "work_dir" in text and "CPU-sized" in text
+    for config in sorted((REPO / "configs" / "filter").glob("*.yaml")):
+        assert f"configs/filter/{config.name}" in text, config.name
+
+
+def test_models_build_help_gives_the_measured_duration(capsys):
+    import re
+
+    measured = re.search(r"\d+ min \d+ s", (REPO / "configs" / "models_build" / "default.yaml").read_text())
+    assert measured, "configs/models_build/default.yaml states its measured duration"
+    assert measured.group(0) in help_text(["models", "build"], capsys)
+
+
+def test_next_steps_of_models_build_and_sweep(tmp_path, monkeypatch):
+    from amateur_drawings.cli.models import next_step
+    from amateur_drawings.cli.sweep import next_steps
+
+    monkeypatch.setenv("AMATEUR_DRAWINGS_MODELS", str(tmp_path / "default"))
+    assert next_step(tmp_path / "default") == "next: amateur-drawings animate PHOTO.jpg --motion zombie --out zombie.gif"
+    other = next_step(tmp_path / "elsewhere")
+    assert f"--detector {tmp_path / 'elsewhere' / 'detector.onnx'}" in other and "AMATEUR_DRAWINGS_MODELS=" in other
+    lines = next_steps(Path("work_dirs/sweep_x")).splitlines()
+    assert lines == ["next: amateur-drawings eval success-sweep work_dirs/sweep_x --workers 2   (animation success: "
+                     "Table 2)", "then: amateur-drawings report work_dirs/sweep_x --out work_dirs/sweep_x/report.html"]

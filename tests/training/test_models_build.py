@@ -56,6 +56,15 @@ def test_a_build_exports_both_models_with_parity_and_scores_them_on_real_drawing
     assert {"splits", "detector", "pose", "export detector", "export pose", "eval real"} <= set(steps)
 
 
+def test_the_command_ends_with_what_it_wrote_and_the_animate_command(built, capsys):
+    out, _ = built  # the same recipe: every step is done, so the command only reports
+    assert main(["models", "build", str(out), "--no-progress", "--set", *tiny_overrides()]) == 0
+    printed = capsys.readouterr().out
+    assert f"wrote {out / 'detector.onnx'} and {out / 'pose.onnx'}" in printed
+    assert f"next: amateur-drawings animate PHOTO.jpg --detector {out / 'detector.onnx'} --pose {out / 'pose.onnx'}" \
+        in printed
+
+
 def test_a_second_build_skips_finished_work_and_a_changed_recipe_retrains(built):
     out, _ = built
     before = {name: (out / name).stat().st_mtime_ns for name in ("detector.onnx", "pose.onnx")}
