@@ -38,7 +38,7 @@ def phash_baseline(images_dir: str, entries: list[dict], labels: list[dict], num
     import faiss
 
     from amateur_drawings.errors import ImageLoadError
-    from amateur_drawings.images import load_image
+    from amateur_drawings.images.load import load_image
     from filtering import dedup as duplicates
     from filtering.cluster import assign, gallery_members, train_kmeans
 
@@ -83,7 +83,7 @@ def phash_baseline(images_dir: str, entries: list[dict], labels: list[dict], num
 def previous_keep_rule(config, labels: list[dict], kept_as_drawings: set[int]) -> dict:
     """The pipeline's own duplicate groups with the kept copy chosen as before issue 15's best-copy change
     (resolution and sharpness alone: :func:`filtering.signals.image_statistics`'s quality), scored like ours."""
-    from amateur_drawings.images import load_image
+    from amateur_drawings.images.load import load_image
     from filtering.extract import load_embeddings
     from filtering.layout import Paths
     from filtering.scoring import selection_scores

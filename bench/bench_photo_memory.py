@@ -34,7 +34,7 @@ SIZES_WH = {12: (4000, 3000), 48: (8064, 6048), 99: (11500, 8600)}
 
 def _child(photo: str, detector: str, pose: str, long_side: int | None) -> None:
     from amateur_drawings.animate.pipeline import character_from_photo, load_detector, load_pose
-    from amateur_drawings.images import load_image
+    from amateur_drawings.images.load import load_image
 
     detector_model = load_detector(detector, detection_long_side_px=long_side)
     pose_model = load_pose(pose)

@@ -1,4 +1,4 @@
-"""Benchmark: amateur_drawings.segmentation.segment against a naive per-contour baseline.
+"""Benchmark: amateur_drawings.segment.image_processing.segment against a naive per-contour baseline.
 
 The baseline follows the published reference implementation step by step: one ``cv2.floodFill`` per border seed,
 then every contour is rasterised into a fresh full-size array and its pixels counted to find the largest, then
@@ -24,8 +24,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from amateur_drawings.images import load_image
-from amateur_drawings.segmentation import SegmentationParams, _figure_pixels, segment
+from amateur_drawings.images.load import load_image
+from amateur_drawings.segment.image_processing import SegmentationParams, _figure_pixels, segment
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

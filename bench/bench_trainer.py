@@ -142,7 +142,7 @@ SWEEP_CONFIGS = (REPO / "configs/train/maskrcnn_r18w16_sweep_cpu.yaml", REPO / "
 def real_data_rates(data_dir: Path | None, steps: int = 8) -> None:
     """DataLoader samples/s vs training samples/s at the CPU sweep configs, on synthetic photos."""
     from amateur_drawings.coco import load_coco
-    from amateur_drawings.splits import SplitConfig, make_splits, write_splits
+    from amateur_drawings.dataset_tools.splits import SplitConfig, make_splits, write_splits
     from training.config import TrainConfig
     from training.tasks import build_task
 

@@ -24,7 +24,7 @@ from pydantic import Field
 
 from amateur_drawings.coco.schema import KEYPOINT_NAMES, RIG_JOINTS
 from amateur_drawings.config.base import StrictModel
-from amateur_drawings.segmentation import SegmentationParams
+from amateur_drawings.segment.image_processing import SegmentationParams
 
 __all__ = [
     "DetectionCriteria", "PoseCriteria", "SegmentationCriteria", "SuccessCriteria", "POSE_JOINTS", "FUSED_LIMB_PAIRS",

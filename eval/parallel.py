@@ -5,7 +5,7 @@ from __future__ import annotations
 import multiprocessing
 from typing import Callable, Iterable, Sequence, TypeVar
 
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.progress import progress_bar
 
 Item = TypeVar("Item")
 Result = TypeVar("Result")
@@ -15,7 +15,7 @@ def ordered_flat_map(function: Callable[[Item], Iterable[Result]], items: Sequen
                      initializer: Callable[..., None], job: object, workers: int,
                      chunks_per_worker: int = 8, desc: str = "evaluate", unit: str = "img") -> list[Result]:
     """``function`` over ``items`` (each call returns a list), concatenated in ``items`` order, with progress
-    (``desc``, ``unit``) through :func:`amateur_drawings.progress.progress_bar`.
+    (``desc``, ``unit``) through :func:`amateur_drawings.util.progress.progress_bar`.
 
     ``initializer(job)`` prepares this process (``workers`` <= 1) or, as ``initializer(job, True)``, each spawned
     worker (``True``: run single-threaded, one process per core). The result does not depend on ``workers``."""

@@ -39,10 +39,10 @@ from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.rig import keypoints_from_skeleton
 from amateur_drawings.coco.masks import mask_bbox_xywh
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
-from amateur_drawings.images import load_image
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.images.load import load_image
 from amateur_drawings.synth.config import PhotoConfig
-from amateur_drawings.visualize import draw_figures, make_gallery, save_png
+from amateur_drawings.viz.overlays import draw_figures, make_gallery, save_png
 from amateur_drawings.coco.evaluation import EvaluationError
 from eval.criteria import box_iou, mask_iou
 

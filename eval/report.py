@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from amateur_drawings.fileio import atomic_write_text
-from amateur_drawings.visualize import make_gallery, save_png
-from amateur_drawings.webpage import markdown_to_html, page_head
+from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.viz.overlays import make_gallery, save_png
+from amateur_drawings.viz.webpage import markdown_to_html, page_head
 from amateur_drawings.coco.evaluation import EvaluationError
 from eval.tables import PAPER_LABEL, build_tables, plot_tables
 from training.sweep_layout import NOISY, SweepLayout, train_set_name
@@ -178,7 +178,7 @@ def build_report(sweep_dir: str | os.PathLike, out: str | os.PathLike, per_stage
     text = "\n".join(lines) + "\n"
     markdown_path = atomic_write_text(out.with_suffix(".md"), text)
     # The text holds data (attribute values, reasons, paths): raw HTML in it is rendered as text, and the CSP
-    # forbids every script (amateur_drawings.webpage).
+    # forbids every script (amateur_drawings.viz.webpage).
     body = markdown_to_html(text)
     page = (f"<!DOCTYPE html>\n<html lang=\"en\">{page_head(f'Reproduction report: {sweep_dir}', _STYLE)}"
             f"<body>{body}</body></html>\n")

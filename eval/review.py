@@ -28,11 +28,11 @@ import numpy as np
 
 from amateur_drawings.coco.masks import rle_to_mask
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
-from amateur_drawings.images import image_path, load_image
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.images.load import image_path, load_image
 from amateur_drawings.review import (Card, Choice, PageSpec, choice_checker, import_decisions, read_decision_log,
                                      thumbnail_data_uri, write_review_page as write_page)
-from amateur_drawings.visualize import draw_figures
+from amateur_drawings.viz.overlays import draw_figures
 from amateur_drawings.coco.evaluation import EvaluationError
 from eval.success import CHOICE_LABELS, CHOICES, SELECTOR, load_records
 

@@ -9,7 +9,7 @@ A method that raises, or returns another shape or dtype, is a recorded failure o
 ``DIR/<annotation id>.png``, full image size, nonzero = figure.
 
 Every figure is scored in its crop: mask IoU, boundary F-score and the success criteria of
-:mod:`eval.criteria`. The built-in image-processing baseline (:func:`amateur_drawings.segmentation.segment`,
+:mod:`eval.criteria`. The built-in image-processing baseline (:func:`amateur_drawings.segment.image_processing.segment`,
 reference parameters) is scored the same way beside it; a crop where it finds no figure counts as ``empty_mask``.
 Images are scored in parallel (a spawn-context process pool) and merged in dataset order, so the results do not
 depend on ``workers``.
@@ -36,11 +36,11 @@ import numpy as np
 from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.coco.masks import mask_to_rle, rle_to_mask
 from amateur_drawings.errors import AmateurDrawingsError, SegmentationError
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
-from amateur_drawings.images import load_image
-from amateur_drawings.segmentation import SegmentationParams, segment
-from amateur_drawings.visualize import draw_figures
-from amateur_drawings.webpage import csp_meta
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.images.load import load_image
+from amateur_drawings.segment.image_processing import SegmentationParams, segment
+from amateur_drawings.viz.overlays import draw_figures
+from amateur_drawings.viz.webpage import csp_meta
 from eval.criteria import (
     SegmentationCriteria, SuccessCriteria, boundary_f_score, figure_size_px, mask_iou, segmentation_failures,
 )

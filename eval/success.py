@@ -15,8 +15,8 @@ Per figure (a non-crowd ground-truth annotation with a mask and keypoints):
   :func:`eval.criteria.detection_failures`; the figure's crop is its highest-scoring on-figure detection;
 - segmentation, three choices, each judged with :func:`eval.criteria.segmentation_failures` in the image frame:
   ``maskrcnn`` (the detection's own mask, inside the crop), ``image_processing``
-  (:func:`amateur_drawings.segmentation.segment` on the crop) and ``selector`` (:func:`amateur_drawings.segmentation_selector.select_mask`
-  picks one of them per figure from the box, the joints and the masks);
+  (:func:`amateur_drawings.segment.image_processing.segment` on the crop) and ``selector``
+  (:func:`amateur_drawings.segment.selector.select_mask` picks one of them per figure from the box, the joints and the masks);
 - pose: the keypoints predicted on the crop, judged with :func:`eval.criteria.pose_failures`;
 - all stages: the three together, per segmentation choice.
 
@@ -48,13 +48,13 @@ from amateur_drawings.coco.masks import mask_to_rle, polygons_to_mask, rle_to_ma
 from amateur_drawings.coco.schema import NUM_KEYPOINTS
 from amateur_drawings.datasets import load_dataset_image
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
 from amateur_drawings.coco.evaluation import EvaluationError, _check_results, load_results
 from eval.criteria import SuccessCriteria, all_stages, detection_failures, mask_iou, pose_failures, \
     segmentation_failures
 from eval.parallel import ordered_flat_map
 from eval.segmentation_scoring import _flat_attributes, image_processing_method
-from amateur_drawings.segmentation_selector import IMAGE_PROCESSING, MASKRCNN, SelectorParams, select_mask
+from amateur_drawings.segment.selector import IMAGE_PROCESSING, MASKRCNN, SelectorParams, select_mask
 from eval.tables import SUCCESS_FILE, SUCCESS_KEYS
 from training.sweep_layout import RunLayout
 
@@ -560,7 +560,7 @@ def _image_ids(dataset: CocoDataset, image_ids: Sequence[int] | str | os.PathLik
     if image_ids is None:
         return dataset.image_ids
     if isinstance(image_ids, (str, os.PathLike)):
-        from amateur_drawings.splits import load_split
+        from amateur_drawings.dataset_tools.splits import load_split
 
         return list(load_split(image_ids, dataset.image_ids).image_ids)
     ids = [int(i) for i in image_ids]

@@ -28,8 +28,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from amateur_drawings.fileio import atomic_path, atomic_write_text
-from amateur_drawings.plots import BLACK, FONT, draw_log_size_axes
+from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.viz.plots import BLACK, FONT, draw_log_size_axes
 from amateur_drawings.coco.evaluation import EvaluationError
 from training.sweep import TABLE_COLUMNS, collect, summarize
 from training.sweep_layout import NOISY, Run, SweepLayout, train_set_sort_key

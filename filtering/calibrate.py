@@ -21,7 +21,7 @@ import sys
 import numpy as np
 
 from amateur_drawings.config import load_config
-from amateur_drawings.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json
 from filtering import dedup as duplicates
 from filtering.config import FilterRunConfig
 
@@ -88,7 +88,7 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
     import itertools
     from pathlib import Path
 
-    from amateur_drawings.images import load_image
+    from amateur_drawings.images.load import load_image
     from amateur_drawings.synth.uploads import load_truth
     from filtering import pipeline
     from filtering.extract import load_embeddings

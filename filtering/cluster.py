@@ -21,7 +21,7 @@ import faiss
 import numpy as np
 
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
 from filtering.config import ClusterConfig, read_stage_record
 
 logger = logging.getLogger(__name__)

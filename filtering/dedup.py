@@ -260,7 +260,7 @@ def find_duplicates(embeddings: np.ndarray, rows: np.ndarray, sizes_wh: np.ndarr
 
 
 def write_pairs(path: str | os.PathLike, pairs: np.ndarray) -> Path:
-    from amateur_drawings.fileio import atomic_path
+    from amateur_drawings.util.fileio import atomic_path
 
     with atomic_path(path) as tmp:
         np.save(tmp, pairs)

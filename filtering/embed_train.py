@@ -43,12 +43,12 @@ import torch.nn.functional as F
 from pydantic import Field
 from torch import nn
 from torch.utils.data import Dataset, default_collate
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.config import load_config
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
 from filtering.config import EmbedTrainConfig
 from filtering.embed_model import ContrastiveModel, TwoViewTransform
 from filtering.items import Item, load_crop

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
 from filtering.config import ExtractConfig
 from filtering.embed_model import build_trunk, eval_transform, grid_features
 from filtering.items import Item, load_crop

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amateur_drawings.images import image_path, load_image
+from amateur_drawings.images.load import image_path, load_image
 
 #: File endings listed in folder mode (the loader itself goes by the bytes, not the name).
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".gif", ".tif", ".tiff")

@@ -16,9 +16,9 @@ import faiss
 import numpy as np
 
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.fileio import atomic_write_json
-from amateur_drawings.progress import progress_bar
-from amateur_drawings.visualize import make_gallery, save_png
+from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.util.progress import progress_bar
+from amateur_drawings.viz.overlays import make_gallery, save_png
 from filtering import cluster as clustering
 from filtering import dedup as duplicates
 from filtering import simulated_reviewer
@@ -219,7 +219,7 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
     scores = out_of_fold_scores(features, kept.astype(np.int64), assignments, decided, review.folds,
                                 review.regularization, review.seed)
     paths.image_review.mkdir(parents=True, exist_ok=True)
-    from amateur_drawings.fileio import atomic_path
+    from amateur_drawings.util.fileio import atomic_path
 
     with atomic_path(paths.image_review / "scores.npy") as tmp:
         np.save(tmp, scores)
@@ -391,7 +391,7 @@ def stage_dedup(config: FilterRunConfig) -> dict:
 
 
 def _groups_gallery(config: FilterRunConfig, manifest: dict, groups: list[dict], path: Path, per_row: int = 6) -> None:
-    from amateur_drawings.images import image_path, load_image
+    from amateur_drawings.images.load import image_path, load_image
 
     tiles, captions = [], []
     blank = np.full((8, 8, 3), 90, np.uint8)

@@ -3,7 +3,7 @@ truth file, the scores of :mod:`filtering.scoring`; ``report.json`` and ``report
 
 from __future__ import annotations
 
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
 from filtering import cluster as clustering
 from filtering.config import FilterRunConfig
 from filtering.extract import load_embeddings

@@ -25,7 +25,7 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from amateur_drawings.fileio import atomic_write_text  # noqa: F401  (re-exported for callers of this module)
+from amateur_drawings.util.fileio import atomic_write_text  # noqa: F401  (re-exported for callers of this module)
 from amateur_drawings.review import (Card, Choice, DecisionError, PageSpec, choice_checker, import_decisions,
                                      read_decision_log, thumbnail_data_uri, write_review_page)
 

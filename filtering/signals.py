@@ -40,11 +40,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.fileio import atomic_path, atomic_write_json
-from amateur_drawings.images import load_image
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
+from amateur_drawings.images.load import load_image
 
 logger = logging.getLogger(__name__)
 

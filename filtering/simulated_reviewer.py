@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amateur_drawings.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json
 from amateur_drawings.synth.uploads import load_truth
 from filtering import cluster as clustering
 from filtering.config import FilterRunConfig

@@ -254,7 +254,7 @@ def synthetic_split_data(tmp_path_factory) -> Callable[..., dict[str, Path]]:
 
     def make(num_images: int, val_size: int, pool_size: int, train_sizes: tuple[int, ...]) -> dict[str, Path]:
         from amateur_drawings.coco import load_coco
-        from amateur_drawings.splits import SplitConfig, make_splits, write_splits
+        from amateur_drawings.dataset_tools.splits import SplitConfig, make_splits, write_splits
         from amateur_drawings.synth import SynthConfig, write_dataset
 
         root = tmp_path_factory.mktemp("synthetic")

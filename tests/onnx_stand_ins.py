@@ -9,7 +9,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from amateur_drawings.onnx_metadata import detector_metadata
+from amateur_drawings.inference.metadata import detector_metadata
 
 
 def constant_model(path, outputs: dict[str, np.ndarray], input_shape: list, metadata: dict) -> str:

@@ -1,7 +1,7 @@
 """ONNX export of the detector and the pose model, with an onnxruntime parity check on synthetic drawings.
 
 The contract (what the animation module and the evaluation read; metadata keys in
-:mod:`amateur_drawings.onnx_metadata`):
+:mod:`amateur_drawings.inference.metadata`):
 
 Detector (``export_detector``), TorchScript-based exporter (``dynamo=False``; the dynamo exporter fails inside
 torchvision's ``batched_nms`` / ``MultiScaleRoIAlign``), opset 17, one image per call, any height and width:
@@ -49,9 +49,9 @@ from torch import Tensor, nn
 
 from amateur_drawings.datasets.heatmaps import heatmaps_to_keypoints
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
 from amateur_drawings.inference import OnnxBackend
-from amateur_drawings.onnx_metadata import MASK_THRESHOLD
+from amateur_drawings.inference.metadata import MASK_THRESHOLD
 from training.models import model_from_checkpoint, read_model_checkpoint
 from training.inference import TorchBackend, model_metadata
 from training.models.detector import DetectorConfig
@@ -394,7 +394,7 @@ def synthetic_pose_crops(count: int = 2, input_size_wh: tuple[int, int] = (192, 
     """``(count, 3, h, w)`` normalised crops of synthetic figures, cut by the pose predictor's pre-processing with
     the values an export of that input size carries."""
     from amateur_drawings.inference.pose import pose_crop
-    from amateur_drawings.onnx_metadata import parse_metadata, pose_metadata
+    from amateur_drawings.inference.metadata import parse_metadata, pose_metadata
     from amateur_drawings.synth import SynthConfig, generate_sample
 
     metadata = parse_metadata(pose_metadata("", tuple(input_size_wh), 4))

@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from amateur_drawings.inference import DEFAULT_DETECTION_LONG_SIDE_PX, DetectorPredictor, ModelError, PosePredictor
-from amateur_drawings.onnx_metadata import detector_metadata, parse_metadata, pose_metadata
+from amateur_drawings.inference.metadata import detector_metadata, parse_metadata, pose_metadata
 from training.models import DetectorConfig, PoseConfig, model_from_checkpoint, read_model_checkpoint
 
 
@@ -78,7 +78,7 @@ def load_predictor(path: str | os.PathLike, role: str | None = None, *, device: 
     """The :class:`DetectorPredictor` or :class:`PosePredictor` of a ``.onnx`` or ``.pth`` file (``role``: the one
     expected, a file for the other role being a :class:`ModelError`; None: whichever the file holds)."""
     from amateur_drawings.inference import OnnxBackend
-    from amateur_drawings.onnx_metadata import read_metadata
+    from amateur_drawings.inference.metadata import read_metadata
 
     path = Path(path)
     if role not in (None, "detector", "pose"):

@@ -32,8 +32,8 @@ from pydantic import Field, model_validator
 from amateur_drawings.config import ResolvedConfig, StrictModel, dump_resolved, load_config
 from amateur_drawings.config.shipped import shipped_config
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.fileio import atomic_write_json
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.util.progress import progress_bar
 
 logger = logging.getLogger(__name__)
 
@@ -133,7 +133,7 @@ def _data_step(config: ModelsBuildConfig, work: Path, progress: bool) -> Path:
 
 def _splits_step(config: ModelsBuildConfig, annotations: Path, work: Path) -> Path:
     from amateur_drawings.coco import load_coco
-    from amateur_drawings.splits import SplitConfig, make_splits, write_splits
+    from amateur_drawings.dataset_tools.splits import SplitConfig, make_splits, write_splits
 
     ids = load_coco(annotations).image_ids
     pool = len(ids) - config.data.val_images

@@ -7,8 +7,8 @@ train config plus the sweep's data, size and seed. A run whose ``results.json`` 
 resumes from its checkpoint, so the whole sweep can be killed and started again at any point.
 
 The nested splits come from ``splits_dir`` or are drawn into ``SWEEP_DIR/splits`` with
-:func:`amateur_drawings.splits.make_splits` (same val set for every run; each smaller training set inside every
-larger one). The noisy row trains on ``noisy_annotations`` (the "user-accepted" labels) over ``noisy_pool`` (every
+:func:`amateur_drawings.dataset_tools.splits.make_splits` (same val set for every run; each smaller training set
+inside every larger one). The noisy row trains on ``noisy_annotations`` (the "user-accepted" labels) over ``noisy_pool`` (every
 image but val) and is scored on the clean val labels, as in the paper.
 
 :func:`gather` writes ``results.csv`` (one row per size and seed), ``results.md`` (Table 1's columns, mean and
@@ -33,9 +33,9 @@ from pydantic import Field, field_validator
 from amateur_drawings.config import ResolvedConfig, StrictModel, dump_resolved, load_config
 from amateur_drawings.config.shipped import resolve_config_path
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.fileio import atomic_path, atomic_write_text
-from amateur_drawings.plots import BLACK, FONT, draw_log_size_axes
-from amateur_drawings.splits import SplitConfig
+from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.viz.plots import BLACK, FONT, draw_log_size_axes
+from amateur_drawings.dataset_tools.splits import SplitConfig
 from training import TASKS
 from training.sweep_layout import NOISY, Run, SweepLayout, train_set_sort_key
 
@@ -132,7 +132,7 @@ def ensure_data(config: SweepConfig, sweep_dir: Path) -> Path:
     splits_dir = SweepLayout(sweep_dir).splits_dir
     if not (splits_dir / "index.json").is_file():
         from amateur_drawings.coco import load_coco
-        from amateur_drawings.splits import make_splits, write_splits
+        from amateur_drawings.dataset_tools.splits import make_splits, write_splits
 
         dataset = load_coco(annotations)
         split_config = config.splits.model_copy(update={"train_sizes": config.sizes})

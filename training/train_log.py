@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import atomic_path, atomic_write_text
-from amateur_drawings.plots import BLACK, FONT, GREY
+from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.viz.plots import BLACK, FONT, GREY
 from training.sweep_layout import RunLayout
 
 BASE_COLUMNS = ("iteration", "epoch", "lr", "loss")

@@ -53,11 +53,11 @@ import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.config import ResolvedConfig, dump_resolved
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import append_jsonl, atomic_path, atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import append_jsonl, atomic_path, atomic_write_json, atomic_write_text
 from training import distributed
 from training.config import TrainConfig
 from training.sweep_layout import RunLayout

@@ -8,7 +8,7 @@ frame is drawn). Photo path: :mod:`pipeline`. One call to written files with tim
 (motion, retarget, MVC scene): :mod:`reference_configs`, :mod:`scene` (:func:`animate_scene`).
 """
 
-from amateur_drawings.lazy_exports import lazy_exports
+from amateur_drawings.util.lazy_exports import lazy_exports
 
 #: Each public name and the module that defines it: imported on first use (PEP 562), so that importing one light
 #: module of this package (``amateur_drawings.animate.bvh``, ``.errors``) does not import SciPy, OpenCV and pydantic.

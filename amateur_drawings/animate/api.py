@@ -135,7 +135,7 @@ def animate_photo(
     """
     from amateur_drawings.animate.pipeline import character_from_photo, load_detector, load_pose
     from amateur_drawings.inference import DetectorPredictor, PosePredictor
-    from amateur_drawings.images import load_image
+    from amateur_drawings.images.load import load_image
 
     timings: dict[str, float] = {}
     start = time.perf_counter()

@@ -21,8 +21,8 @@ from PIL import Image
 from amateur_drawings.animate.errors import CharacterError
 from amateur_drawings.animate.rig import Skeleton, skeleton_from_keypoints, skeleton_from_table
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.fileio import atomic_path, atomic_write_text
-from amateur_drawings.images import load_image
+from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.images.load import load_image
 
 TEXTURE_FILE = "texture.png"
 MASK_FILE = "mask.png"
@@ -217,7 +217,7 @@ def character_from_coco(
 ) -> Character:
     """A character straight from COCO ground truth: the annotation's box (grown by ``padding`` of its size), its
     polygon or RLE mask (the image-processing segmentation when it has none) and its 17 keypoints."""
-    from amateur_drawings.segmentation import segment
+    from amateur_drawings.segment.image_processing import segment
 
     rows = np.flatnonzero(dataset.annotations.ids == annotation_id)
     if rows.size == 0:

@@ -5,7 +5,7 @@ The models run through :mod:`amateur_drawings.inference` (the predictors ``eval 
 describe this path): detection on a copy of the photo resized to a 1,000 px long side
 (``detection_long_side_px``), boxes and masks mapped back to the photo; segmentation and pose on the
 full-resolution photo's crop. The model contract (inputs, outputs, metadata) is :mod:`training.export`'s and
-:mod:`amateur_drawings.onnx_metadata`'s.
+:mod:`amateur_drawings.inference.metadata`'s.
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ import numpy as np
 from amateur_drawings.animate.character import Character, character_from_keypoints
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.errors import SegmentationError
-from amateur_drawings.images import load_image
+from amateur_drawings.images.load import load_image
 from amateur_drawings.inference import (
     DEFAULT_DETECTION_LONG_SIDE_PX, DetectorPredictor, Detections, PosePredictor, check_photo,
 )
-from amateur_drawings.segmentation import SegmentationParams
+from amateur_drawings.segment.image_processing import SegmentationParams
 
 logger = logging.getLogger(__name__)
 
@@ -83,7 +83,7 @@ def character_from_photo(
     or blank photo, :class:`SegmentationError` / :class:`AnimationError` with the reason when a step fails; each
     message starts with ``source`` (the photo's path; ``name`` when not given). ``timings_s``, when given, receives
     each step's wall seconds ("detect", "segment", "pose", "character")."""
-    from amateur_drawings.segmentation import segment
+    from amateur_drawings.segment.image_processing import segment
 
     source = name if source is None else source
     if segmentation not in ("image", "maskrcnn", "auto"):
@@ -134,10 +134,10 @@ def _detector_mask(detections: Detections, box_xywh: np.ndarray) -> np.ndarray:
 def select_mask(image_rgb: np.ndarray, detections: Detections, box_xywh: np.ndarray,
                 keypoints: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     """The per-image choice between the image-processing mask and the detector's
-    (:func:`amateur_drawings.segmentation_selector.select_mask`: the joints on each mask, its pieces and holes,
+    (:func:`amateur_drawings.segment.selector.select_mask`: the joints on each mask, its pieces and holes,
     its area against the other's and the box). Returns (mask, "image" or "maskrcnn")."""
-    from amateur_drawings.segmentation import segment
-    from amateur_drawings.segmentation_selector import MASKRCNN, select_mask as choose
+    from amateur_drawings.segment.image_processing import segment
+    from amateur_drawings.segment.selector import MASKRCNN, select_mask as choose
 
     try:
         image_mask = segment(image_rgb, IMAGE_PROCESSING_PARAMS, bbox_xywh=box_xywh).mask > 0

@@ -92,7 +92,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
                                          retarget_cfg))
     background = None
     if config.view.BACKGROUND_IMAGE:
-        from amateur_drawings.images import load_image
+        from amateur_drawings.images.load import load_image
 
         image_path = resolve_reference_path(config.view.BACKGROUND_IMAGE, path, "view.BACKGROUND_IMAGE")
         try:

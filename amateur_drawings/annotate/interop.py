@@ -36,7 +36,7 @@ from amateur_drawings.annotate.records import AnnotateError, mask_to_runs, runs_
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.coco.masks import mask_to_rle, polygons_to_mask, rle_to_mask
 from amateur_drawings.coco.schema import CATEGORY_NAME, KEYPOINT_NAMES, SKELETON, category_dict
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
 from amateur_drawings.safety.limits import check_image_size
 
 DIGITS = 6

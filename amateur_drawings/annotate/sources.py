@@ -27,8 +27,8 @@ from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.coco.masks import mask_to_rle, polygons_to_mask, rle_to_mask
 from amateur_drawings.coco.schema import KEYPOINT_FLIP_PAIRS, KEYPOINT_NAMES, SKELETON
 from amateur_drawings.errors import AmateurDrawingsError, ImageLoadError
-from amateur_drawings.fileio import atomic_path, atomic_write_json
-from amateur_drawings.images import load_image
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
+from amateur_drawings.images.load import load_image
 
 logger = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ def _segmentation_mask(segmentation: object, height: int, width: int) -> np.ndar
 
 
 def _segment(image: np.ndarray, box: list[float], where: str) -> np.ndarray:
-    from amateur_drawings.segmentation import segment
+    from amateur_drawings.segment.image_processing import segment
 
     try:
         return segment(image, bbox_xywh=box).mask

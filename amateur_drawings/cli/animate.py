@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from amateur_drawings.animate import AnimationError, animate_character_folder, animate_photo
-    from amateur_drawings.images import load_image
+    from amateur_drawings.images.load import load_image
 
     if args.scene is not None:
         return run_scene(args)

@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.progress import progress_bar
 
 
 def register(subparsers) -> None:
@@ -100,8 +100,8 @@ def register(subparsers) -> None:
 def run_validate(args: argparse.Namespace) -> int:
     from amateur_drawings.coco import load_coco
     from amateur_drawings.errors import AnnotationError
-    from amateur_drawings.fileio import atomic_write_json
-    from amateur_drawings.image_files import check_image_files, summarize
+    from amateur_drawings.util.fileio import atomic_write_json
+    from amateur_drawings.images.files import check_image_files, summarize
 
     report_path = Path(args.report) if args.report else Path(args.annotations).with_suffix(".validation.json")
     try:
@@ -140,7 +140,7 @@ def run_validate(args: argparse.Namespace) -> int:
 
 def run_stats(args: argparse.Namespace) -> int:
     from amateur_drawings.coco import load_coco
-    from amateur_drawings.stats import dataset_stats, stats_markdown, write_stats
+    from amateur_drawings.dataset_tools.stats import dataset_stats, stats_markdown, write_stats
 
     dataset = load_coco(args.annotations, lenient=args.lenient)
     if args.out:
@@ -167,7 +167,7 @@ def _read_ids(path: str) -> list[int]:
 def run_split(args: argparse.Namespace) -> int:
     from amateur_drawings.coco import load_coco
     from amateur_drawings.errors import SplitError
-    from amateur_drawings.splits import SplitConfig, make_splits, write_splits
+    from amateur_drawings.dataset_tools.splits import SplitConfig, make_splits, write_splits
 
     try:
         sizes = tuple(int(v) for v in args.sizes.split(",") if v.strip())
@@ -185,7 +185,7 @@ def run_split(args: argparse.Namespace) -> int:
 
 def run_show(args: argparse.Namespace) -> int:
     from amateur_drawings.coco import load_coco
-    from amateur_drawings.visualize import render_dataset_gallery
+    from amateur_drawings.viz.overlays import render_dataset_gallery
 
     dataset = load_coco(args.annotations, lenient=True)
     ids = [int(v) for v in args.ids.split(",")] if args.ids else None
@@ -196,7 +196,7 @@ def run_show(args: argparse.Namespace) -> int:
 
 
 def run_clean_review(args: argparse.Namespace) -> int:
-    from amateur_drawings.clean_pool import write_clean_review
+    from amateur_drawings.dataset_tools.clean_pool import write_clean_review
     from amateur_drawings.coco import load_coco
 
     dataset = load_coco(args.annotations)
@@ -209,7 +209,7 @@ def run_clean_review(args: argparse.Namespace) -> int:
 
 
 def run_clean_import(args: argparse.Namespace) -> int:
-    from amateur_drawings.clean_pool import CLEAN_POOL_FILE, finalize_clean_pool, import_clean_decisions
+    from amateur_drawings.dataset_tools.clean_pool import CLEAN_POOL_FILE, finalize_clean_pool, import_clean_decisions
 
     appended = import_clean_decisions(args.review_dir, args.exports)
     summary = finalize_clean_pool(args.review_dir)

@@ -41,7 +41,7 @@ def register(commands) -> None:
 
 def _load(path: str):
     """A COCO dataset from a file, or from character folders; and a display name."""
-    from amateur_drawings.character_coco import characters_to_coco
+    from amateur_drawings.dataset_tools.character_coco import characters_to_coco
     from amateur_drawings.coco import CocoDataset, load_coco
     from amateur_drawings.errors import AnnotationError
 
@@ -58,7 +58,9 @@ def _load(path: str):
 
 
 def run_compare(args: argparse.Namespace) -> int:
-    from amateur_drawings.proportions import compare, compare_markdown, measure, summary_line, write_comparison
+    from amateur_drawings.dataset_tools.proportions import (
+        compare, compare_markdown, measure, summary_line, write_comparison,
+    )
 
     real, real_name = _load(args.real)
     other, other_name = _load(args.other)
@@ -78,7 +80,7 @@ def run_compare(args: argparse.Namespace) -> int:
 
 
 def run_from_characters(args: argparse.Namespace) -> int:
-    from amateur_drawings.character_coco import characters_to_coco
+    from amateur_drawings.dataset_tools.character_coco import characters_to_coco
     from amateur_drawings.coco.io import save_coco_dict
 
     coco = characters_to_coco(args.characters)

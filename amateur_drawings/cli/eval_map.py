@@ -49,7 +49,7 @@ def add_map_subcommand(subparsers) -> None:
 
 def run_map(args: argparse.Namespace) -> int:
     from amateur_drawings.coco import load_coco
-    from amateur_drawings.fileio import atomic_write_json
+    from amateur_drawings.util.fileio import atomic_write_json
     from amateur_drawings.coco.evaluation import EvaluationError, check_sigmas, evaluate_results, format_metrics
 
     check_sigmas(args.oks_sigmas)  # fail before a long prediction run

@@ -35,7 +35,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from amateur_drawings.errors import AmateurDrawingsError
-    from amateur_drawings.progress import progress_bar
+    from amateur_drawings.util.progress import progress_bar
 
     if args.from_sweep:
         if args.checkpoint or args.out or not args.out_dir:

@@ -10,7 +10,7 @@ from amateur_drawings import __version__
 from amateur_drawings.cli import (animate, annotate, data, evaluate, export, filter, models, quickstart, report,
                                   segment, sweep, synth, train)
 from amateur_drawings.errors import AmateurDrawingsError, AnnotationError
-from amateur_drawings.progress import set_progress_mode
+from amateur_drawings.util.progress import set_progress_mode
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
 DESCRIPTION = """\

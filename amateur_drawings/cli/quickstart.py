@@ -28,7 +28,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from amateur_drawings.config import load_config
-    from amateur_drawings.quickstart import QuickstartConfig, run_quickstart
+    from amateur_drawings.dataset_tools.quickstart import QuickstartConfig, run_quickstart
 
     overrides = list(args.overrides)
     if args.num is not None:

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import atomic_write_json
-from amateur_drawings.quickstart import ChainConfig, QuickstartResult
+from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.dataset_tools.quickstart import ChainConfig, QuickstartResult
 from amateur_drawings.sample_data import sample_characters
 
 log = logging.getLogger(__name__)
@@ -122,7 +122,7 @@ def _animate(data: QuickstartResult, chain: ChainConfig, models: dict[str, Path]
     from amateur_drawings.animate import animate_character, animate_character_folder, animate_photo, \
         character_from_coco
     from amateur_drawings.coco import load_coco
-    from amateur_drawings.splits import load_split
+    from amateur_drawings.dataset_tools.splits import load_split
 
     out_dir.mkdir(parents=True, exist_ok=True)
     options = {"max_frames": chain.max_frames}

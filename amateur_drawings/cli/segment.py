@@ -27,9 +27,9 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from amateur_drawings.config import load_config
-    from amateur_drawings.fileio import atomic_write_json
-    from amateur_drawings.images import load_image
-    from amateur_drawings.segmentation import SegmentationParams, save_mask_png, segment
+    from amateur_drawings.util.fileio import atomic_write_json
+    from amateur_drawings.images.load import load_image
+    from amateur_drawings.segment.image_processing import SegmentationParams, save_mask_png, segment
 
     preset = SegmentationParams.reference() if args.preset == "reference" else SegmentationParams.paper()
     params = load_config(args.config, SegmentationParams, args.overrides, defaults=preset.model_dump()).model

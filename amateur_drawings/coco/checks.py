@@ -6,7 +6,7 @@ import numpy as np
 
 from amateur_drawings.coco.dataset import AnnotationTable, ImageTable
 from amateur_drawings.coco.problems import Problem
-from amateur_drawings.images import OUTSIDE_PATHS_ENV, file_name_problem, outside_paths_allowed
+from amateur_drawings.images.load import OUTSIDE_PATHS_ENV, file_name_problem, outside_paths_allowed
 
 
 def _later_duplicates(values: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ from amateur_drawings.coco.builder import DatasetBuilder
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.coco.problems import Problem
 from amateur_drawings.errors import AnnotationError
-from amateur_drawings.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
 
 BLOCK_CHARS = 1 << 22
 _WHITESPACE = " \t\n\r"

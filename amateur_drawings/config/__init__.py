@@ -6,7 +6,7 @@ See :mod:`amateur_drawings.config.loader` for the rules. Typical use::
     dump_resolved(resolved, work_dir)  # work_dir/config.resolved.yaml, with the hash in its header
 """
 
-from amateur_drawings.lazy_exports import lazy_exports
+from amateur_drawings.util.lazy_exports import lazy_exports
 
 #: Each public name and its module, imported on first use: ``amateur_drawings.config.shipped`` (which every CLI module
 #: reads at start-up) and ``.base`` come without the loader.

@@ -38,7 +38,7 @@ import pydantic
 import yaml
 
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.fileio import atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_text
 
 logger = logging.getLogger(__name__)
 

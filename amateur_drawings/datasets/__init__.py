@@ -13,8 +13,8 @@ import numpy as np
 
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.images import image_path, load_image
-from amateur_drawings.lazy_exports import lazy_exports
+from amateur_drawings.images.load import image_path, load_image
+from amateur_drawings.util.lazy_exports import lazy_exports
 
 _LAZY = {
     "DrawingsDetectionDataset": "amateur_drawings.datasets.detection",

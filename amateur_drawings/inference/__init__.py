@@ -1,5 +1,5 @@
 """One way to run a model (detectron2's ``DefaultPredictor``): a predictor per model kind owns the pre-processing
-read from the model's metadata (:mod:`amateur_drawings.onnx_metadata`), the forward pass through a backend and the
+read from the model's metadata (:mod:`amateur_drawings.inference.metadata`), the forward pass through a backend and the
 post-processing. ``eval``, ``animate`` and the export parity check all go through here.
 
 - :class:`DetectorPredictor` (:mod:`.detector`): photo -> :class:`Detections` in the photo's frame; detection runs

@@ -20,7 +20,7 @@ import numpy as np
 from amateur_drawings.coco.schema import CATEGORY_NAME
 from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.inference.sessions import ModelError, OnnxBackend, check_task
-from amateur_drawings.onnx_metadata import DETECTOR_INPUT_FORMAT
+from amateur_drawings.inference.metadata import DETECTOR_INPUT_FORMAT
 
 #: The reference implementation's long side for detection (AnimatedDrawings resizes photos to 1,000 px).
 DEFAULT_DETECTION_LONG_SIDE_PX = 1000

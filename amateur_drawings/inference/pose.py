@@ -18,7 +18,7 @@ from amateur_drawings.datasets.heatmaps import (
 )
 from amateur_drawings.inference.detector import Backend
 from amateur_drawings.inference.sessions import ModelError, OnnxBackend, check_task
-from amateur_drawings.onnx_metadata import POSE_INPUT_FORMAT
+from amateur_drawings.inference.metadata import POSE_INPUT_FORMAT
 
 
 def _vector(metadata: dict, key: str, length: int, source: str) -> np.ndarray:

@@ -14,7 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.onnx_metadata import TASK_KEY, parse_metadata
+from amateur_drawings.inference.metadata import TASK_KEY, parse_metadata
 
 DEFAULT_PROVIDERS: tuple[str, ...] = ("CPUExecutionProvider",)
 

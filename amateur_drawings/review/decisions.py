@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.fileio import atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_text
 
 logger = logging.getLogger(__name__)
 

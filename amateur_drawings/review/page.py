@@ -26,8 +26,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from amateur_drawings.fileio import atomic_write_text
-from amateur_drawings.webpage import page_head
+from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.viz.webpage import page_head
 
 
 @dataclass(frozen=True)

@@ -24,11 +24,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.coco.schema import CATEGORY_ID, category_dict
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.fileio import atomic_write_bytes, atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json
 from amateur_drawings.synth.config import SynthConfig
 from amateur_drawings.synth.label_noise import apply_label_noise
 from amateur_drawings.coco.masks import mask_to_polygon

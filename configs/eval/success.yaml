@@ -24,6 +24,6 @@ pose:
   min_score: 0.0                     # joints with visibility/score at or below this are missing
   joints: [nose, left_shoulder, right_shoulder, left_elbow, right_elbow, left_wrist, right_wrist,
            left_hip, right_hip, left_knee, right_knee, left_ankle, right_ankle]
-image_processing:                    # the image-processing baseline (amateur_drawings.segmentation.SegmentationParams)
+image_processing:                    # the image-processing baseline (amateur_drawings.segment.image_processing.SegmentationParams)
   resize_width_px: 400               # the paper resizes each crop to 400 px wide; the reference code does not, and its
                                      # fixed-size kernels then swallow the background of small crops

@@ -148,8 +148,8 @@ def test_quickstart_runs_and_reuses(tmp_path):
 
 
 def test_shipped_configs_validate():
-    from amateur_drawings.quickstart import QuickstartConfig
-    from amateur_drawings.segmentation import SegmentationParams
+    from amateur_drawings.dataset_tools.quickstart import QuickstartConfig
+    from amateur_drawings.segment.image_processing import SegmentationParams
 
     assert load_config(REPO / "configs" / "quickstart.yaml", QuickstartConfig).model == QuickstartConfig()
     assert load_config(REPO / "configs" / "paper_splits.yaml", QuickstartConfig).model.splits.pool_size == 2000

@@ -360,7 +360,7 @@ def _is_red(sample: dict, keypoint: int) -> bool:
 
 def test_torch_free_modules_import_without_torch():
     code = (
-        "import sys, amateur_drawings.visualize, amateur_drawings.datasets.heatmaps, amateur_drawings.datasets; "
+        "import sys, amateur_drawings.viz.overlays, amateur_drawings.datasets.heatmaps, amateur_drawings.datasets; "
         "assert 'torch' not in sys.modules, 'torch was imported'"
     )
     result = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, capture_output=True, text=True)

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from amateur_drawings.character_coco import characters_to_coco
+from amateur_drawings.dataset_tools.character_coco import characters_to_coco
 from amateur_drawings.coco import CocoDataset
-from amateur_drawings.proportions import MATCH_TOLERANCE, keypoint_statistics, measure
+from amateur_drawings.dataset_tools.proportions import MATCH_TOLERANCE, keypoint_statistics, measure
 from amateur_drawings.synth.config import FigureConfig
 from amateur_drawings.synth.figure import plan_figure
 

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.images import load_image
+from amateur_drawings.images.load import load_image
 from amateur_drawings.synth.uploads import (DUPLICATE_TRANSFORMS, OUT_OF_DOMAIN_KINDS, load_truth, plan_stream,
                                             stream_mix)
 

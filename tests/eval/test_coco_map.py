@@ -175,7 +175,7 @@ class _GroundTruthDetector:
 
 def test_detector_prediction_path_scores_a_perfect_detector_one(data):
     from amateur_drawings.inference import DetectorPredictor
-    from amateur_drawings.onnx_metadata import detector_metadata
+    from amateur_drawings.inference.metadata import detector_metadata
     from training.inference import TorchBackend
 
     backend = TorchBackend(_GroundTruthDetector(data["dataset"]), "detector", detector_metadata("test", 0.5))
@@ -257,7 +257,7 @@ def _contract_detector(path: Path, figure_box_xyxy=(4, 6, 40, 70)) -> None:
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
-    from amateur_drawings.onnx_metadata import detector_metadata
+    from amateur_drawings.inference.metadata import detector_metadata
 
     constants = {
         "boxes": np.array([figure_box_xyxy, [0, 0, 5, 5]], np.float32), "labels": np.array([1, 0], np.int64),

@@ -9,7 +9,7 @@ import pytest
 
 from amateur_drawings.cli.main import main
 from amateur_drawings.coco import load_coco
-from amateur_drawings.segmentation import save_mask_png
+from amateur_drawings.segment.image_processing import save_mask_png
 from amateur_drawings.synth import write_dataset
 from eval.segmentation_scoring import BASELINE_NAME, load_method, score_segmentation
 

@@ -13,7 +13,7 @@ from amateur_drawings.cli.main import main
 from amateur_drawings.coco import load_coco
 from amateur_drawings.coco.masks import mask_to_rle
 from amateur_drawings.coco.evaluation import EvaluationError
-from amateur_drawings.segmentation_selector import IMAGE_PROCESSING, MASKRCNN, select_mask
+from amateur_drawings.segment.selector import IMAGE_PROCESSING, MASKRCNN, select_mask
 from eval.success import evaluate_run, evaluate_sweep, load_records
 from eval.tables import SUCCESS_KEYS, read_success
 
@@ -103,7 +103,7 @@ def test_a_results_file_of_the_ground_truth_scores_like_ground_truth(data, gt_ru
 
 
 def test_a_split_restricts_the_images_and_masks_through_a_grid_are_worse(data, tmp_path):
-    from amateur_drawings.splits import SplitConfig, make_splits, write_splits
+    from amateur_drawings.dataset_tools.splits import SplitConfig, make_splits, write_splits
 
     write_splits(make_splits(data["dataset"].image_ids, SplitConfig(val_size=3, pool_size=5, train_sizes=(2,))),
                  tmp_path / "splits")
@@ -167,7 +167,7 @@ def test_cli_writes_the_success_files(data, tmp_path, capsys):
 
 
 def test_sweep_runs_are_evaluated_once_and_fill_table_2(data, tmp_path, capsys):
-    from amateur_drawings.splits import SPLIT_FORMAT
+    from amateur_drawings.dataset_tools.splits import SPLIT_FORMAT
     from training.models import PoseConfig, build_pose_model, save_model_checkpoint
 
     sweep = tmp_path / "sweep"

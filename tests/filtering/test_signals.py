@@ -154,7 +154,7 @@ def test_whole_image_embedding_is_a_pair_feature_and_a_candidate_source(copies_f
 def test_copy_quality_prefers_the_original_to_an_upscaled_or_screen_copy(copies_folder):
     import cv2
 
-    from amateur_drawings.images import load_image
+    from amateur_drawings.images.load import load_image
     from filtering.signals import analysis_size, copy_quality, image_statistics, load_signals
 
     folder, names, _, _ = copies_folder

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from amateur_drawings.clean_pool import finalize_clean_pool, import_clean_decisions, write_clean_review
+from amateur_drawings.dataset_tools.clean_pool import finalize_clean_pool, import_clean_decisions, write_clean_review
 from amateur_drawings.review import DecisionError, choice_checker, import_decisions, read_decision_log
 
 REPO = Path(__file__).resolve().parents[2]

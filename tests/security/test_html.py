@@ -120,7 +120,7 @@ def test_the_policy_alone_stops_a_handler_that_escaping_missed(tmp_path, browser
     """Defence in depth: a card whose HTML carries a live handler (as if a caller forgot to escape) stays inert,
     while the page's own script (allowed by its hash) still works."""
     from amateur_drawings.review import Card, Choice, PageSpec, write_review_page
-    from amateur_drawings.webpage import csp_meta
+    from amateur_drawings.viz.webpage import csp_meta
 
     spec = PageSpec(kind="t", run_id="r", key_name="id", decisions=(Choice("k", "keep"),))
     page_path = write_review_page(tmp_path / "page.html", "t", spec, [

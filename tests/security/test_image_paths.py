@@ -12,10 +12,10 @@ import cv2
 import numpy as np
 import pytest
 
-from amateur_drawings import images as images_module
+from amateur_drawings.images import load as images_module
 from amateur_drawings.cli.main import main
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.images import OUTSIDE_PATHS_ENV, image_path
+from amateur_drawings.images.load import OUTSIDE_PATHS_ENV, image_path
 
 
 @pytest.fixture

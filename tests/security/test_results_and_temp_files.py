@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from amateur_drawings.cli.main import main
-from amateur_drawings.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -70,7 +70,7 @@ def test_a_failed_write_leaves_no_temporary_file(tmp_path):
 
 _KILLED_WRITER = """
 import os, sys, time
-from amateur_drawings.fileio import atomic_path
+from amateur_drawings.util.fileio import atomic_path
 with atomic_path(sys.argv[1]) as tmp:
     tmp.write_bytes(b"x" * 1_000_000)
     open(sys.argv[2], "w").close()

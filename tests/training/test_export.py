@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from amateur_drawings.cli.main import main
-from amateur_drawings.onnx_metadata import ModelMetadataError, read_metadata
+from amateur_drawings.inference.metadata import ModelMetadataError, read_metadata
 from training import export as export_module
 from training.export import (
     ExportError,
@@ -169,5 +169,5 @@ def test_read_metadata_rejects_foreign_models(tmp_path):
 
 
 def test_metadata_reader_does_not_import_torch():
-    code = "import sys, amateur_drawings.onnx_metadata; sys.exit('torch' in sys.modules)"
+    code = "import sys, amateur_drawings.inference.metadata; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

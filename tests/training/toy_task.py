@@ -22,7 +22,7 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from amateur_drawings.config import StrictModel, load_config
-from amateur_drawings.fileio import atomic_path
+from amateur_drawings.util.fileio import atomic_path
 from training.config import TrainConfig
 from training.trainer import train
 

@@ -18,7 +18,7 @@ import pydantic
 import torch
 from torch import nn
 
-from amateur_drawings.fileio import atomic_write_bytes
+from amateur_drawings.util.fileio import atomic_write_bytes
 from training import TASKS, Task
 from training.models.detector import CLASS_NAMES, DetectorConfig, build_detector
 from training.models.pose import PoseConfig, build_pose_model, pose_loss

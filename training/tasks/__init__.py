@@ -14,7 +14,7 @@ from typing import Sequence
 
 from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.errors import SplitError
-from amateur_drawings.splits import load_split
+from amateur_drawings.dataset_tools.splits import load_split
 from training.config import DataConfig, TrainConfig
 
 logger = logging.getLogger(__name__)

@@ -13,9 +13,9 @@ from pydantic import Field, model_validator
 
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.fileio import atomic_write_bytes, atomic_write_json
-from amateur_drawings.images import load_image
-from amateur_drawings.progress import progress_bar
+from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json
+from amateur_drawings.images.load import load_image
+from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.synth import SynthConfig, generate_sample
 from amateur_drawings.synth.uploads.out_of_domain import OUT_OF_DOMAIN_KINDS, OUT_OF_DOMAIN_IMAGES, photo_texture
 from amateur_drawings.synth.uploads.reupload import DUPLICATE_TRANSFORMS, box_through, encode_jpeg, reupload

@@ -20,7 +20,7 @@ from amateur_drawings.coco.schema import KEYPOINT_NAMES
 from amateur_drawings.datasets.heatmaps import apply_affine, box_to_center_scale, crop_affine, keypoints_to_heatmaps
 from amateur_drawings.errors import ImageLoadError, SegmentationError
 from amateur_drawings.inference import ModelError
-from amateur_drawings.onnx_metadata import pose_metadata
+from amateur_drawings.inference.metadata import pose_metadata
 
 OFFSET = np.array([60, 50])
 PHOTO_HW = (720, 640)

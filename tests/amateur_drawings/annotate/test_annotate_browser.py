@@ -248,8 +248,8 @@ def test_mask_and_joint_tools(synth_dir, tmp_path, browser_page):
     """Keep largest, fill holes, lasso add and remove, segmentation in the box, visibility, left/right swap,
     next/previous: each checked in the saved file."""
     from amateur_drawings.coco.schema import KEYPOINT_FLIP_PAIRS
-    from amateur_drawings.images import load_image
-    from amateur_drawings.segmentation import segment
+    from amateur_drawings.images.load import load_image
+    from amateur_drawings.segment.image_processing import segment
 
     source_path, out_path = synth_dir / "annotations.json", tmp_path / "fixed.json"
     coco = json.loads(source_path.read_text())

@@ -19,7 +19,7 @@ from amateur_drawings.annotate import (AnnotateError, CharacterSource, CocoSourc
 from amateur_drawings.annotate.records import mask_to_runs, runs_to_mask
 from amateur_drawings.cli.main import main
 from amateur_drawings.errors import AnnotationError
-from amateur_drawings.stats import dataset_stats, stats_markdown
+from amateur_drawings.dataset_tools.stats import dataset_stats, stats_markdown
 from amateur_drawings.coco import load_coco
 
 

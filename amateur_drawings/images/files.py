@@ -2,9 +2,9 @@
 
 Some copies of the dataset hold images pre-cropped to the figure's box and downscaled, so the file on disk is not
 the size its ``images[]`` entry records. :func:`check_image_files` decodes each image in full (``decode=False``:
-the header only, which cannot see a truncated or corrupt body), compares sizes and, where they differ, asks :func:`amateur_drawings.frames.infer_frame` whether the geometry is
-a consistent rescale or crop; :func:`remap_to_disk_frames` then applies those transforms to boxes, masks and
-keypoints. Images whose geometry is inconsistent are reported, never silently used.
+the header only, which cannot see a truncated or corrupt body), compares sizes and, where they differ, asks
+:func:`amateur_drawings.images.frames.infer_frame` whether the geometry is a consistent rescale or crop;
+:func:`remap_to_disk_frames` then applies those transforms to boxes, masks and keypoints. Images whose geometry is inconsistent are reported, never silently used.
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ import numpy as np
 
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.fileio import atomic_write_json
-from amateur_drawings.frames import FrameResult, infer_frame
-from amateur_drawings.images import DEFAULT_MAX_PIXELS, image_path, load_image, read_image_size
+from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.images.frames import FrameResult, infer_frame
+from amateur_drawings.images.load import DEFAULT_MAX_PIXELS, image_path, load_image, read_image_size
 
 Status = Literal["ok", "missing", "unreadable", "remappable", "inconsistent", "outside"]
 

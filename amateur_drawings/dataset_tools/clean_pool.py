@@ -20,11 +20,11 @@ from typing import Sequence
 
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.errors import AmateurDrawingsError, ImageLoadError
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
-from amateur_drawings.images import image_path
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.images.load import image_path
 from amateur_drawings.review import (Card, Choice, DecisionError, PageSpec, choice_checker, import_decisions,
                                      read_decision_log, thumbnail_data_uri, write_review_page)
-from amateur_drawings.splits import Split, ids_fingerprint
+from amateur_drawings.dataset_tools.splits import Split, ids_fingerprint
 
 #: The paper's reasons for rejecting an image's user-accepted annotation from the clean pool.
 CLEAN_REASONS: tuple[tuple[str, str], ...] = (
@@ -75,7 +75,7 @@ def write_clean_review(dataset: CocoDataset, images_dir: str | os.PathLike, out_
                        image_ids: Sequence[int] | None = None, batch_size: int = 100, tile_size: int = 320,
                        progress: bool = False) -> dict:
     """Write ``batch_NNN.html`` pages and ``review.json`` into ``out_dir``; returns the review record."""
-    from amateur_drawings.visualize import image_caption, render_tile
+    from amateur_drawings.viz.overlays import image_caption, render_tile
 
     ids = list(dataset.image_ids) if image_ids is None else [int(i) for i in image_ids]
     known = set(dataset.image_ids)
@@ -94,7 +94,7 @@ def write_clean_review(dataset: CocoDataset, images_dir: str | os.PathLike, out_
     batches = [ids[start:start + batch_size] for start in range(0, len(ids), batch_size)]
     iterator = enumerate(batches)
     if progress:
-        from amateur_drawings.progress import progress_bar
+        from amateur_drawings.util.progress import progress_bar
         iterator = progress_bar(iterator, total=len(batches), desc="clean-review pages", unit="page")
     pages = []
     for number, batch_ids in iterator:

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from amateur_drawings import progress as progress_module
-from amateur_drawings.progress import LogProgress, progress_bar, progress_mode, set_progress_mode
+from amateur_drawings.util import progress as progress_module
+from amateur_drawings.util.progress import LogProgress, progress_bar, progress_mode, set_progress_mode
 
 
 class FakeTerminal(io.StringIO):
@@ -85,7 +85,7 @@ def test_cli_quiet_flag_silences_progress_and_log_level_is_taken(tmp_path):
 def test_every_job_reports_progress_through_the_one_helper():
     from pathlib import Path
 
-    repo = Path(__file__).resolve().parents[2]
+    repo = Path(__file__).resolve().parents[3]
     direct = [str(path.relative_to(repo)) for folder in ("amateur_drawings", "training", "eval", "filtering")
               for path in (repo / folder).rglob("*.py")
               if path.name != "progress.py" and ("import tqdm" in path.read_text() or "from tqdm" in path.read_text())]

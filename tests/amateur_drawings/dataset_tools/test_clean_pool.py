@@ -4,12 +4,12 @@ import json
 
 import pytest
 
-from amateur_drawings.clean_pool import (CLEAN_POOL_FILE, finalize_clean_pool, import_clean_decisions,
+from amateur_drawings.dataset_tools.clean_pool import (CLEAN_POOL_FILE, finalize_clean_pool, import_clean_decisions,
                                          write_clean_review)
 from amateur_drawings.cli.main import main
 from amateur_drawings.coco import load_coco
 from amateur_drawings.review import DecisionError
-from amateur_drawings.splits import load_split
+from amateur_drawings.dataset_tools.splits import load_split
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Figure proportions (amateur_drawings.proportions), the character-folder converter and `data compare`."""
+"""Figure proportions (amateur_drawings.dataset_tools.proportions), the character-folder converter, `data compare`."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ import pytest
 import yaml
 from PIL import Image
 
-from amateur_drawings.character_coco import characters_to_coco
+from amateur_drawings.dataset_tools.character_coco import characters_to_coco
 from amateur_drawings.cli.main import main
 from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.coco.schema import KEYPOINT_NAMES
 from amateur_drawings.errors import AnnotationError
-from amateur_drawings.proportions import compare, keypoint_statistics, measure
+from amateur_drawings.dataset_tools.proportions import compare, keypoint_statistics, measure
 
 K = {name: i for i, name in enumerate(KEYPOINT_NAMES)}
 

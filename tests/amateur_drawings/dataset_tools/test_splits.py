@@ -3,7 +3,7 @@ import json
 import pytest
 
 from amateur_drawings.errors import SplitError
-from amateur_drawings.splits import SplitConfig, load_split, make_splits, write_splits
+from amateur_drawings.dataset_tools.splits import SplitConfig, load_split, make_splits, write_splits
 
 IDS = list(range(1, 301))
 CONFIG = SplitConfig(val_size=50, pool_size=200, train_sizes=(10, 100, 50, 200), seed=3)
@@ -81,7 +81,7 @@ def test_load_rejects_other_dataset_and_bad_files(tmp_path):
 
 
 def test_fit_to_small_dataset_keeps_proportion_and_nesting():
-    from amateur_drawings.splits import fit_to
+    from amateur_drawings.dataset_tools.splits import fit_to
 
     assert fit_to(CONFIG, 1000) == CONFIG
     small = fit_to(CONFIG, 25)

@@ -1,4 +1,5 @@
-"""Tests of amateur_drawings.segmentation: the reference's masks, the paper preset, crops, input handling, shape."""
+"""Tests of amateur_drawings.segment.image_processing: the reference's masks, the paper preset, crops, input handling,
+shape."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ import pytest
 from scipy import ndimage
 
 from amateur_drawings.errors import SegmentationError
-from amateur_drawings.images import load_image
-from amateur_drawings.segmentation import SegmentationParams, SegmentationResult, save_mask_png, segment
+from amateur_drawings.images.load import load_image
+from amateur_drawings.segment.image_processing import SegmentationParams, SegmentationResult, save_mask_png, segment
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+REPO_ROOT = Path(__file__).resolve().parents[3]
 CHARACTERS = ("char1", "char2", "char3")
 
 

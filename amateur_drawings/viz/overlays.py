@@ -19,7 +19,7 @@ import numpy as np
 from amateur_drawings.coco.dataset import Annotation, CocoDataset
 from amateur_drawings.coco.schema import KEYPOINT_NAMES, SKELETON
 from amateur_drawings.datasets import load_dataset_image
-from amateur_drawings.fileio import atomic_path
+from amateur_drawings.util.fileio import atomic_path
 
 # RGB. Instance colours for masks and boxes; side colours for the skeleton.
 INSTANCE_COLORS: tuple[tuple[int, int, int], ...] = (

@@ -11,7 +11,7 @@ import numpy as np
 from amateur_drawings.annotate.records import edit_counts
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.coco.schema import KEYPOINT_NAMES
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
 
 
 def _summary(values: np.ndarray) -> dict:

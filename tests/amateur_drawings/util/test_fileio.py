@@ -3,7 +3,7 @@ import stat
 
 import pytest
 
-from amateur_drawings.fileio import append_jsonl, atomic_path, atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import append_jsonl, atomic_path, atomic_write_json, atomic_write_text
 
 
 def test_atomic_write_replaces_and_keeps_normal_permissions(tmp_path):

@@ -11,7 +11,7 @@ import pytest
 from PIL import Image, ImageFile
 
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.images import DEFAULT_MAX_PIXELS, load_image, read_image_size
+from amateur_drawings.images.load import DEFAULT_MAX_PIXELS, load_image, read_image_size
 
 HEIGHT, WIDTH = 48, 64
 

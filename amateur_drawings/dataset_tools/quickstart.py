@@ -15,8 +15,8 @@ from pathlib import Path
 from pydantic import Field
 
 from amateur_drawings.config import ResolvedConfig, StrictModel, dump_resolved
-from amateur_drawings.fileio import atomic_write_json, atomic_write_text
-from amateur_drawings.splits import SplitConfig
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.dataset_tools.splits import SplitConfig
 from amateur_drawings.synth import SynthConfig
 
 log = logging.getLogger(__name__)
@@ -74,11 +74,11 @@ class QuickstartResult:
 
 def run_quickstart(out_dir: str | os.PathLike, resolved: ResolvedConfig) -> QuickstartResult:
     from amateur_drawings.coco import load_coco
-    from amateur_drawings.image_files import check_image_files, summarize
-    from amateur_drawings.splits import fit_to, make_splits, write_splits
-    from amateur_drawings.stats import dataset_stats, write_stats
+    from amateur_drawings.images.files import check_image_files, summarize
+    from amateur_drawings.dataset_tools.splits import fit_to, make_splits, write_splits
+    from amateur_drawings.dataset_tools.stats import dataset_stats, write_stats
     from amateur_drawings.synth import write_dataset
-    from amateur_drawings.visualize import render_dataset_gallery
+    from amateur_drawings.viz.overlays import render_dataset_gallery
 
     config: QuickstartConfig = resolved.model
     out_dir = Path(out_dir)

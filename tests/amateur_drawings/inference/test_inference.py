@@ -15,7 +15,7 @@ from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.inference import (
     DetectorPredictor, ModelError, PosePredictor, check_photo, onnx_session, resized_for_detection,
 )
-from amateur_drawings.onnx_metadata import pose_metadata
+from amateur_drawings.inference.metadata import pose_metadata
 
 
 def copy_frame_detector(path, boxes_xyxy, copy_hw, rectangles) -> str:

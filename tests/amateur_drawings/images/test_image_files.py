@@ -6,8 +6,8 @@ import numpy as np
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.coco.masks import mask_bbox_xywh, mask_to_polygon, polygons_to_mask
 from amateur_drawings.coco.schema import category_dict
-from amateur_drawings.image_files import check_image_files, remap_to_disk_frames, summarize, write_image_report
-from amateur_drawings.stats import dataset_stats, stats_markdown
+from amateur_drawings.images.files import check_image_files, remap_to_disk_frames, summarize, write_image_report
+from amateur_drawings.dataset_tools.stats import dataset_stats, stats_markdown
 
 W, H = 200, 160
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
 
-from amateur_drawings.frames import FrameTransform, infer_frame
+from amateur_drawings.images.frames import FrameTransform, infer_frame
 
 RECORDED_WH = (640, 480)
 SIGMA_PX = 2.0

@@ -23,8 +23,8 @@ from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.coco.masks import rle_to_mask
 from amateur_drawings.coco.schema import KEYPOINT_NAMES
 from amateur_drawings.errors import AnnotationError
-from amateur_drawings.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
-from amateur_drawings.webpage import csp_meta
+from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
+from amateur_drawings.viz.webpage import csp_meta
 
 _K = {name: i for i, name in enumerate(KEYPOINT_NAMES)}
 
@@ -242,7 +242,7 @@ def histogram_png(real: np.ndarray, other: np.ndarray, stat: Statistic, real_nam
     """Two normalised histograms of one statistic on shared bins, as PNG bytes (OpenCV; no matplotlib)."""
     import cv2
 
-    from amateur_drawings.plots import BLACK, FONT, GREY
+    from amateur_drawings.viz.plots import BLACK, FONT, GREY
 
     width, height = size
     image = np.full((height, width, 3), 255, np.uint8)

@@ -29,7 +29,7 @@ from pydantic import Field, field_validator
 
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import SplitError
-from amateur_drawings.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json
 
 SPLIT_FORMAT = "amateur-drawings-split/1"
 PAPER_TRAIN_SIZES = (10, 100, 250, 500, 1000, 1500, 2000)

@@ -60,7 +60,7 @@ from pydantic import Field, field_validator
 
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import SegmentationError
-from amateur_drawings.fileio import atomic_path
+from amateur_drawings.util.fileio import atomic_path
 
 __all__ = ["SegmentationParams", "SegmentationResult", "segment", "save_mask_png"]
 

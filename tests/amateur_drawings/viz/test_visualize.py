@@ -1,4 +1,4 @@
-"""Tests of amateur_drawings.visualize: overlays, galleries and the dataset gallery PNG."""
+"""Tests of amateur_drawings.viz.overlays: overlays, galleries and the dataset gallery PNG."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from amateur_drawings.coco import load_coco
 from amateur_drawings.coco.masks import mask_bbox_xywh, mask_to_polygon, polygons_to_mask
 from amateur_drawings.coco.schema import KEYPOINT_NAMES, category_dict
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.images import load_image
-from amateur_drawings.visualize import (
+from amateur_drawings.images.load import load_image
+from amateur_drawings.viz.overlays import (
     draw_annotations,
     image_caption,
     make_gallery,
