@@ -14,10 +14,13 @@ class AmateurDrawingsError(Exception):
 class AnnotationError(AmateurDrawingsError):
     """A COCO annotation file (or one of its records) is malformed."""
 
-    def __init__(self, message: str, problems: list | None = None):
+    def __init__(self, message: str, problems: list | None = None, hint: str | None = None):
         super().__init__(message)
         #: The full list of :class:`amateur_drawings.coco.validate.Problem` found, when known.
         self.problems = list(problems or [])
+        #: What to do about the problems; None: run `data validate` on the file (the CLI's default hint), which
+        #: is wrong where the records never were a COCO file on disk (an import from Label Studio or CVAT).
+        self.hint = hint
 
 
 class ImageLoadError(AmateurDrawingsError):

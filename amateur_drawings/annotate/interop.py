@@ -36,6 +36,7 @@ from amateur_drawings.annotate.records import AnnotateError, mask_to_runs, runs_
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.coco.masks import mask_to_rle, polygons_to_mask, rle_to_mask
 from amateur_drawings.coco.schema import CATEGORY_NAME, KEYPOINT_NAMES, SKELETON, category_dict
+from amateur_drawings.errors import AnnotationError
 from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
 from amateur_drawings.safety.limits import check_image_size
 
@@ -81,9 +82,20 @@ def _annotation_side(record: dict) -> dict:
     return side
 
 
+#: What to do about the problems of the COCO data an import makes (it is checked before anything is written).
+IMPORT_HINTS = {
+    "labelstudio": "no COCO file was written; these records come from {source} (an image's file_name is its task's "
+                   "data.coco.image, else read from data.image): correct them there (in Label Studio, or each task's "
+                   "data.image), then import again",
+    "cvat": "no COCO file was written; these records come from {source} (an image's file_name is its <image "
+            "name=...>, or the <meta><coco> record's): correct them there, then import again",
+}
+
+
 def _rebuild(images: list[dict], figures: list[tuple[int, dict, dict | None]], side: dict | None,
-             source: str) -> CocoDataset:
-    """A checked dataset from image records and ``(image id, figure, annotation side record)`` triples."""
+             source: str, hint: str | None = None) -> CocoDataset:
+    """A checked dataset from image records and ``(image id, figure, annotation side record)`` triples; its
+    problems, when it has any, carry ``hint`` (what to correct where) instead of the CLI's `data validate` one."""
     annotations = []
     used_ids = {int(s["id"]) for _, _, s in figures if s and "id" in s}
     next_id = 1
@@ -122,7 +134,12 @@ def _rebuild(images: list[dict], figures: list[tuple[int, dict, dict | None]], s
     coco = {"info": {}, "licenses": [], "categories": [category_dict()]}
     coco.update({k: v for k, v in (side or {}).items() if k in ("info", "licenses", "categories")})
     coco["images"], coco["annotations"] = images, annotations
-    return CocoDataset.from_dict(coco, source=source)
+    try:
+        return CocoDataset.from_dict(coco, source=source)
+    except AnnotationError as error:
+        if not error.problems or hint is None:
+            raise
+        raise AnnotationError(str(error), error.problems, hint=hint) from None
 
 
 # --- Label Studio's brush RLE ------------------------------------------------------------------------------
@@ -261,14 +278,53 @@ def write_label_studio(dataset: CocoDataset, path: str | os.PathLike, image_url_
     return path
 
 
-def _image_name(task: dict, where: str, prefix_markers: tuple[str, ...] = ("?d=", "/upload/")) -> str:
+#: Label Studio's own addresses of an image: a local file below its document root, and an uploaded file.
+LOCAL_FILES_MARKER, UPLOAD_MARKER = "/data/local-files/?d=", "/data/upload/"
+
+
+def _image_url(task: dict, where: str) -> str:
     image = _mapping(task.get("data"), f"{where}: data").get("image")
     if not isinstance(image, str) or not image:
         raise AnnotateError(f"{where}: data.image is missing")
-    for marker in prefix_markers:
-        if marker in image:
-            return image.split(marker, 1)[1]
-    return image.rsplit("/", 1)[-1]
+    return image
+
+
+def label_studio_image_names(urls: list[str]) -> list[str]:
+    """COCO ``file_name`` values for the images of tasks that carry no ``data.coco`` record, from their
+    ``data.image``: a local file (``/data/local-files/?d=PATH``) is PATH, relative to Label Studio's document root;
+    an upload (``/data/upload/PROJECT/NAME``) is ``PROJECT/NAME`` (Label Studio's stored name); a relative path is
+    kept whole; the path of any other address (``http(s)://``, ``s3://``, ``gs://``, an absolute path) keeps the
+    fewest trailing folders that tell every task's image apart, so ``.../char1/texture.png`` and
+    ``.../char2/texture.png`` stay ``char1/texture.png`` and ``char2/texture.png``, not ``texture.png`` twice."""
+    from urllib.parse import unquote, urlsplit
+
+    names: list[str | None] = []
+    parts: dict[int, list[str]] = {}
+    for index, url in enumerate(urls):
+        if LOCAL_FILES_MARKER in url or url.startswith("?d="):
+            query = url.split("?", 1)[1]
+            value = next((item[2:] for item in query.split("&") if item.startswith("d=")), "")
+            names.append(unquote(value).lstrip("/"))
+        elif UPLOAD_MARKER in url:
+            names.append(unquote(url.split(UPLOAD_MARKER, 1)[1].split("?", 1)[0]))
+        elif "://" in url or url.startswith("/"):
+            parts[index] = [part for part in unquote(urlsplit(url).path).split("/") if part]
+            names.append(None)
+        else:
+            names.append(unquote(url))
+    # One depth for all (the images keep one common root); the same address twice stays one name (the checks
+    # then name the duplicate) and does not lengthen the others.
+    distinct = {tuple(path) for path in parts.values()}
+    kept = {name for name in names if name is not None}
+    depth = 1
+    while True:
+        trimmed_distinct = {"/".join(path[-depth:]) for path in distinct}
+        if (len(trimmed_distinct) == len(distinct) and not trimmed_distinct & kept) or \
+                all(depth >= len(path) for path in distinct):
+            break
+        depth += 1
+    trimmed = {index: "/".join(path[-depth:]) for index, path in parts.items()}
+    return [name if name is not None else trimmed[index] for index, name in enumerate(names)]
 
 
 def _mapping(value: object, where: str) -> dict:
@@ -305,6 +361,7 @@ def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoData
     if not isinstance(tasks, list):
         raise AnnotateError(f"{source}: expected a JSON list of Label Studio tasks")
     images, figures, side = [], [], None
+    named_from_url: list[int] = []  # images without a data.coco record: named from data.image, all at once
     for number, task in enumerate(tasks):
         where = f"{source}: task {number}"
         if not isinstance(task, dict):
@@ -328,8 +385,9 @@ def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoData
             if task_id is not None and (isinstance(task_id, bool) or not isinstance(task_id, int)):
                 raise AnnotateError(f"{where}: id must be an integer, got {task_id!r}")
             width, height = check_image_size(sizes[0][0], sizes[0][1], f"{where}: original_width/original_height")
-            image = {"id": task_id or number + 1, "file_name": _image_name(task, where), "width": width,
+            image = {"id": task_id or number + 1, "file_name": _image_url(task, where), "width": width,
                      "height": height}
+            named_from_url.append(len(images))
         images.append(image)
         width, height = check_image_size(image.get("width"), image.get("height"), f"{where}: image")
         regions: dict[str, dict] = {}
@@ -385,7 +443,10 @@ def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoData
             figures.append((image.get("id"), regions[region], _mapping(annotation_side, f"{where}: data.coco."
                                                                                           f"annotations[{region[1:]}]")
                             or None))
-    return _rebuild(images, figures, side, source)
+    names = label_studio_image_names([images[index]["file_name"] for index in named_from_url])
+    for index, name in zip(named_from_url, names):
+        images[index]["file_name"] = name
+    return _rebuild(images, figures, side, source, IMPORT_HINTS["labelstudio"].format(source=source))
 
 
 def read_label_studio(path: str | os.PathLike) -> CocoDataset:
@@ -588,7 +649,7 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
                 raise AnnotateError(f"{where}: group {key} has no <box>: every figure needs one")
             figures.append((image.get("id"), figure, _mapping(side_annotations.get(key),
                                                                f"{source}: meta/coco.annotations[{key}]") or None))
-    return _rebuild(images, figures, side, source)
+    return _rebuild(images, figures, side, source, IMPORT_HINTS["cvat"].format(source=source))
 
 
 def read_cvat(path: str | os.PathLike) -> CocoDataset:

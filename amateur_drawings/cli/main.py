@@ -74,7 +74,9 @@ def format_error(error: AmateurDrawingsError) -> str:
     applies: ``data validate`` checks annotation files, nothing else."""
     lines = str(error).strip("\n").splitlines() or [type(error).__name__]
     if isinstance(error, AnnotationError) and error.problems:
-        lines.append("hint: `amateur-drawings data validate ANNOTATIONS.json` writes every problem to a JSON report")
+        lines.append("hint: " + (error.hint if error.hint is not None else
+                                 "`amateur-drawings data validate ANNOTATIONS.json` writes every problem to a JSON "
+                                 "report"))
     return "error: " + "\n".join(lines)
 
 

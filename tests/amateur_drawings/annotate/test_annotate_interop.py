@@ -161,3 +161,50 @@ def test_cvat_xml_made_in_cvat_imports_and_bad_files_are_named(tmp_path):
     path.write_text("{}")
     with pytest.raises(AnnotateError, match="broken.xml: not CVAT XML"):
         interop.read_cvat(path)
+
+
+def test_label_studio_image_names_keep_enough_of_their_path():
+    names = interop.label_studio_image_names
+    assert names(["char1/texture.png", "char2/texture.png"]) == ["char1/texture.png", "char2/texture.png"]
+    assert names(["/data/local-files/?d=chars%2Fchar1%2Ftexture.png", "/data/local-files/?d=chars/char2/texture.png"]
+                 ) == ["chars/char1/texture.png", "chars/char2/texture.png"]
+    assert names(["/data/upload/3/1a2b3c4d-texture.png"]) == ["3/1a2b3c4d-texture.png"]
+    assert names(["http://127.0.0.1:8000/static/chars/char1/texture.png",
+                  "http://127.0.0.1:8000/static/chars/char2/texture.png",
+                  "s3://bucket/a/b/kid.png"]) == ["char1/texture.png", "char2/texture.png", "b/kid.png"]
+    assert names(["https://host/x/kid.png", "https://host/y/kid.png?token=1"]) == ["x/kid.png", "y/kid.png"]
+    assert names(["https://host/same.png", "https://host/same.png"]) == ["same.png", "same.png"]  # the checks say so
+    assert names(["https://host/a/x/kid.png", "https://host/a/x/kid.png", "https://host/a/y/kid.png"]) == [
+        "x/kid.png", "x/kid.png", "y/kid.png"]
+
+
+@pytest.mark.parametrize("prefix", ["", "/data/local-files/?d=", "http://127.0.0.1:8081/files/characters/"])
+def test_characters_without_side_records_import_with_their_folders(prefix, sample_data_dir, tmp_path, capsys):
+    """The shipped characters exported for Label Studio, then stripped of our ``data.coco`` record (as tasks made in
+    Label Studio come): every ``char*/texture.png`` keeps its folder, so no two images are named ``texture.png``."""
+    from amateur_drawings.dataset_tools.character_coco import characters_to_coco
+
+    source = CocoDataset.from_dict(characters_to_coco([sample_data_dir / "characters"]))
+    tasks = interop.to_label_studio(source, image_url_prefix=prefix)
+    for task in tasks:
+        del task["data"]["coco"]
+    path = tmp_path / "tasks.json"
+    path.write_text(json.dumps(tasks))
+    assert main(["annotate", str(path), "--import", "labelstudio", "--out", str(tmp_path / "back.json")]) == 0
+    back = load_coco(tmp_path / "back.json")
+    assert [image.file_name for image in back.iter_images()] == ["char1/texture.png", "char2/texture.png",
+                                                                "char3/texture.png"]
+    for image in source.iter_images():
+        original, imported = source.annotations_for(image.id)[0], back.annotations_for(image.id)[0]
+        np.testing.assert_allclose(imported.bbox_xywh, original.bbox_xywh, atol=1e-6)
+        assert np.array_equal(imported.mask(image.height, image.width), original.mask(image.height, image.width))
+        np.testing.assert_allclose(imported.keypoints, original.keypoints, atol=1e-6)
+    # two tasks naming one image: the error says where the names come from, not to validate a file never written
+    tasks[1]["data"]["image"] = tasks[0]["data"]["image"]
+    path.write_text(json.dumps(tasks))
+    capsys.readouterr()
+    assert main(["annotate", str(path), "--import", "labelstudio", "--out", str(tmp_path / "again.json")]) == 1
+    error = capsys.readouterr().err
+    assert "duplicate file_name 'char1/texture.png'" in error and "data validate" not in error
+    assert "no COCO file was written" in error and "data.image" in error
+    assert not (tmp_path / "again.json").exists()
