@@ -51,16 +51,14 @@ def _child(photo: str, detector: str, pose: str, long_side: int | None) -> None:
 def _make_models(folder: Path) -> tuple[Path, Path]:
     from training.export import export_detector, export_pose, synthetic_detector_images, synthetic_pose_crops
     from training.models import DetectorConfig, PoseConfig, build_detector, build_pose_model
-    import yaml
-
     import torch
+
+    from amateur_drawings.config import load_yaml_tree
 
     torch.manual_seed(0)  # the same random weights every run, so the same boxes and crop
     root = Path(__file__).resolve().parents[1] / "configs" / "models"
     def config(name: str) -> dict:
-        tree = yaml.safe_load((root / name).read_text())
-        base = tree.pop("_base_", None)
-        return {**(config(base) if base else {}), **tree}
+        return load_yaml_tree(root / name)  # the one YAML loader, `_base_` merged
 
     torch_detector = build_detector(DetectorConfig.model_validate(
         {**config("maskrcnn_r18w16_cpu.yaml"), "min_size": 224, "max_size": 288, "box_score_threshold": 0.0}))

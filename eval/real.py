@@ -33,12 +33,12 @@ from typing import Sequence
 
 import cv2
 import numpy as np
-import yaml
 
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.rig import keypoints_from_skeleton
 from amateur_drawings.coco.masks import mask_bbox_xywh
-from amateur_drawings.errors import AmateurDrawingsError
+from amateur_drawings.config.loader import read_yaml_file
+from amateur_drawings.errors import AmateurDrawingsError, ConfigError
 from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
 from amateur_drawings.images.load import load_image
 from amateur_drawings.synth.config import PhotoConfig
@@ -148,9 +148,9 @@ def _photo_view(folder: Path, texture_shape: tuple[int, int], mask: np.ndarray, 
         raise EvaluationError(f"{photo}: a photo needs {BOX_FILE} beside it (left, top, right, bottom of the texture "
                               "in the photo) to place the ground truth")
     try:
-        box = yaml.safe_load(box_file.read_text(encoding="utf-8"))
+        box = read_yaml_file(box_file)
         left, top, right, bottom = (int(box[key]) for key in ("left", "top", "right", "bottom"))
-    except (OSError, yaml.YAMLError, TypeError, KeyError, ValueError) as error:
+    except (ConfigError, TypeError, KeyError, ValueError, OverflowError) as error:
         raise EvaluationError(f"{box_file}: needs integer left, top, right, bottom ({error})") from None
     image = load_image(photo, mode="RGB")
     height, width = texture_shape

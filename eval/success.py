@@ -669,9 +669,11 @@ def _sweep_defaults(sweep_dir: Path) -> tuple[str | None, str | None, str | None
     config_path = layout.resolved_config
     splits_dir = layout.splits_dir
     if config_path.is_file():
-        import yaml
+        from amateur_drawings.config.loader import read_yaml_file
 
-        tree = yaml.safe_load(config_path.read_text(encoding="utf-8")) or {}
+        tree = read_yaml_file(config_path) or {}
+        if not isinstance(tree, dict):
+            raise EvaluationError(f"{config_path}: expected a mapping of config keys")
         annotations, images_dir = tree.get("annotations"), tree.get("images_dir")
         if tree.get("splits_dir"):
             splits_dir = Path(tree["splits_dir"])

@@ -20,7 +20,8 @@ from PIL import Image
 
 from amateur_drawings.animate.errors import CharacterError
 from amateur_drawings.animate.rig import Skeleton, skeleton_from_keypoints, skeleton_from_table
-from amateur_drawings.errors import ImageLoadError
+from amateur_drawings.config.loader import read_yaml_file
+from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.util.fileio import atomic_path, atomic_write_text
 from amateur_drawings.images.load import load_image
 
@@ -59,9 +60,9 @@ def load_character(folder: str | os.PathLike) -> Character:
                                  f"and {CONFIG_FILE})")
     config_path = folder / CONFIG_FILE
     try:
-        config = yaml.safe_load(config_path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as error:
-        raise CharacterError(f"{config_path}: cannot read YAML: {error}") from None
+        config = read_yaml_file(config_path)
+    except ConfigError as error:
+        raise CharacterError(str(error)) from None
     if not isinstance(config, dict):
         raise CharacterError(f"{config_path}: expected a mapping with width, height and skeleton")
     for key in ("width", "height", "skeleton"):

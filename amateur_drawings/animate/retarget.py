@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Annotated, Literal, Sequence
 
 import numpy as np
-import yaml
 from pydantic import Field, ValidationError
 
 from amateur_drawings.animate.bvh import BvhMotion, detect_up_axis, up_axis_rotation
@@ -38,6 +37,8 @@ from amateur_drawings.animate.reference_configs import (
 )
 from amateur_drawings.animate.rig import Skeleton
 from amateur_drawings.config.base import StrictModel
+from amateur_drawings.config.loader import read_yaml_file
+from amateur_drawings.errors import ConfigError
 
 logger = logging.getLogger(__name__)
 
@@ -89,9 +90,9 @@ class RetargetConfig(StrictModel):
 def load_retarget_config(path: str | os.PathLike) -> RetargetConfig:
     path = Path(path)
     try:
-        tree = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as error:
-        raise AnimationError(f"{path}: cannot read retarget config: {error}") from None
+        tree = read_yaml_file(path)
+    except ConfigError as error:
+        raise AnimationError(f"cannot read retarget config: {error}") from None
     try:
         return RetargetConfig.model_validate(tree)
     except ValidationError as error:

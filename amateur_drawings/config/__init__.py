@@ -13,7 +13,7 @@ from amateur_drawings.util.lazy_exports import lazy_exports
 _MODULE_OF = {"StrictModel": "amateur_drawings.config.base", "ConfigError": "amateur_drawings.errors"}
 _MODULE_OF.update({name: "amateur_drawings.config.loader" for name in (
     "RESOLVED_FILE_NAME", "ResolvedConfig", "apply_overrides", "canonical_json", "dump_resolved", "load_config",
-    "load_yaml_tree", "merge_trees", "parse_override", "validate")})
+    "load_yaml_tree", "merge_trees", "parse_override", "read_yaml_file", "validate")})
 __getattr__, __dir__ = lazy_exports(globals(), _MODULE_OF)
 
 __all__ = [
@@ -28,5 +28,6 @@ __all__ = [
     "load_yaml_tree",
     "merge_trees",
     "parse_override",
+    "read_yaml_file",
     "validate",
 ]

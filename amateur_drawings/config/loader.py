@@ -16,6 +16,12 @@ A config is resolved in four steps, each a plain function:
 The YAML dialect is PyYAML's safe loader, changed so that the tree is always plain JSON: only
 ``true``/``false`` are booleans (``yes``, ``on`` stay strings), ``1e-4`` is a float, dates stay strings. A key
 given twice in one mapping is an error rather than silently taking the last value.
+
+Every YAML file the toolkit reads (project configs, ``char_cfg.yaml``, the reference's scene, motion and retarget
+configs, ours, sweep folders' resolved configs) goes through :func:`read_yaml_file`: aliases may add at most
+:data:`~amateur_drawings.safety.limits.MAX_YAML_ALIAS_NODES` nodes by repetition (a nine-line "billion laughs"
+file adds 387 M), an alias inside its own anchor (a recursive document) and nesting deeper than Python's stack
+are refused, each as one :class:`ConfigError` line naming the file.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ import yaml
 
 from amateur_drawings.errors import ConfigError
 from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.safety.limits import MAX_YAML_ALIAS_NODES, MAX_YAML_DEPTH
 
 logger = logging.getLogger(__name__)
 
@@ -60,7 +67,29 @@ _EXPONENT_FLOAT = re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"
 
 
 class _YamlLoader(yaml.SafeLoader):
-    """Safe loader whose values are plain JSON types, and which rejects a key given twice in one mapping."""
+    """Safe loader whose values are plain JSON types, which rejects a key given twice in one mapping, and which
+    refuses alias expansion beyond :data:`MAX_YAML_ALIAS_NODES` nodes and recursive aliases before constructing."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        # PyYAML's scanner is quadratic in the depth of flow nesting (`[[[[...`): 2,000 levels took 5 s before
+        # Python's recursion limit stopped it; configs nest a few levels.
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise _AliasError(f"nested more than {MAX_YAML_DEPTH} levels deep (the limit on YAML nesting)",
+                                  self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def get_single_data(self):
+        node = self.get_single_node()
+        if node is None:
+            return None
+        _check_aliases(node)
+        return self.construct_document(node)
 
     def construct_mapping(self, node, deep=False):
         seen = set()
@@ -90,9 +119,59 @@ class _YamlDumper(yaml.SafeDumper):
 _YamlDumper.add_implicit_resolver(_FLOAT_TAG, _EXPONENT_FLOAT, list("-+0123456789"))
 
 
+class _AliasError(yaml.YAMLError):
+    """What the alias and nesting limits refuse (reported like a syntax error: line, column, problem)."""
+
+    def __init__(self, problem: str, mark):
+        super().__init__(problem)
+        self.problem, self.problem_mark = problem, mark
+
+
+def _children(node: yaml.Node) -> list:
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    if isinstance(node, yaml.MappingNode):
+        return [part for pair in node.value for part in pair]
+    return []
+
+
+def _check_aliases(root: yaml.Node) -> None:
+    """Count the nodes the document has once its aliases are expanded (a node reached twice counts twice), without
+    expanding anything; refuse a node that contains itself. Iterative: deep documents do not recurse."""
+    expanded: dict[int, int] = {}  # id(node) -> its expanded size, capped past the budget
+    distinct = 0
+    on_path: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            on_path.discard(key)
+            expanded[key] = min(1 + sum(expanded[id(child)] for child in _children(node)), 2 ** 62)
+            continue
+        if key in expanded:
+            continue
+        if key in on_path:
+            raise _AliasError("an alias refers to a node that contains it (a recursive anchor)", node.start_mark)
+        distinct += 1
+        on_path.add(key)
+        stack.append((node, True))
+        for child in _children(node):
+            if id(child) in on_path:
+                raise _AliasError("an alias refers to a node that contains it (a recursive anchor)",
+                                  child.start_mark)
+            if id(child) not in expanded:
+                stack.append((child, False))
+    if expanded[id(root)] - distinct > MAX_YAML_ALIAS_NODES:
+        raise _AliasError(f"aliases repeat more than {MAX_YAML_ALIAS_NODES:,} nodes (the limit on YAML alias "
+                          f"expansion; an alias bomb?)", root.start_mark)
+
+
 def _parse_yaml(text: str, where: str, loader: type = _YamlLoader) -> Any:
     try:
         return yaml.load(text, Loader=loader)  # noqa: S506 (_YamlLoader or a subclass: safe)
+    except RecursionError:
+        raise ConfigError(f"{where}: YAML nested too deeply to read") from None
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         position = f" line {mark.line + 1}, column {mark.column + 1}:" if mark is not None else ""
@@ -100,7 +179,8 @@ def _parse_yaml(text: str, where: str, loader: type = _YamlLoader) -> Any:
         context, context_mark = getattr(error, "context", None), getattr(error, "context_mark", None)
         if context and context_mark is not None and context_mark.line != getattr(mark, "line", None):
             problem += f" ({context} on line {context_mark.line + 1})"  # the real mistake is often there
-        raise ConfigError(f"{where}:{position} YAML syntax error: {problem}") from None
+        kind = "YAML limit" if isinstance(error, _AliasError) else "YAML syntax error"
+        raise ConfigError(f"{where}:{position} {kind}: {problem}") from None
 
 
 # --- Trees, where their keys came from, and merging ---------------------------------------------------------
@@ -198,6 +278,19 @@ def merge_trees(base: Mapping, update: Mapping) -> dict:
 
 
 # --- Files ---------------------------------------------------------------------------------------------------
+
+
+def read_yaml_file(path: PathLike, loader: type = _YamlLoader) -> Any:
+    """The one way a YAML file is read: the data in ``path`` (the dialect and the alias limits above), or one
+    :class:`ConfigError` line naming the file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(f"{path}: cannot read the file: {error}") from None
+    return _parse_yaml(text, str(path), loader)
 
 
 def _read_yaml_mapping(path: Path, loader: type = _YamlLoader) -> dict:

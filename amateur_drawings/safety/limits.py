@@ -39,6 +39,9 @@ MAX_BVH_JOINT_FRAMES = 2 ** 22
 #: YAML: the most nodes aliases may add to a document by repeating what they point at (a "billion laughs" file
 #: of nine lines adds 387 M); configs that use anchors for a few shared blocks add hundreds.
 MAX_YAML_ALIAS_NODES = 100_000
+#: YAML: the deepest nesting of lists and mappings (configs nest a few levels; PyYAML's scanner is quadratic in the
+#: depth of ``[[[[...``, and its composer recurses).
+MAX_YAML_DEPTH = 100
 #: A model's input tensor (ONNX metadata ``input_size_wh``): each side and the pixels of one input.
 MAX_MODEL_INPUT_PIXELS = 2 ** 26
 

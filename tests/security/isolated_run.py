@@ -9,6 +9,8 @@ REPO = Path(__file__).resolve().parents[2]
 #: The address space a planted input may use in a subprocess: well above what the toolkit needs for the few
 #: hundred bytes these tests plant, far below what an unchecked size would ask for.
 MEMORY_LIMIT_BYTES = 3 * 2 ** 30
+#: Commands that import torch map its shared libraries (about 5 GiB of address space) first.
+TORCH_MEMORY_LIMIT_BYTES = 8 * 2 ** 30
 
 
 def run_isolated(args: list[str], cwd: Path, timeout_s: float = 120, memory_bytes: int = MEMORY_LIMIT_BYTES,
