@@ -101,6 +101,9 @@ class EmbedTrainConfig(StrictModel):
 
 class ExtractConfig(StrictModel):
     batch_size: int = Field(default=64, ge=1)
+    #: Images per shard of the per-image stages (embeddings here, the image signals too): a shard is one engine task,
+    #: written when finished (a killed run resumes at the first shard not written) and the unit in which the arrays
+    #: are read back, so it bounds their memory: about 8 KB an image per 2048-d embedding, 13 KB of signals.
     shard_size: int = Field(default=4096, ge=1)
     #: L2-normalise features before writing. The paper's 0.5 Euclidean threshold is a cosine of 0.875 with it and
     #: depends on feature scale without it; the choice is recorded in the manifest and checked downstream.
@@ -120,6 +123,16 @@ class ExtractConfig(StrictModel):
     #: Resolution fed to the trunk; None: the resolution the model was trained at.
     resolution_px: int | None = Field(default=None, ge=16)
     threads: int | None = Field(default=None, ge=1)
+
+
+class EngineConfig(StrictModel):
+    """Where the per-image work (signals, embedding extraction) runs, a task per shard (:mod:`filtering.engine`):
+    ``None``, this process (nothing to start); ``local:N``, a Dask cluster of ``N`` worker processes started for the
+    stage; else a running Dask scheduler's address, e.g. ``tcp://10.0.0.5:8786``."""
+
+    address: str | None = None
+    #: Threads of each worker of a ``local:N`` cluster (a task itself uses ``extract.threads`` torch threads).
+    threads_per_worker: int = Field(default=1, ge=1)
 
 
 class ClusterGalleryConfig(StrictModel):
@@ -279,6 +292,7 @@ class FilterRunConfig(StrictModel):
     image_review: ImageReviewConfig = ImageReviewConfig()
     dedup: DedupConfig = DedupConfig()
     review: ReviewConfig = ReviewConfig()
+    engine: EngineConfig = EngineConfig()
 
     @model_validator(mode="after")
     def _simulated_needs_truth(self):

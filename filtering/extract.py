@@ -28,8 +28,9 @@ from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.util.fileio import atomic_path, atomic_write_json
-from filtering.config import ExtractConfig
+from filtering.config import EngineConfig, ExtractConfig
 from filtering.embed_model import build_trunk, eval_transform, grid_features
+from filtering.engine import run_shards
 from filtering.items import Item, load_crop
 from training.weights import WeightsError, apply_state_dict, load_torch_file
 
@@ -103,17 +104,37 @@ def _embed_shard(trunk: torch.nn.Module, images_dir: Path, items: list[Item], co
     return array, {"rows": rows, "sizes_wh": sizes, "failures": failures}
 
 
+_MODELS: dict[tuple[str, float], tuple[torch.nn.Module, dict]] = {}
+
+
+def _cached_model(model_path: str | os.PathLike) -> tuple[torch.nn.Module, dict]:
+    """:func:`load_embedding_model`, once per process and file version (the engine's workers run many shards)."""
+    key = (str(model_path), os.stat(model_path).st_mtime)
+    if key not in _MODELS:
+        _MODELS.clear()
+        _MODELS[key] = load_embedding_model(model_path)
+    return _MODELS[key]
+
+
+def embed_shard_task(model_path: str, images_dir: str, items: list[Item], config: ExtractConfig,
+                     resolution_px: int) -> tuple[np.ndarray, dict]:
+    """One shard's embeddings and record, wherever it runs (:mod:`filtering.engine`)."""
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    return _embed_shard(_cached_model(model_path)[0], Path(images_dir), items, config, resolution_px)
+
+
 def extract_embeddings(model_path: str | os.PathLike, images_dir: str | os.PathLike, items: list[Item],
                        out_dir: str | os.PathLike, config: ExtractConfig = ExtractConfig(), progress: bool = True,
-                       max_shards_this_call: int | None = None) -> Path | None:
-    """Embed ``items``; returns the manifest path, or None when this rank is not 0 or ``max_shards_this_call``
-    stopped early (call again to go on)."""
+                       max_shards_this_call: int | None = None, engine: EngineConfig = EngineConfig()) -> Path | None:
+    """Embed ``items``, a task per shard on ``engine`` (:mod:`filtering.engine`); returns the manifest path, or None
+    when this rank is not 0 or ``max_shards_this_call`` stopped early (call again to go on)."""
     out_dir = Path(out_dir)
     images_dir = Path(images_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if config.threads:
         torch.set_num_threads(config.threads)
-    trunk, model_meta = load_embedding_model(model_path)
+    _, model_meta = _cached_model(model_path)
     resolution_px = config.resolution_px or model_meta["resolution_px"]
     items_digest = hashlib.sha256(json.dumps([i.to_dict() for i in items]).encode()).hexdigest()[:16]
     meta = {"model_fingerprint": model_meta["fingerprint"], "trunk": model_meta["trunk"],
@@ -127,20 +148,22 @@ def extract_embeddings(model_path: str | os.PathLike, images_dir: str | os.PathL
     num_shards = max(1, -(-len(items) // config.shard_size))
     mine = [k for k in range(num_shards) if k % world == rank]
     todo = [k for k in mine if not _shard_paths(out_dir, k)[1].exists()]
-    done_now = 0
+    if max_shards_this_call is not None:
+        todo = todo[:max_shards_this_call]
     with progress_bar(total=len(mine), initial=len(mine) - len(todo), desc=f"embed (rank {rank})", unit="shard",
-              disable=not progress) as bar:
-        for shard in todo:
-            if max_shards_this_call is not None and done_now >= max_shards_this_call:
-                return None
-            shard_items = items[shard * config.shard_size:(shard + 1) * config.shard_size]
-            array, info = _embed_shard(trunk, images_dir, shard_items, config, resolution_px)
+                      disable=not progress) as bar:
+        def write_shard(shard: int, result: tuple[np.ndarray, dict]) -> None:
             npy_path, json_path = _shard_paths(out_dir, shard)
             with atomic_path(npy_path) as tmp:
-                np.save(tmp, array)
-            atomic_write_json(json_path, info)  # written last: its presence marks the shard complete
-            done_now += 1
+                np.save(tmp, result[0])
+            atomic_write_json(json_path, result[1])  # written last: its presence marks the shard complete
             bar.update(1)
+
+        tasks = [(k, (str(model_path), str(images_dir), items[k * config.shard_size:(k + 1) * config.shard_size],
+                      config, resolution_px)) for k in todo]
+        run_shards(engine.address, embed_shard_task, tasks, write_shard, "embed", engine.threads_per_worker)
+    if any(not _shard_paths(out_dir, k)[1].exists() for k in mine):
+        return None  # max_shards_this_call stopped early
     if rank != 0:
         return None
     while not all(_shard_paths(out_dir, k)[1].exists() for k in range(num_shards)):

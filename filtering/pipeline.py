@@ -61,11 +61,11 @@ def stage_embed(config: FilterRunConfig, progress: bool = True) -> Path:
         model_path = train_embedding(config.embed, config.input.images_dir, items, paths.train,
                                      bbox_margin=config.extract.bbox_margin, progress=progress)
     manifest_path = extract_embeddings(model_path, config.input.images_dir, items, paths.features, config.extract,
-                                       progress=progress)
+                                       progress=progress, engine=config.engine)
     if manifest_path is not None and _embeds_whole_images_too(config, items):
         whole_items = [Item(item.row, item.file_name) for item in items]
         extract_embeddings(model_path, config.input.images_dir, whole_items, paths.features_whole, config.extract,
-                           progress=progress)
+                           progress=progress, engine=config.engine)
     return manifest_path
 
 
@@ -185,7 +185,8 @@ def stage_signals(config: FilterRunConfig, progress: bool = True) -> dict:
 
     paths = Paths(config.work_dir)
     _, manifest = load_embeddings(paths.features)
-    return compute_signals(config.input.images_dir, manifest["entries"], paths.signals, progress=progress)
+    return compute_signals(config.input.images_dir, manifest["entries"], paths.signals, progress=progress,
+                           chunk_files=config.extract.shard_size, engine=config.engine)
 
 
 def image_signals(config: FilterRunConfig) -> tuple[dict, dict[str, np.ndarray]]:

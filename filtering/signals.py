@@ -45,6 +45,8 @@ from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.errors import ImageLoadError
 from amateur_drawings.util.fileio import atomic_path, atomic_write_json
 from amateur_drawings.images.load import load_image
+from filtering.config import EngineConfig
+from filtering.engine import run_shards
 
 logger = logging.getLogger(__name__)
 
@@ -229,13 +231,16 @@ def _empty_arrays(count: int) -> dict[str, np.ndarray]:
             "quality": np.full(count, -np.inf, np.float32)}
 
 
-def _signals_of_files(images_dir: str | os.PathLike, names: list[str], progress_bar) -> tuple[dict, list, list]:
-    """The arrays of ``names`` (one row per file), their SHA-256 (None: unreadable) and the failures."""
+def signals_of_files(images_dir: str | os.PathLike, names: list[str],
+                     bar=None) -> tuple[dict[str, np.ndarray], list[str | None], list[dict]]:
+    """The arrays of ``names`` (one row per file), their SHA-256 (None: unreadable) and the failures: one chunk's
+    task, wherever it runs (:mod:`filtering.engine`); ``bar`` is advanced per file when given."""
     arrays = _empty_arrays(len(names))
     sha: list[str | None] = []
     failures = []
     for index, name in enumerate(names):
-        progress_bar.update(1)
+        if bar is not None:
+            bar.update(1)
         path = Path(images_dir) / name
         try:
             rgb = load_image(path)
@@ -260,15 +265,18 @@ def _signals_of_files(images_dir: str | os.PathLike, names: list[str], progress_
 
 def compute_signals(images_dir: str | os.PathLike, entries: list[dict], out_dir: str | os.PathLike,
                     progress: bool = True, chunk_files: int = 2048,
-                    max_chunks_this_call: int | None = None) -> dict | None:
+                    max_chunks_this_call: int | None = None, engine: EngineConfig | None = None) -> dict | None:
     """Signals of every manifest entry's file (once per file), written to ``out_dir`` (``signals.json`` with the
     per-row ``sha256`` and failures, one ``.npy`` per array of :data:`ARRAYS`, rows in manifest order). A folder
     that already holds the signals of these entries is reused.
 
-    Files are done ``chunk_files`` at a time, each chunk saved under ``out_dir/parts/`` as it is finished, so an
-    interrupted run goes on where it stopped; ``max_chunks_this_call`` stops after that many new chunks (returns
-    None: call again)."""
+    Files are done ``chunk_files`` at a time, a task per chunk on ``engine`` (:mod:`filtering.engine`; default:
+    this process), each chunk saved under ``out_dir/parts/`` as it is finished, so an interrupted run goes on
+    where it stopped; ``max_chunks_this_call`` stops after that many new chunks (returns None: call again). The
+    arrays are then assembled chunk by chunk into memory-mapped ``.npy`` files: memory is bounded by a chunk
+    (about 13 KB a file, most of it ORB key points), not by the number of files."""
     out_dir = Path(out_dir)
+    engine = engine or EngineConfig()
     files = [entry["file_name"] for entry in entries]
     digest = hashlib.sha256(json.dumps([str(images_dir), files, ROTATIONS_DEG, CENTRE_CROP, TIGHT_CROP,
                                         STATISTIC_NAMES, ORB_FEATURES, chunk_files,
@@ -280,43 +288,64 @@ def compute_signals(images_dir: str | os.PathLike, entries: list[dict], out_dir:
     parts = out_dir / "parts"
     parts.mkdir(parents=True, exist_ok=True)
     chunks = [unique[start:start + chunk_files] for start in range(0, len(unique), chunk_files)]
-    done_now = 0
-    with progress_bar(total=len(unique), desc="signals", unit="img", disable=not progress) as bar:
-        for number, names in enumerate(chunks):
-            info_path = parts / f"{digest}_{number:05d}.json"
-            if info_path.exists():
-                bar.update(len(names))
-                continue
-            if max_chunks_this_call is not None and done_now >= max_chunks_this_call:
-                return None
-            arrays, sha, failures = _signals_of_files(images_dir, names, bar)
+    todo = [number for number in range(len(chunks)) if not (parts / f"{digest}_{number:05d}.json").exists()]
+    if max_chunks_this_call is not None and len(todo) > max_chunks_this_call:
+        todo = todo[:max_chunks_this_call]
+        stopped_early = True
+    else:
+        stopped_early = False
+    with progress_bar(total=len(unique), initial=len(unique) - sum(len(chunks[n]) for n in todo), desc="signals",
+                      unit="img", disable=not progress) as bar:
+        def write_part(number: int, result: tuple[dict, list, list]) -> None:
+            arrays, sha, failures = result
             with atomic_path(parts / f"{digest}_{number:05d}.npz") as tmp:
                 with open(tmp, "wb") as handle:
                     np.savez(handle, **arrays)
-            atomic_write_json(info_path, {"files": names, "sha256": sha, "failures": failures})  # marks it done
-            done_now += 1
-    arrays = _empty_arrays(len(files))
-    position = {name: row for row, name in enumerate(unique)}
-    per_file = _empty_arrays(len(unique))
+            atomic_write_json(parts / f"{digest}_{number:05d}.json",
+                              {"files": chunks[number], "sha256": sha, "failures": failures})  # marks it done
+            if engine.address is not None:
+                bar.update(len(chunks[number]))
+
+        local_bar = bar if engine.address is None else None
+        tasks = [(number, (str(images_dir), chunks[number], local_bar)) for number in todo]
+        run_shards(engine.address, signals_of_files, tasks, write_part, "signals", engine.threads_per_worker)
+    if stopped_early:
+        return None
+    return _assemble(out_dir, parts, digest, files, unique, chunks, chunk_files)
+
+
+def _assemble(out_dir: Path, parts: Path, digest: str, files: list[str], unique: list[str],
+              chunks: list[list[str]], chunk_files: int) -> dict:
+    """The finished chunks as one ``.npy`` per array in manifest order, written through memory maps chunk by
+    chunk; then ``signals.json`` (last: it marks the signals complete) and the parts are deleted."""
+    position = {name: number for number, name in enumerate(unique)}
+    file_of_row = np.array([position[name] for name in files], np.int64)
+    order = np.argsort(file_of_row, kind="stable")  # rows grouped by file, so each chunk's rows are one range
+    template = _empty_arrays(0)
+    targets = {}
+    for key, empty in template.items():
+        tmp = out_dir / f".{key}.npy.partial"
+        targets[key] = (tmp, np.lib.format.open_memmap(tmp, mode="w+", dtype=empty.dtype,
+                                                       shape=(len(files), *empty.shape[1:])))
     sha_of_file: list[str | None] = []
     failures = []
     for number, names in enumerate(chunks):
         with open(parts / f"{digest}_{number:05d}.json", encoding="utf-8") as handle:
             info = json.load(handle)
+        start = number * chunk_files
+        low, high = np.searchsorted(file_of_row[order], [start, start + len(names)])
+        rows = order[low:high]
         with np.load(parts / f"{digest}_{number:05d}.npz") as part:
-            start = number * chunk_files
-            for key in per_file:
-                per_file[key][start:start + len(names)] = part[key]
+            for key, (_, target) in targets.items():
+                target[rows] = part[key][file_of_row[rows] - start]
         sha_of_file += info["sha256"]
         failures += info["failures"]
-    rows_of_files = np.array([position[name] for name in files], np.int64)
-    for key in arrays:
-        arrays[key] = per_file[key][rows_of_files]
-    for key, array in arrays.items():
-        with atomic_path(out_dir / f"{key}.npy") as tmp:
-            np.save(tmp, array)
-    record = {"signals_id": digest, "num_rows": len(files), "rotations_deg": list(ROTATIONS_DEG),
-              "centre_crop": CENTRE_CROP, "tight_crop": TIGHT_CROP, "statistic_names": list(STATISTIC_NAMES),
+    for key, (tmp, target) in targets.items():
+        target.flush()
+        del target
+        os.replace(tmp, out_dir / f"{key}.npy")
+    record = {"signals_id": digest, "num_rows": len(files), "chunk_files": chunk_files,
+              "rotations_deg": list(ROTATIONS_DEG), "centre_crop": CENTRE_CROP, "tight_crop": TIGHT_CROP, "statistic_names": list(STATISTIC_NAMES),
               "sha256": [sha_of_file[position[name]] for name in files], "failures": failures}
     atomic_write_json(out_dir / SIGNALS_FILE, record)
     for path in parts.glob(f"{digest}_*"):
@@ -325,14 +354,15 @@ def compute_signals(images_dir: str | os.PathLike, entries: list[dict], out_dir:
 
 
 def load_signals(out_dir: str | os.PathLike, required: bool = True) -> tuple[dict, dict[str, np.ndarray]] | None:
-    """``signals.json``'s record and the arrays (:data:`ARRAYS`); None when absent and not ``required``."""
+    """``signals.json``'s record and the arrays (:data:`ARRAYS`, memory-mapped read-only: rows are read from disk
+    as they are indexed); None when absent and not ``required``."""
     from filtering.config import read_stage_record
 
     out_dir = Path(out_dir)
     record = read_stage_record(out_dir / SIGNALS_FILE, "no image signals here; run the signals stage first", required)
     if record is None:
         return None
-    return record, {key: np.load(out_dir / f"{key}.npy") for key in ARRAYS}
+    return record, {key: np.load(out_dir / f"{key}.npy", mmap_mode="r") for key in ARRAYS}
 
 
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.uint8)
