@@ -6,6 +6,13 @@ from amateur_drawings.errors import ImageLoadError
 from amateur_drawings.images.load import load_image
 from amateur_drawings.synth.uploads import (DUPLICATE_TRANSFORMS, OUT_OF_DOMAIN_KINDS, load_truth, plan_stream,
                                             stream_mix)
+from tiny_curation import write_tiny_stream
+
+
+@pytest.fixture(scope="module")
+def tiny_stream(tmp_path_factory):
+    """24 uploads at 64 px, 2 of them truncated (the curation tests' stream, written here)."""
+    return write_tiny_stream(tmp_path_factory.mktemp("stream"), 24, num_unreadable=2)
 
 
 def test_plan_has_the_requested_mix_and_consistent_duplicate_groups():
