@@ -165,8 +165,9 @@ class ClusterConfig(StrictModel):
 
 #: The near-duplicate rule calibrated on a labelled stream (clauses OR-ed, bounds in a clause AND-ed;
 #: :func:`filtering.dedup.rule_matches`): `amateur-drawings filter stream runs/calib --num 1000 --seed 0`, `filter run
-#: configs/filter/stream_cpu.yaml` on it, then `python -m filtering.calibrate` (README, "Curating a new drawing
-#: dataset") at target precision 0.995: precision 1.0, recall 0.964 of the 168 true pairs among that stream's drawings.
+#: configs/filter/stream_cpu.yaml` on it, then `python -m filtering.calibrate` (docs/curation.md,
+#: "Calibrating the near-duplicate rule") at target precision 0.995: precision 1.0, recall 0.964 of the 168 true pairs
+#: among that stream's drawings.
 CALIBRATED_RULE: tuple[dict[str, float], ...] = (
     {"same_file_min": 1.0}, {"matches_min": 15.0}, {"matches_min": 8.0, "phash_max": 8.0})
 

@@ -1,6 +1,7 @@
-"""The README's four user stories, run as written: each ```bash block under a ``<!-- story: NAME -->`` marker is
-executed line by line in a fresh folder laid out like the repository (``configs/`` in place, nothing beside it),
-with only the scale shrunk by the ``--set`` overrides below. A story whose commands stop working fails here."""
+"""The four user stories of docs/getting_started.md, run as written: each ```bash block under a
+``<!-- story: NAME -->`` marker is executed line by line in a fresh folder laid out like the repository
+(``configs/`` in place, nothing beside it), with only the scale shrunk by the ``--set`` overrides below. A story
+whose commands stop working fails here."""
 
 from __future__ import annotations
 
@@ -14,9 +15,10 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+STORIES_PAGE = "docs/getting_started.md"
 TINY_TRAINING = "['schedule.max_iterations=2', 'evaluation.interval_iterations=2', 'checkpoint.interval_iterations=2']"
 
-#: (command prefix, extra arguments) appended to the README's commands to make them tiny; nothing else changes.
+#: (command prefix, extra arguments) appended to the stories' commands to make them tiny; nothing else changes.
 SHRINK: dict[str, list[tuple[str, str]]] = {
     "reproduce": [
         ("amateur-drawings sweep configs/sweep/synthetic_cpu.yaml",
@@ -41,9 +43,9 @@ SHRINK: dict[str, list[tuple[str, str]]] = {
 
 def story_commands(name: str) -> list[str]:
     """The commands of one story's block, continuation lines joined, a heredoc kept whole with its body."""
-    text = (REPO / "README.md").read_text(encoding="utf-8")
+    text = (REPO / STORIES_PAGE).read_text(encoding="utf-8")
     match = re.search(rf"<!-- story: {re.escape(name)} -->\s*```bash\n(.*?)```", text, re.S)
-    assert match, f"README.md has no story block {name!r}"
+    assert match, f"{STORIES_PAGE} has no story block {name!r}"
     commands: list[str] = []
     lines = iter(match.group(1).splitlines())
     for line in lines:

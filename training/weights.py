@@ -1,7 +1,7 @@
 """Pretrained weights from local files only: a state-dict file, its checksum, and loading it with a clear report.
 
 Nothing here downloads. A :class:`WeightsFile` names a torchvision state-dict ``.pth`` on disk (the file
-torchvision's ``weights=...`` would have fetched; see the README, "Where the weights come from") and optionally its
+torchvision's ``weights=...`` would have fetched; see docs/training.md, "Pretrained weights") and optionally its
 SHA-256. ``sha256`` may be the full 64 hex digits or a prefix of at least 8: torchvision's file names end in the
 first 8 hex digits of the file's SHA-256 (``resnet50-0676ba61.pth``), which is what ``torch.hub``'s ``check_hash``
 verifies, so the published name alone gives a usable check. A relative ``path`` is relative to the working

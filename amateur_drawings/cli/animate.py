@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     # when NumPy loads, which in this command happens below).
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     # One bounded job whose imports and frames make no garbage cycles worth collecting: the collector's passes over
-    # the imported modules' objects were 7% of the command's CPU samples (perf; README, "Animating a drawing").
+    # the imported modules' objects were 7% of the command's CPU samples (perf; docs/results/animation.md).
     collecting = gc.isenabled()
     gc.disable()
     try:

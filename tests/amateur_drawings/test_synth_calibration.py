@@ -1,7 +1,7 @@
 """The default generator's figures are proportioned like the real characters it was tuned on (char1, char2).
 
 Measured on figure plans (keypoints before any ink), so that the check is fast; `data compare` does the same on
-rendered sets (README, "Comparing to real drawings").
+rendered sets (docs/results/synthetic_data.md).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def test_default_figures_match_the_tuning_characters(sample_data_dir):
 
 def test_long_limbed_figures_do_not_match(sample_data_dir):
     """The check can fail: with the old schema mix and limbs about as long as before the calibration (limbs
-    1.4-2x too long, README), the medians are far off."""
+    1.4-2x too long, docs/results/synthetic_data.md), the medians are far off."""
     folders = [sample_data_dir / "characters" / name for name in ("char1", "char2")]
     real = measure(CocoDataset.from_dict(characters_to_coco(folders)))
     old = FigureConfig(schema_weights={"tadpole": 0.2, "transitional": 0.1, "conventional": 0.7},
