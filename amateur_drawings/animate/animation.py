@@ -136,6 +136,7 @@ def animate(
     camera: str = "auto",
     sinks=None,
     keep_frames: bool = True,
+    rig_rules: str | None = None,
 ) -> Clip:
     """Render ``motion`` on ``rigged`` at ``fps`` (frames resampled from the capture rate, so speed is kept).
 
@@ -147,6 +148,8 @@ def animate(
     as the figure.
     ``sinks``: see :func:`animate_to` (which writes the outputs while rendering); with sinks, ``keep_frames=False``
     returns a clip without its ``frames`` (drawn into a few reused buffers while they are encoded).
+    ``rig_rules``: "reference" (AnimatedDrawings' poses and root motion) or "drawn" (ours); default: the retarget
+    config's format's (see :func:`~amateur_drawings.animate.retarget.retarget`).
     """
     if not keep_frames and sinks is None:
         raise AnimationError("animate: keep_frames=False needs sinks (the frames would be lost)")
@@ -156,7 +159,8 @@ def animate(
     indices = resample_indices(len(prepared.positions), prepared.frame_time_s, fps, max_frames)
     modes = ["twisted", "single"] if projection == "compare" else [projection]
     skeleton = rigged.character.skeleton
-    results = [retarget(prepared, skeleton, mode, facing, indices) for mode in modes]  # type: ignore[arg-type]
+    results = [retarget(prepared, skeleton, mode, facing, indices, rig_rules)  # type: ignore[arg-type]
+               for mode in modes]
     vertex_sets = [rigged.deform(result.joint_positions) for result in results]
     if camera not in ("auto", "fixed", "follow"):
         raise AnimationError(f"camera must be 'auto', 'fixed' or 'follow', got {camera!r}")

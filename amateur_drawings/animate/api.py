@@ -72,6 +72,7 @@ def animate_character(
     camera: str = "auto",
     background: np.ndarray | None = None,
     timings_s: dict[str, float] | None = None,
+    rig_rules: str | None = None,
 ) -> AnimationResult:
     """Rig ``character``, animate it with ``motion`` (a built-in name, a BVH path or a parsed motion) and write
     each of ``outputs`` (``.gif`` transparent, ``.mp4`` over ``background`` or white). Options as
@@ -89,12 +90,14 @@ def animate_character(
     timings["rig (mesh, ARAP set-up)"] = time.perf_counter() - start
     clip, written = animate_to(rigged, motion, outputs, background, timings_s=timings, fps=fps,
                                projection=projection, facing=facing, retarget_config=retarget_config,
-                               max_frames=max_frames, max_size_px=max_size_px, camera=camera, keep_frames=False)
+                               max_frames=max_frames, max_size_px=max_size_px, camera=camera, keep_frames=False,
+                               rig_rules=rig_rules)
     first = clip.retargeted[0]
     return AnimationResult(
         outputs=written, timings_s=timings, frames=clip.num_frames, fps=clip.fps,
         size_wh=(int(clip.size_wh[0]), int(clip.size_wh[1])), vertices=rigged.mesh.num_vertices,
         planes=dict(first.planes), facing=str(first.facing), camera=clip.camera, character=character,
+        extra={"rig_rules": first.rig_rules},
     )
 
 

@@ -71,7 +71,7 @@ def load_character(folder: str | os.PathLike) -> Character:
     width, height = config["width"], config["height"]
     if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (width, height)):
         raise CharacterError(f"{config_path}: width and height must be positive integers, got {width!r}, {height!r}")
-    skeleton = _skeleton_from_config(config["skeleton"], config_path)
+    skeleton = skeleton_from_config(config["skeleton"], config_path)
 
     try:
         texture = load_image(folder / TEXTURE_FILE, mode="RGBA")
@@ -90,7 +90,9 @@ def load_character(folder: str | os.PathLike) -> Character:
     return Character(texture=texture, mask=figure, skeleton=skeleton, name=folder.name)
 
 
-def _skeleton_from_config(entries: object, source: Path) -> Skeleton:
+def skeleton_from_config(entries: object, source: str | os.PathLike) -> Skeleton:
+    """The skeleton of a ``char_cfg.yaml``'s ``skeleton`` list (``{name, parent, loc}`` rows, any order, one
+    ``root``); :class:`CharacterError` naming ``source`` and the row otherwise."""
     if not isinstance(entries, list) or not entries:
         raise CharacterError(f"{source}: skeleton must be a non-empty list of {{name, parent, loc}}")
     rows = []

@@ -168,6 +168,9 @@ class MvcConfig(StrictModel):
     scene: SceneSection
     view: ViewSection = ViewSection()
     controller: ControllerSection = ControllerSection()
+    #: Ours (the reference reads only the three sections, so the file stays the reference's): the rules the scene's
+    #: characters are posed by (retarget.RigRules); None: "reference".
+    rig_rules: Literal["reference", "drawn"] | None = None
 
     def output_path(self) -> str | None:
         """The video the reference would write: only ``video_render`` scenes write one."""

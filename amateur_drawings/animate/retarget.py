@@ -46,6 +46,11 @@ CONFIG_DIR = Path(__file__).with_name("configs")
 
 Projection = Literal["twisted", "single"]
 Facing = Literal["auto", "left", "right"]
+#: How BVH orientations pose the rig and move its root (see :func:`retarget`): "reference", AnimatedDrawings' rules
+#: step for step; "drawn", this project's (shared limbs keep the drawing's fan, a mapped bone takes exactly its BVH
+#: orientation, lateral root motion along the actor's own lateral axis, profile drawings move the way they face).
+RigRules = Literal["reference", "drawn"]
+RIG_RULES = ("reference", "drawn")
 Plane = Literal["frontal", "sagittal"]
 #: BVH joints of one limb, root first (shoulder, elbow, wrist).
 LimbChain = Annotated[tuple[str, ...], Field(min_length=2)]
@@ -85,6 +90,9 @@ class RetargetConfig(StrictModel):
     char_bodypart_groups: tuple[CharBodypartGroup, ...] | None = None
     bone_planes: dict[str, Literal["trunk", "arms", "legs", "girdle"]] | None = None
     char_root_chains: tuple[Annotated[tuple[str, ...], Field(min_length=2)], ...] | None = None
+    #: How the orientations pose the rig (:data:`RigRules`); our format's default is "drawn", the reference's files
+    #: always get "reference" (both overridden by ``animate --rig-rules``).
+    rig_rules: RigRules = "drawn"
 
 
 def load_retarget_config(path: str | os.PathLike) -> RetargetConfig:
@@ -305,6 +313,8 @@ class RetargetPlan:
     #: BVH joint whose path is the root motion; None: the BVH's root.
     root_joint: str | None = None
     source: str = "<plan>"
+    #: The rules :func:`retarget` poses the rig by when it is not told (:data:`RigRules`): the format's own.
+    rig_rules: RigRules = "drawn"
 
     def bvh_joints(self) -> set[str]:
         joints = {name for pair in self.bones.values() for name in pair}
@@ -376,6 +386,7 @@ def plan_from_config(config: RetargetConfig) -> RetargetPlan:
         root_char_chains=tuple(tuple(chain) for chain in char_chains),
         root_group="legs", forward_pairs=(tuple(config.shoulders), tuple(config.hips)),  # type: ignore[arg-type]
         bone_groups=bone_groups, up=config.up_axis, root_joint=config.root, source=config.name,
+        rig_rules=config.rig_rules,
     )
 
 
@@ -395,7 +406,7 @@ def plan_from_reference(config, source: str, forward_pairs=()) -> RetargetPlan:
         forward_pairs=tuple((a, b) for a, b in forward_pairs),
         runtime_checks=tuple(tuple(check) for check in config.char_runtime_checks),  # type: ignore[misc]
         start_location=tuple(float(v) for v in config.char_starting_location),  # type: ignore[arg-type]
-        source=source,
+        source=source, rig_rules="reference",
     )
 
 
@@ -450,6 +461,10 @@ class PreparedMotion:
     config: RetargetPlan
     motion: BvhMotion
     up: str
+    #: ``(F,)`` the root's lateral path as the reference sums it for a frontal root plane: each step projected on
+    #: ``(-f_z, 0, -f_x)`` for that frame's forward vector ``f``, in the clip turned once so that its first frame
+    #: faces +X (lateral only while the actor keeps facing that way; see :func:`retarget`'s ``rig_rules``).
+    reference_lateral: np.ndarray | None = None
 
     def joints(self, names) -> np.ndarray:
         return np.asarray([self.motion.joint_index(name) for name in names], dtype=np.int64)
@@ -511,21 +526,25 @@ def prepare_motion(motion: BvhMotion, config: RetargetConfig | RetargetPlan,
         raise AnimationError(f"{motion.source}: the forward_perp_joint_vectors joints line up vertically in a frame; "
                              "no forward direction")
     forward /= length[:, None]
-    cos, sin = forward[:, 0], forward[:, 2]
-
-    def turn(points: np.ndarray) -> np.ndarray:  # about +Y so that forward -> +X, per frame
+    def turn(points: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:  # about +Y, per frame
         c, s = (cos, sin) if points.ndim == 2 else (cos[:, None], sin[:, None])
         x, z = points[..., 0], points[..., 2]
         return np.stack([c * x + s * z, points[..., 1], -s * x + c * z], axis=-1)
 
-    positions = turn(positions)
+    facing = (forward[:, 0], forward[:, 2])  # turns each frame's forward to +X
+    positions = turn(positions, *facing)
     step = np.diff(root, axis=0, prepend=root[:1])
-    root_path = np.cumsum(turn(step), axis=0)
+    root_path = np.cumsum(turn(step, *facing), axis=0)
+    # The reference turns the clip once, by its first frame's forward vector, and takes each frame's forward there.
+    once = (np.full(len(forward), forward[0, 0]), np.full(len(forward), forward[0, 2]))
+    forward_once, step_once = turn(forward, *once), turn(step, *once)
+    reference_lateral = np.cumsum(-forward_once[:, 2] * step_once[:, 0] - forward_once[:, 0] * step_once[:, 2])
     first = positions[0]
     chain_length = float(sum(np.linalg.norm(first[index(b)] - first[index(a)])
                              for chain in plan.root_bvh_chains for a, b in zip(chain, chain[1:])))
     return PreparedMotion(positions=positions, root_path=root_path, chain_length=chain_length,
-                          frame_time_s=motion.frame_time_s, config=plan, motion=motion, up=up)
+                          frame_time_s=motion.frame_time_s, config=plan, motion=motion, up=up,
+                          reference_lateral=reference_lateral)
 
 
 def choose_plane(clouds: Sequence[np.ndarray]) -> Plane:
@@ -650,6 +669,8 @@ class Retargeted:
     root_offset: np.ndarray | None = None
     #: Character joints the runtime checks unmapped (e.g. a tadpole figure's neck).
     unmapped: tuple[str, ...] = ()
+    #: The rules the rig was posed by (:data:`RigRules`).
+    rig_rules: str = "drawn"
 
 
 def check_character(plan: RetargetPlan, skeleton: Skeleton) -> None:
@@ -684,17 +705,34 @@ def retarget(
     projection: Projection = "twisted",
     facing: Facing = "auto",
     frame_indices: np.ndarray | None = None,
+    rig_rules: RigRules | None = None,
 ) -> Retargeted:
     """Pose ``skeleton`` by ``prepared`` for ``frame_indices`` (default: every frame).
 
-    A mapped bone takes the global 2D orientation of its BVH segment projected on its group's plane and keeps the
-    drawing's length; an unmapped bone turns with its parent joint (which turns with that joint's first mapped child
-    bone), as a child of the reference's rig joints does. The root moves by the BVH root's path projected on the
-    root group's plane, scaled by the ratio of the root-offset chains' lengths."""
+    Every mapped bone's BVH segment is projected on its group's plane; bones keep the drawing's lengths; the root
+    moves by the BVH root's path on the root group's plane, scaled by the ratio of the root-offset chains' lengths.
+    ``rig_rules`` (default: the plan's, i.e. its format's) says how those orientations pose the rig:
+
+    * ``"drawn"``: a mapped bone takes exactly its segment's orientation, plus, where several bones share one
+      segment (six arms on two), its drawn angle from their mean; an unmapped bone turns with its parent joint, which
+      turns with its first mapped child bone. Lateral root motion on a frontal plane follows the actor's own lateral
+      axis; ``facing="auto"`` moves a profile drawing the way it faces.
+    * ``"reference"``: AnimatedDrawings' rig (``AnimatedDrawingRig._set_global_orientations``) step for step: a
+      mapped bone's turn from the drawing is written as its parent joint's local rotation, less the parent's own
+      turn when the parent's bone is mapped too (so an unmapped parent's inherited turn is added: upper arms under
+      the unmapped shoulders also take the neck's turn), the last mapped child listed winning; shared segments give
+      their bones one orientation; lateral root motion is the reference's sum (:attr:`PreparedMotion.reference_lateral`);
+      ``facing="auto"`` moves right."""
     plan = prepared.config
+    rules = rig_rules or plan.rig_rules
+    if rules not in RIG_RULES:
+        raise AnimationError(f"rig rules must be {' or '.join(map(repr, RIG_RULES))}, got {rules!r}")
     check_character(plan, skeleton)
     planes = choose_planes(prepared, projection)
-    direction = facing_of(skeleton) if facing == "auto" else facing
+    if facing == "auto":
+        direction = "right" if rules == "reference" else facing_of(skeleton)
+    else:
+        direction = facing
     if direction not in ("left", "right"):
         raise AnimationError(f"facing must be 'auto', 'left' or 'right', got {facing!r}")
     sign = 1.0 if direction == "right" else -1.0
@@ -705,12 +743,15 @@ def retarget(
     bones = {name: pair for name, pair in plan.bones.items() if name not in unmapped}
 
     rest = skeleton.positions
-    fan = fan_offsets(bones, skeleton)
+    fan = fan_offsets(bones, skeleton) if rules == "drawn" else {}
     char_length = sum(float(np.linalg.norm(skeleton.position(b) - skeleton.position(a)))
                       for chain in plan.root_char_chains for a, b in zip(chain, chain[1:]))
     scale = char_length / max(prepared.chain_length, 1e-9)
     path = prepared.root_path[frames] - prepared.root_path[frames[:1]]
     root_offset = project(path, planes[plan.root_group], sign) * scale
+    if rules == "reference" and planes[plan.root_group] == "frontal" and prepared.reference_lateral is not None:
+        lateral = prepared.reference_lateral[frames] - prepared.reference_lateral[frames[:1]]
+        root_offset[:, 0] = sign * lateral * scale
     names = skeleton.names
     rest_angle = np.zeros(len(names))
     delta = np.zeros((num_frames, len(names)))  # each bone's turn from the drawing, per frame
@@ -728,6 +769,13 @@ def retarget(
         angle = np.arctan2(segment[:, 1], segment[:, 0]) + fan.get(name, 0.0)
         delta[:, child] = np.where(degenerate, 0.0, angle - rest_angle[child])
         mapped[child] = True
+    root_index = int(np.flatnonzero(skeleton.parents < 0)[0])
+    if rules == "reference":
+        out = _reference_rig(skeleton, delta, mapped, rest[root_index] + root_offset)
+        draw_order = _draw_order(prepared, skeleton, positions3d, planes, sign)
+        return Retargeted(joint_positions=out, draw_order=draw_order, frame_time_s=prepared.frame_time_s,
+                          planes=planes, facing=direction, root_offset=root_offset, unmapped=tuple(unmapped),
+                          rig_rules=rules)
     # A joint turns with its first mapped child bone, else with its parent joint.
     joint_turn = np.zeros((num_frames, len(names)))
     for joint in range(len(names)):
@@ -738,7 +786,6 @@ def retarget(
         elif parent >= 0:
             joint_turn[:, joint] = joint_turn[:, parent]
     out = np.zeros((num_frames, len(names), 2))
-    root_index = int(np.flatnonzero(skeleton.parents < 0)[0])
     out[:, root_index] = rest[root_index] + root_offset
     for child in range(len(names)):
         parent = int(skeleton.parents[child])
@@ -751,7 +798,35 @@ def retarget(
                                                    sin * vector[0] + cos * vector[1]], axis=1)
     draw_order = _draw_order(prepared, skeleton, positions3d, planes, sign)
     return Retargeted(joint_positions=out, draw_order=draw_order, frame_time_s=prepared.frame_time_s, planes=planes,
-                      facing=direction, root_offset=root_offset, unmapped=tuple(unmapped))
+                      facing=direction, root_offset=root_offset, unmapped=tuple(unmapped), rig_rules=rules)
+
+
+def _reference_rig(skeleton: Skeleton, turn: np.ndarray, mapped: np.ndarray, root: np.ndarray) -> np.ndarray:
+    """``(F, J, 2)`` joint positions by the reference's rig rule, from each bone's turn from the drawing ``(F, J)``
+    (mapped bones only) and the root's path ``(F, 2)``. Each joint carries a local rotation, zero unless a mapped
+    child bone writes it: the child's turn, less the joint's own turn when its bone is mapped (the last child in the
+    skeleton's order writes last); a joint's world rotation is the sum of its ancestors' and its own, and turns the
+    offsets of its children. Angles here are in screen axes (y down), the reference's mirrored: the rule is the
+    same."""
+    parents = skeleton.parents
+    local = np.zeros_like(turn)
+    for child in range(len(parents)):  # parents first, siblings in the file's order
+        parent = int(parents[child])
+        if parent >= 0 and mapped[child]:
+            local[:, parent] = turn[:, child] - (turn[:, parent] if mapped[parent] else 0.0)
+    world = np.zeros_like(turn)
+    out = np.zeros(turn.shape + (2,))
+    for joint in range(len(parents)):
+        parent = int(parents[joint])
+        if parent < 0:
+            world[:, joint], out[:, joint] = local[:, joint], root
+            continue
+        world[:, joint] = world[:, parent] + local[:, joint]
+        vector = skeleton.positions[joint] - skeleton.positions[parent]
+        cos, sin = np.cos(world[:, parent]), np.sin(world[:, parent])
+        out[:, joint] = out[:, parent] + np.stack([cos * vector[0] - sin * vector[1],
+                                                   sin * vector[0] + cos * vector[1]], axis=1)
+    return out
 
 
 def bone_segment(prepared: PreparedMotion, positions3d: np.ndarray, pair: tuple[str, str], plane: Plane,

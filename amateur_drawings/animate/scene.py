@@ -128,6 +128,20 @@ def project_to_window(points: np.ndarray, rotation: np.ndarray, position: np.nda
     return np.stack([(x_ndc + 1.0) / 2.0 * width, (1.0 - y_ndc) / 2.0 * height], axis=-1), depth > NEAR
 
 
+def character_to_window(points: np.ndarray, root_px: np.ndarray, unit_px: float, start: Sequence[float],
+                        view) -> tuple[np.ndarray, np.ndarray]:
+    """A character's texture-pixel points ``(..., 2)`` -> window pixels and whether each is in front of the near
+    plane: the reference's world (1 unit = ``unit_px``, the texture's longer side; y up; the drawn root ``root_px``
+    at ``start``, the retarget config's ``char_starting_location``) seen through the scene's camera (``view``: its
+    ``CAMERA_POS``, ``CAMERA_FWD`` and ``WINDOW_DIMENSIONS``)."""
+    start = np.asarray(start, dtype=np.float64)
+    world = np.concatenate([(points - root_px) * (1.0, -1.0) / unit_px + start[:2],
+                            np.full(points.shape[:-1] + (1,), start[2])], axis=-1)
+    rotation, position = camera_matrix(view.CAMERA_POS, view.CAMERA_FWD)
+    width, height = view.WINDOW_DIMENSIONS
+    return project_to_window(world, rotation, position, width, height)
+
+
 def _over(under: np.ndarray, layer: np.ndarray) -> np.ndarray:
     """Porter-Duff "over" of two RGBA uint8 frames (straight alpha), computed inside the layer's bounding box."""
     x, y, w, h = cv2.boundingRect(np.ascontiguousarray(layer[..., 3]))
@@ -191,10 +205,18 @@ class SceneClip:
     retargeted: list[Retargeted]
 
 
+def scene_rig_rules(scene: Scene, rig_rules: str | None = None) -> str:
+    """The rules a scene's characters are posed by: ``rig_rules`` when given, else the scene file's ``rig_rules``
+    key, else "reference" (a scene is the reference's format: its users expect the reference's animation)."""
+    return rig_rules or scene.config.rig_rules or "reference"
+
+
 def render_scene(scene: Scene, fps: float | None = None, max_frames: int | None = None,
-                 facing: str = "auto", for_gif: bool = False) -> SceneClip:
+                 facing: str = "auto", for_gif: bool = False, rig_rules: str | None = None) -> SceneClip:
     """Every frame of the scene as ``(H, W, 4)`` uint8 RGBA (alpha 0 where the clear colour is transparent), at
-    ``fps`` (default: the scene's rate; ``for_gif``: lowered to a rate a GIF plays)."""
+    ``fps`` (default: the scene's rate; ``for_gif``: lowered to a rate a GIF plays), posed by
+    :func:`scene_rig_rules`."""
+    rules = scene_rig_rules(scene, rig_rules)
     view = scene.config.view
     width, height = view.WINDOW_DIMENSIONS
     prepared = [prepare_motion(c.motion.bvh, c.plan, c.motion.settings) for c in scene.characters]
@@ -208,7 +230,6 @@ def render_scene(scene: Scene, fps: float | None = None, max_frames: int | None 
     count = max(len(resample_indices(len(p.positions), p.frame_time_s, fps)) for p in prepared)
     if max_frames is not None:
         count = min(count, int(max_frames))
-    rotation, position = camera_matrix(view.CAMERA_POS, view.CAMERA_FWD)
     background = None
     if scene.background is not None:
         background = cv2.resize(scene.background, (width, height), interpolation=cv2.INTER_AREA)
@@ -219,19 +240,14 @@ def render_scene(scene: Scene, fps: float | None = None, max_frames: int | None 
         times_s = np.arange(count) / fps
         indices = np.clip(np.round(times_s / prep.frame_time_s).astype(np.int64), 0, len(prep.positions) - 1)
         skeleton = character.rigged.character.skeleton
-        result = retarget(prep, skeleton, "twisted", facing, indices)  # type: ignore[arg-type]
+        result = retarget(prep, skeleton, "twisted", facing, indices, rig_rules=rules)  # type: ignore[arg-type]
         results.append(result)
         vertices = character.rigged.deform(result.joint_positions)
         root = skeleton.positions[int(np.flatnonzero(skeleton.parents < 0)[0])]
         unit = float(max(character.rigged.character.width, character.rigged.character.height))
-        start = np.asarray(character.plan.start_location, dtype=np.float64)
-        def to_window(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            world = np.concatenate([(points - root) * (1.0, -1.0) / unit + start[:2],
-                                    np.full(points.shape[:-1] + (1,), start[2])], axis=-1)
-            return project_to_window(world, rotation, position, width, height)
-
-        screen, visible = to_window(vertices)
-        joints_on_screen, _ = to_window(result.joint_positions)
+        screen, visible = character_to_window(vertices, root, unit, character.plan.start_location, view)
+        joints_on_screen, _ = character_to_window(result.joint_positions, root, unit, character.plan.start_location,
+                                                  view)
         frames = []
         for f in range(count):
             if not visible[f].all():
@@ -269,9 +285,11 @@ def scene_output(scene: Scene, outputs: Sequence[str | os.PathLike] | None) -> l
 
 
 def animate_scene(path: str | os.PathLike, outputs: Sequence[str | os.PathLike] | None = None, *,
-                  max_frames: int | None = None, facing: str = "auto", fps: float | None = None):
+                  max_frames: int | None = None, facing: str = "auto", fps: float | None = None,
+                  rig_rules: str | None = None):
     """Render an MVC scene to its output video (or ``outputs``); an
-    :class:`~amateur_drawings.animate.api.AnimationResult` with per-stage timings."""
+    :class:`~amateur_drawings.animate.api.AnimationResult` with per-stage timings. ``rig_rules``: see
+    :func:`scene_rig_rules` (default: the scene's key, else "reference")."""
     from amateur_drawings.animate.api import AnimationResult
 
     timings: dict[str, float] = {}
@@ -281,7 +299,7 @@ def animate_scene(path: str | os.PathLike, outputs: Sequence[str | os.PathLike] 
     paths = scene_output(scene, outputs)
     start = time.perf_counter()
     clip = render_scene(scene, fps=fps, max_frames=max_frames, facing=facing,
-                        for_gif=any(p.suffix.lower() == ".gif" for p in paths))
+                        for_gif=any(p.suffix.lower() == ".gif" for p in paths), rig_rules=rig_rules)
     timings["render (retarget, ARAP, draw)"] = time.perf_counter() - start
     written = []
     clear = tuple(int(round(255 * v)) for v in scene.config.view.CLEAR_COLOR[:3])
@@ -300,7 +318,7 @@ def animate_scene(path: str | os.PathLike, outputs: Sequence[str | os.PathLike] 
         size_wh=(int(clip.frames[0].shape[1]), int(clip.frames[0].shape[0])),
         vertices=sum(c.rigged.mesh.num_vertices for c in scene.characters), planes=dict(first.planes),
         facing=str(first.facing), camera="scene", character=scene.characters[0].rigged.character,
-        extra={"scene": str(scene.source),
+        extra={"scene": str(scene.source), "rig_rules": first.rig_rules,
                "characters": [{"character": str(c.character_cfg), "motion": str(c.motion_cfg),
                                "retarget": str(c.retarget_cfg), "planes": dict(r.planes),
                                "unmapped": list(r.unmapped)}

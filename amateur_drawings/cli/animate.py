@@ -51,7 +51,13 @@ def register(subparsers) -> None:
     parser.add_argument("--projection", choices=["twisted", "single", "compare"], default="twisted",
                         help="twisted perspective (default), one PCA plane, or both side by side")
     parser.add_argument("--facing", choices=["auto", "left", "right"], default="auto",
-                        help="direction the character moves (auto: the way the drawing faces; frontal -> right)")
+                        help="direction the character moves (auto: the way the drawing faces, frontal -> right; with "
+                             "--rig-rules reference always right, as the reference)")
+    parser.add_argument("--rig-rules", choices=["reference", "drawn"],
+                        help="how the motion poses the rig: reference (AnimatedDrawings' poses and root motion, step "
+                             "for step) or drawn (ours: shared limbs keep the drawing's fan, no inherited turns; "
+                             "profiles move the way they face). Default: reference for --scene and for the "
+                             "reference's retarget configs, drawn for ours")
     parser.add_argument("--fps", type=float, default=25.0, help="output frame rate (GIFs: 100/n, at most 50)")
     parser.add_argument("--max-frames", type=int, help="stop after this many output frames")
     parser.add_argument("--max-size", type=int, default=512, help="longest output side in pixels (default 512)")
@@ -91,6 +97,7 @@ def _run(args: argparse.Namespace) -> int:
         args.detector, args.pose = default_photo_models(args.detector, args.pose)
     outputs = args.out or [f"{Path(args.motion).stem}.gif"]
     options = dict(fps=args.fps, projection=args.projection, facing=args.facing, retarget_config=args.retarget,
+                   rig_rules=args.rig_rules,
                    max_frames=args.max_frames, max_size_px=args.max_size, camera=args.camera,
                    background=load_image(args.background, mode="RGB") if args.background else None)
     if args.photo is not None:
@@ -125,7 +132,8 @@ def run_scene(args: argparse.Namespace) -> int:
 
     if args.photo is not None or args.character is not None:
         raise AnimationError("animate --scene takes its characters from the scene config; drop PHOTO/--character")
-    result = animate_scene(args.scene, args.out, max_frames=args.max_frames, facing=args.facing)
+    result = animate_scene(args.scene, args.out, max_frames=args.max_frames, facing=args.facing,
+                           rig_rules=args.rig_rules)
     summary = result.summary()
     print(json.dumps(summary) if args.json else human_summary(summary))
     return 0
@@ -159,7 +167,8 @@ def human_summary(summary: dict) -> str:
     seconds = summary["frames"] / summary["fps"] if summary["fps"] else 0.0
     lines = [f"wrote {', '.join(summary['outputs'])}",
              f"  {summary['frames']} frames at {summary['fps']:g} fps ({seconds:.1f} s), {width}x{height} px, "
-             f"{summary['vertices']} mesh vertices, facing {summary['facing']}, camera {summary['camera']}"]
+             f"{summary['vertices']} mesh vertices, facing {summary['facing']}, camera {summary['camera']}"
+             + (f", rig rules {summary['rig_rules']}" if "rig_rules" in summary else "")]
     if "bbox_xywh" in summary:
         box = ", ".join(f"{v:.0f}" for v in summary["bbox_xywh"])
         lines.append(f"  figure box [{box}] (x, y, w, h in the photo) from {summary['detections']} detection(s)")

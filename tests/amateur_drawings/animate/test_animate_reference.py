@@ -27,12 +27,12 @@ SIX_ARMS = STAND_INS["examples/characters/char5"]
 FOUR_LEGS = STAND_INS["examples/characters/char6"]
 
 
-def posed(character_dir, motion_cfg, retarget_cfg, frames=None, retarget_plan=None):
+def posed(character_dir, motion_cfg, retarget_cfg, frames=None, retarget_plan=None, rig_rules=None):
     character = load_character(character_dir)
     motion = load_motion(motion_cfg)
     plan = retarget_plan or plan_for_motion(motion.bvh, retarget_cfg, motion.settings)
     prepared = prepare_motion(motion.bvh, plan, motion.settings)
-    return character, prepared, retarget(prepared, character.skeleton, frame_indices=frames)
+    return character, prepared, retarget(prepared, character.skeleton, frame_indices=frames, rig_rules=rig_rules)
 
 
 # --- Readers -------------------------------------------------------------------------------------------------
@@ -156,9 +156,10 @@ def test_motion_config_frame_range_scale_and_up(tmp_path):
 # --- Any skeleton --------------------------------------------------------------------------------------------
 
 
-def test_six_arms_all_follow_the_clips_arms_and_keep_their_fan():
+@pytest.mark.parametrize("rig_rules", ["drawn", "reference"])
+def test_six_arms_all_follow_the_clips_arms_and_keep_their_fan(rig_rules):
     character, prepared, result = posed(SIX_ARMS, MOTION / "dab.yaml", RETARGET / "six_arms.yaml",
-                                        frames=np.arange(0, 339, 10))
+                                        frames=np.arange(0, 339, 10), rig_rules=rig_rules)
     skeleton = character.skeleton
     assert len(skeleton.names) == 28  # root, hip, torso, neck, 3 x 2 arms of 3 joints, 2 legs of 3
     for parent, child in skeleton.bones():  # every bone keeps its drawn length
@@ -175,10 +176,12 @@ def test_six_arms_all_follow_the_clips_arms_and_keep_their_fan():
         turns = [angles(f"{side}_elbow{k}") for k in (1, 2, 3)]
         for turn in turns:
             assert np.ptp(turn) > 1.0  # each upper arm swings with the dab (radians)
-        # All three swing together (one BVH arm drives them), fanned as drawn: constant, distinct offsets.
+        # All three swing together (one BVH arm drives them): fanned as drawn, constant distinct offsets; by the
+        # reference's rules, on top of one another.
         for k in (1, 2):
             offset = turns[k] - turns[0]
-            assert np.ptp(offset) < 1e-6 and abs(offset[0]) > 0.3
+            assert np.ptp(offset) < 1e-6
+            assert abs(offset[0]) > 0.3 if rig_rules == "drawn" else abs(offset[0]) < 1e-6
     # Each arm is one draw pass, ordered by the depth of its hand each frame: every bone is drawn every frame.
     assert result.draw_order.shape[1] == len(skeleton.names) - 1
     assert all(sorted(row) == sorted(range(1, len(skeleton.names))) for row in result.draw_order)
@@ -461,3 +464,85 @@ def test_scene_view_options_draw_the_rig_without_the_texture(tmp_path):
     drawn = frame[..., 3] > 0
     red = drawn & (frame[..., 0] > 150) & (frame[..., 1] < 110) & (frame[..., 2] < 110)
     assert red.sum() > 300 and red.sum() > 0.8 * drawn.sum()  # bones and joints only, no drawing
+
+
+# --- Side by side with the reference's own poses (rig_rules: reference) --------------------------------------
+
+
+def _reference_poses():
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "data" / "reference_poses" / "reference_poses.json"
+    return json.loads(path.read_text())
+
+
+def _scene_joint_errors_px(scene: dict, name: str, rig_rules: str | None) -> list[np.ndarray]:
+    """Per character of a fixture scene: ``(frames, joints)`` distances in window pixels between the reference's
+    joints and ours, posed by ``rig_rules`` and placed in the window the way our scenes place them."""
+    from pathlib import Path
+
+    from amateur_drawings.animate.animation import Motion
+    from amateur_drawings.animate.character import skeleton_from_config
+    from amateur_drawings.animate.retarget import MotionSettings
+    from amateur_drawings.animate.scene import character_to_window
+    from amateur_drawings.sample_data import MOTIONS_DIR
+
+    view = load_mvc_config(MVC / f"{name}.yaml").view
+    errors = []
+    for entry in scene["characters"]:
+        skeleton = skeleton_from_config(entry["char_cfg"]["skeleton"], entry["character_cfg"])
+        motion_cfg = REFERENCE_CONFIGS_DIR / Path(entry["motion_cfg"]).relative_to("examples/config")
+        config = load_motion_config(motion_cfg)
+        clip = MOTIONS_DIR / Path(config.filepath).relative_to("examples/bvh")
+        if not clip.exists():  # jesse_dance: the fixture ran the reference on the shipped stand-in clip too
+            clip = STAND_INS["examples/bvh/rokoko/jesse_dance.bvh"]
+        motion = Motion(load_bvh(clip), MotionSettings.from_config(config, str(motion_cfg)))
+        plan = plan_for_motion(motion.bvh, REFERENCE_CONFIGS_DIR / Path(entry["retarget_cfg"]).relative_to(
+            "examples/config"), motion.settings)
+        prepared = prepare_motion(motion.bvh, plan, motion.settings)
+        result = retarget(prepared, skeleton, frame_indices=np.asarray(entry["bvh_frames"]), rig_rules=rig_rules)
+        root = skeleton.positions[int(np.flatnonzero(skeleton.parents < 0)[0])]
+        unit = max(entry["char_cfg"]["width"], entry["char_cfg"]["height"])
+        pixels, _ = character_to_window(result.joint_positions, root, unit, plan.start_location, view)
+        order = [skeleton.index(joint) for joint in entry["joint_names"]]
+        errors.append(np.linalg.norm(pixels[:, order] - np.asarray(entry["joints_px"]), axis=-1))
+    return errors
+
+
+@pytest.mark.parametrize("name", sorted(_reference_poses()["scenes"]))
+def test_reference_rig_rules_reproduce_the_references_joints(name):
+    """tests/data/reference_poses/reference_poses.json: the joints the reference's own code draws in its seven
+    example scenes that render to a file, every 10th frame, in window pixels (make_reference_poses.py beside it).
+    The reference's retarget configs default to rig_rules "reference": mean <= 0.5 px and max <= 2 px (the
+    issue's bar; measured: under 0.01 px, the fixture's rounding). Our own rules differ by design."""
+    scene = _reference_poses()["scenes"][name]
+    for errors in _scene_joint_errors_px(scene, name, None):
+        assert errors.mean() <= 0.5 and errors.max() <= 2.0, (errors.mean(), errors.max())
+        assert errors.max() < 0.02
+    drawn = np.concatenate([e.ravel() for e in _scene_joint_errors_px(scene, name, "drawn")])
+    assert drawn.max() > 2.0  # the side by side is not vacuous: the project's rules move the joints
+
+
+def test_scenes_default_to_the_reference_rules_and_take_the_key_and_flag(tmp_path, capsys):
+    scene = MVC / "export_gif_example.yaml"
+    assert main(["animate", "--scene", str(scene), "--out", str(tmp_path / "a.gif"), "--max-frames", "2",
+                 "--json"]) == 0
+    assert yaml.safe_load(capsys.readouterr().out)["rig_rules"] == "reference"
+    tree = yaml.safe_load(scene.read_text())
+    tree["rig_rules"] = "drawn"
+    (tmp_path / "drawn.yaml").write_text(yaml.safe_dump(tree))
+    for flag, expected in (([], "drawn"), (["--rig-rules", "reference"], "reference")):
+        assert main(["animate", "--scene", str(tmp_path / "drawn.yaml"), "--out", str(tmp_path / "b.gif"),
+                     "--max-frames", "2", "--json", *flag]) == 0
+        assert yaml.safe_load(capsys.readouterr().out)["rig_rules"] == expected
+    # A character with our own retarget format gets our rules; the reference's retarget config, the reference's.
+    for retarget_args, expected in (([], "drawn"), (["--retarget", str(RETARGET / "fair1_ppf.yaml")], "reference"),
+                                    (["--rig-rules", "reference"], "reference")):
+        assert main(["animate", "--character", "char2", "--motion", "dab", "--out", str(tmp_path / "c.gif"),
+                     "--max-frames", "2", "--json", *retarget_args]) == 0
+        assert yaml.safe_load(capsys.readouterr().out)["rig_rules"] == expected
+    tree["rig_rules"] = "theirs"
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(tree))
+    assert main(["animate", "--scene", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "d.gif")]) != 0
+    assert "bad.yaml: rig_rules" in capsys.readouterr().err
