@@ -66,9 +66,10 @@ class Motion:
     settings: MotionSettings | None = None
 
 
-def load_motion(motion: "BvhMotion | Motion | str | os.PathLike") -> Motion:
+def load_motion(motion: "BvhMotion | Motion | str | os.PathLike", stand_ins: bool = False) -> Motion:
     """A built-in name, a BVH path or a reference motion config (``.yaml``: its ``filepath`` resolved as the
-    reference resolves it, its frame range, scale, up axis and forward joints kept as :class:`MotionSettings`)."""
+    reference's users expect, the project's stand-in clip only with ``stand_ins``; its frame range, scale, up axis
+    and forward joints kept as :class:`MotionSettings`)."""
     from amateur_drawings.animate.reference_configs import (
         is_motion_config, load_motion_config, resolve_reference_path,
     )
@@ -81,7 +82,7 @@ def load_motion(motion: "BvhMotion | Motion | str | os.PathLike") -> Motion:
     if not is_motion_config(path):
         return Motion(load_bvh(path))
     config = load_motion_config(path)
-    bvh = load_bvh(resolve_reference_path(config.filepath, path, "filepath"))
+    bvh = load_bvh(resolve_reference_path(config.filepath, path, "filepath", stand_ins=stand_ins))
     return Motion(bvh, MotionSettings.from_config(config, str(path)))
 
 
@@ -194,7 +195,7 @@ def animate(
         size_wh = (frames[0].shape[1], frames[0].shape[0])
     else:
         pool = _FramePool((canvas.height, canvas.width, 4)) if single and not keep_frames else None
-        size_wh = _stream(frames, render, sinks, pool, keep=keep_frames)
+        size_wh = stream_frames(frames, render, sinks, pool, keep=keep_frames)
         if not keep_frames:
             frames = []
     logger.debug("animate: %d frames at %.2f fps, planes %s", len(indices), fps, [r.planes for r in results])
@@ -232,8 +233,8 @@ class _FramePool:
         return done
 
 
-def _stream(frames: list[np.ndarray], render, sinks, pool: _FramePool | None = None,
-            keep: bool = True) -> tuple[int, int]:
+def stream_frames(frames: list[np.ndarray], render, sinks, pool: _FramePool | None = None,
+                  keep: bool = True) -> tuple[int, int]:
     """Render every frame into ``frames`` and hand each to the writers as it is made: ``sinks(samples)`` gets the
     frames :func:`gif_palette_samples` picks (rendered first, for a GIF's palette) and returns the open
     :class:`FrameSink` writers. With a ``pool``, the other frames are drawn into its buffers; with ``keep=False``
@@ -292,30 +293,38 @@ def animate_to(
     def sinks(samples: list[np.ndarray]) -> list[FrameSink]:
         if timings_s is not None:
             timings_s["retarget, ARAP, palette frames"] = time.perf_counter() - start
-        height, width = samples[0].shape[:2]
-        opened: list[FrameSink] = []
-        try:
-            for out in outputs:
-                if out.suffix.lower() == ".gif":
-                    if background is None:
-                        opened.append(open_gif(out, (width, height), fps, gif_palette(samples, samples=len(samples))))
-                    else:
-                        opaque = [_over(frame, background) for frame in samples]
-                        sink = open_gif(out, (width, height), fps, gif_palette(opaque, samples=len(opaque)))
-                        opened.append(_Composited(sink, background))
-                else:
-                    opened.append(open_mp4(out, (width, height), fps,
-                                           background if background is not None else (255, 255, 255)))
-        except BaseException as error:
-            for sink in opened:
-                sink.abort(error)
-            raise
-        return opened
+        return open_outputs(outputs, samples, fps, background)
 
     clip = animate(rigged, motion, sinks=sinks, **options)
     if timings_s is not None:
         timings_s["render+encode"] = time.perf_counter() - start - timings_s["retarget, ARAP, palette frames"]
     return clip, outputs
+
+
+def open_outputs(outputs: Sequence[Path], samples: list[np.ndarray], fps: float,
+                 background: np.ndarray | None = None,
+                 mp4_colour: tuple[int, int, int] = (255, 255, 255)) -> list[FrameSink]:
+    """The writers of ``outputs`` (:class:`FrameSink` each), opened for frames like ``samples`` (the
+    :func:`gif_palette_samples` frames, which a GIF's palette is made from): over ``background`` (an RGB image) when
+    given, else GIFs transparent and MP4s over ``mp4_colour``. On an error, those already open are aborted."""
+    height, width = samples[0].shape[:2]
+    opened: list[FrameSink] = []
+    try:
+        for out in outputs:
+            if out.suffix.lower() == ".gif":
+                if background is None:
+                    opened.append(open_gif(out, (width, height), fps, gif_palette(samples, samples=len(samples))))
+                else:
+                    opaque = [_over(frame, background) for frame in samples]
+                    sink = open_gif(out, (width, height), fps, gif_palette(opaque, samples=len(opaque)))
+                    opened.append(_Composited(sink, background))
+            else:
+                opened.append(open_mp4(out, (width, height), fps, background if background is not None else mp4_colour))
+    except BaseException as error:
+        for sink in opened:
+            sink.abort(error)
+        raise
+    return opened
 
 
 def _over(frame: np.ndarray, background: np.ndarray) -> np.ndarray:

@@ -14,10 +14,10 @@ YAML is read safely: the ``!!python/tuple`` tag the reference's retarget files c
 Python tag is constructed. Every problem is one :class:`~amateur_drawings.errors.ConfigError` line naming the file
 and the key (``six_arms.yaml: char_bodypart_groups[1].bvh_depth_drivers: ...``).
 
-Relative paths inside these files resolve as the reference resolves them (:func:`resolve_reference_path`): first
-from the current directory, then from the reference's root, whose ``examples/`` folder maps onto the shipped sample
-data here (:data:`EXAMPLE_FOLDERS`); the assets the reference ships and we do not are replaced by stand-ins
-(:data:`STAND_INS`), with a warning naming both files.
+Relative paths inside these files resolve as the reference's users expect (:func:`resolve_reference_path`): from
+the current directory, then from the reference's root, found from the config file's own location, then the shipped
+copies of the reference's ``examples/`` files (:data:`EXAMPLE_FOLDERS`); the assets the reference ships and we do
+not are replaced by stand-ins (:data:`STAND_INS`) only when asked, with a warning naming both files.
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ EXAMPLE_FOLDERS: dict[str, Path] = {
     "examples/characters": CHARACTERS_DIR,
     "examples/bvh": MOTIONS_DIR,
 }
-#: Reference example assets that are not shipped here, and what stands in for them (a warning names both).
+#: Reference example assets that are not shipped here, and what stands in for them when asked (``--stand-ins``; a
+#: warning names both).
 #: char5 and char6 are the reference's six-armed and four-legged drawings; ours are edited copies of char1 and
 #: char3 (``reference_configs/characters/``, made by ``tests/data/make_reference_characters.py``). jesse_dance is
 #: a Rokoko capture; the stand-in (``reference_configs/bvh/mixamo_style.bvh``) is a Y-up, centimetre, Mixamo-named
@@ -226,30 +227,63 @@ def reference_example(text: str) -> Path | None:
         return None
 
 
-def resolve_reference_path(text: str, source: str | os.PathLike, key: str, must_exist: bool = True) -> Path:
-    """Resolve a path written in a reference config as the reference does: as given (absolute, or from the current
-    directory), else from the reference's root, whose ``examples/...`` folders are this package's sample data.
+def _roots(source: str | os.PathLike) -> list[Path]:
+    """The folders a relative path in ``source`` may be written from, after the current directory: the file's own
+    folder and each one above it, nearest first. Inside a checkout of the reference one of them is its root (the
+    folder holding ``animated_drawings/`` and ``examples/``), from which the reference resolves every path."""
+    folder = Path(source).resolve().parent if Path(source).is_file() else None
+    return [] if folder is None else [folder, *folder.parents]
 
-    ``source`` and ``key`` name the config file and the key in the error when nothing is found.
+
+def resolve_reference_path(text: str, source: str | os.PathLike, key: str, must_exist: bool = True,
+                           stand_ins: bool = False) -> Path:
+    """Resolve a path written in a reference config as its users expect. In order: as given (absolute, or from the
+    current directory, as the reference first looks); from the folder of ``source`` (the config naming it) or the
+    nearest folder above it that has it (so a scene inside a checkout of the reference finds the files beside it
+    from anywhere, as the reference does from its root); the shipped copies of the reference's own ``examples/``
+    files (:data:`EXAMPLE_FOLDERS`, the same bytes). The project's stand-ins (:data:`STAND_INS`) only when
+    ``stand_ins`` is asked for, with a warning naming both files.
+
+    ``source`` and ``key`` name the config file and the key in the :class:`ConfigError` when nothing is found,
+    which says where it looked (and that a stand-in exists, when one does).
     """
     path = Path(os.path.expanduser(text))
-    if path.exists() or path.is_absolute():
-        if not path.exists() and must_exist:
+    if path.exists():
+        return path
+    if path.is_absolute():
+        if must_exist:
             raise ConfigError(f"{source}: {key}: {text!r} not found")
         return path
+    roots = _roots(source)
+    for root in roots:
+        if (root / path).exists():
+            return root / path
     relative = Path(os.path.normpath(text)).as_posix()
-    for prefix, stand_in in STAND_INS.items():
-        if relative == prefix or relative.startswith(prefix + "/"):
-            replaced = stand_in / Path(relative).relative_to(prefix) if relative != prefix else stand_in
-            if replaced.exists():
-                logger.warning("%s: %s %r is not shipped here; using the stand-in %s", source, key, text, replaced)
-                return replaced
     for prefix, folder in EXAMPLE_FOLDERS.items():
         if relative.startswith(prefix + "/"):
             candidate = folder / Path(relative).relative_to(prefix)
             if candidate.exists():
                 return candidate
+    stand_in = _stand_in(relative)
+    if stand_in is not None and stand_ins:
+        logger.warning("%s: %s %r is not here; using the project's stand-in %s", source, key, text, stand_in)
+        return stand_in
     if not must_exist:
         return path
-    raise ConfigError(f"{source}: {key}: {text!r} not found (looked from the current directory and in the shipped "
-                      f"reference examples: {', '.join(f'{p}/ -> {f}' for p, f in EXAMPLE_FOLDERS.items())})")
+    looked = ["the current directory"]
+    if roots:
+        looked.append(f"{roots[0]} and the folders above it")
+    looked.append("the shipped copies of the reference's examples")
+    hint = (f"; the project has a stand-in for it ({stand_in}): pass --stand-ins (Python: stand_ins=True) to use "
+            "it" if stand_in is not None else "")
+    raise ConfigError(f"{source}: {key}: {text!r} not found (looked in {', '.join(looked)}){hint}")
+
+
+def _stand_in(relative: str) -> Path | None:
+    """The project's stand-in for a reference example path it does not ship (:data:`STAND_INS`), if any."""
+    for prefix, stand_in in STAND_INS.items():
+        if relative == prefix or relative.startswith(prefix + "/"):
+            replaced = stand_in / Path(relative).relative_to(prefix) if relative != prefix else stand_in
+            if replaced.exists():
+                return replaced
+    return None

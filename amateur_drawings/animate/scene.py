@@ -26,8 +26,7 @@ from amateur_drawings.animate.animation import Motion, RiggedCharacter, load_mot
 from amateur_drawings.animate.character import CONFIG_FILE, load_character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.reference_configs import MvcConfig, load_mvc_config, resolve_reference_path
-from amateur_drawings.animate.output.gif import gif_fps, write_gif
-from amateur_drawings.animate.output.mp4 import write_mp4
+from amateur_drawings.animate.output.gif import gif_fps
 from amateur_drawings.animate.render import Canvas, composite
 from amateur_drawings.animate.retarget import (
     RetargetPlan, Retargeted, plan_for_motion, prepare_motion, resample_indices, retarget,
@@ -63,9 +62,12 @@ class Scene:
     background: np.ndarray | None
 
 
-def load_scene(path: str | os.PathLike) -> Scene:
+def load_scene(path: str | os.PathLike, stand_ins: bool = False) -> Scene:
     """Read an MVC config (a path, or one written as in the reference's tree: ``examples/config/mvc/...``) and
-    everything it names; errors name the config file and the key of a missing file."""
+    everything it names, its relative paths resolved by
+    :func:`~amateur_drawings.animate.reference_configs.resolve_reference_path` (the project's stand-ins for the
+    reference's char5, char6 and jesse_dance.bvh only with ``stand_ins``); errors name the config file and the key
+    of a missing file."""
     from amateur_drawings.animate.reference_configs import reference_example
 
     path = reference_example(str(path)) or Path(path)
@@ -78,15 +80,15 @@ def load_scene(path: str | os.PathLike) -> Scene:
     characters = []
     for number, entry in enumerate(config.scene.ANIMATED_CHARACTERS):
         key = f"scene.ANIMATED_CHARACTERS[{number}]"
-        character_cfg = resolve_reference_path(entry.character_cfg, path, f"{key}.character_cfg")
-        motion_cfg = resolve_reference_path(entry.motion_cfg, path, f"{key}.motion_cfg")
-        retarget_cfg = resolve_reference_path(entry.retarget_cfg, path, f"{key}.retarget_cfg")
+        character_cfg, motion_cfg, retarget_cfg = (
+            resolve_reference_path(getattr(entry, field), path, f"{key}.{field}", stand_ins=stand_ins)
+            for field in ("character_cfg", "motion_cfg", "retarget_cfg"))
         folder = character_cfg.parent if character_cfg.is_file() else character_cfg
         if character_cfg.is_file() and character_cfg.name != CONFIG_FILE:
             raise AnimationError(f"{path}: {key}.character_cfg: {character_cfg} must be a {CONFIG_FILE} beside its "
                                  "texture.png and mask.png")
         character = load_character(folder)
-        motion = load_motion(motion_cfg)
+        motion = load_motion(motion_cfg, stand_ins=stand_ins)
         plan = plan_for_motion(motion.bvh, retarget_cfg, motion.settings)
         characters.append(SceneCharacter(rig_character(character), motion, plan, character_cfg, motion_cfg,
                                          retarget_cfg))
@@ -94,7 +96,8 @@ def load_scene(path: str | os.PathLike) -> Scene:
     if config.view.BACKGROUND_IMAGE:
         from amateur_drawings.images.load import load_image
 
-        image_path = resolve_reference_path(config.view.BACKGROUND_IMAGE, path, "view.BACKGROUND_IMAGE")
+        image_path = resolve_reference_path(config.view.BACKGROUND_IMAGE, path, "view.BACKGROUND_IMAGE",
+                                            stand_ins=stand_ins)
         try:
             background = load_image(image_path, mode="RGB")
         except AmateurDrawingsError as error:
@@ -211,11 +214,12 @@ def scene_rig_rules(scene: Scene, rig_rules: str | None = None) -> str:
     return rig_rules or scene.config.rig_rules or "reference"
 
 
-def render_scene(scene: Scene, fps: float | None = None, max_frames: int | None = None,
-                 facing: str = "auto", for_gif: bool = False, rig_rules: str | None = None) -> SceneClip:
-    """Every frame of the scene as ``(H, W, 4)`` uint8 RGBA (alpha 0 where the clear colour is transparent), at
+def scene_frames(scene: Scene, fps: float | None = None, max_frames: int | None = None, facing: str = "auto",
+                 for_gif: bool = False, rig_rules: str | None = None):
+    """The scene retargeted and deformed, not yet drawn: ``(count, fps, retargeted, draw)``, where ``draw(f)`` draws
+    window frame ``f`` as ``(H, W, 4)`` uint8 RGBA (alpha 0 where the clear colour is transparent). Frames play at
     ``fps`` (default: the scene's rate; ``for_gif``: lowered to a rate a GIF plays), posed by
-    :func:`scene_rig_rules`."""
+    :func:`scene_rig_rules`; one frame is drawn at a time, so a streamed scene holds no clip in memory."""
     rules = scene_rig_rules(scene, rig_rules)
     view = scene.config.view
     width, height = view.WINDOW_DIMENSIONS
@@ -234,36 +238,47 @@ def render_scene(scene: Scene, fps: float | None = None, max_frames: int | None 
     if scene.background is not None:
         background = cv2.resize(scene.background, (width, height), interpolation=cv2.INTER_AREA)
     canvas = Canvas(width=width, height=height, origin=(0.0, 0.0), scale=1.0)
-    layers = []
-    results = []
+    posed = []  # per character: its retargeting, window vertices, which frames are in view, window joints
     for character, prep in zip(scene.characters, prepared):
         times_s = np.arange(count) / fps
         indices = np.clip(np.round(times_s / prep.frame_time_s).astype(np.int64), 0, len(prep.positions) - 1)
         skeleton = character.rigged.character.skeleton
         result = retarget(prep, skeleton, "twisted", facing, indices, rig_rules=rules)  # type: ignore[arg-type]
-        results.append(result)
         vertices = character.rigged.deform(result.joint_positions)
         root = skeleton.positions[int(np.flatnonzero(skeleton.parents < 0)[0])]
         unit = float(max(character.rigged.character.width, character.rigged.character.height))
-        screen, visible = character_to_window(vertices, root, unit, character.plan.start_location, view)
-        joints_on_screen, _ = character_to_window(result.joint_positions, root, unit, character.plan.start_location,
-                                                  view)
-        frames = []
-        for f in range(count):
-            if not visible[f].all():
-                frames.append(None)  # behind the camera
+        posed.append((character, result, vertices, root, unit))
+
+    def draw(f: int) -> np.ndarray:
+        layers = []
+        for character, result, vertices, root, unit in posed:
+            # Projected one frame at a time: the whole clip's window coordinates and their temporaries would be
+            # several times the deformed clip.
+            screen, visible = character_to_window(vertices[f], root, unit, character.plan.start_location, view)
+            if not visible.all():  # behind the camera
+                layers.append(np.zeros((height, width, 4), np.uint8))
                 continue
             if view.DRAW_AD_TXTR:
-                frame = character.rigged.renderer.render(screen[f], result.draw_order[f], canvas)
+                layer = character.rigged.renderer.render(screen, result.draw_order[f], canvas)
             else:
-                frame = np.zeros((height, width, 4), np.uint8)
-            draw_overlays(frame, view, character.rigged.mesh.triangles, screen[f], skeleton, joints_on_screen[f])
-            frames.append(frame)
-        layers.append(frames)
-    empty = np.zeros((height, width, 4), np.uint8)
-    out = [stack_layers([frames[f] if frames[f] is not None else empty for frames in layers], view.CLEAR_COLOR,
-                        background) for f in range(count)]
-    return SceneClip(out, fps, results)
+                layer = np.zeros((height, width, 4), np.uint8)
+            if view.DRAW_AD_RIG or view.DRAW_AD_MESH_LINES:
+                joints, _ = character_to_window(result.joint_positions[f], root, unit, character.plan.start_location,
+                                                view)
+                draw_overlays(layer, view, character.rigged.mesh.triangles, screen,
+                              character.rigged.character.skeleton, joints)
+            layers.append(layer)
+        return stack_layers(layers, view.CLEAR_COLOR, background)
+
+    return count, fps, [result for _, result, _, _, _ in posed], draw
+
+
+def render_scene(scene: Scene, fps: float | None = None, max_frames: int | None = None,
+                 facing: str = "auto", for_gif: bool = False, rig_rules: str | None = None) -> SceneClip:
+    """Every frame of the scene (:func:`scene_frames`, same options), kept: for a file, :func:`animate_scene`
+    streams them instead."""
+    count, fps, results, draw = scene_frames(scene, fps, max_frames, facing, for_gif, rig_rules)
+    return SceneClip([draw(f) for f in range(count)], fps, results)
 
 
 def scene_output(scene: Scene, outputs: Sequence[str | os.PathLike] | None) -> list[Path]:
@@ -286,41 +301,41 @@ def scene_output(scene: Scene, outputs: Sequence[str | os.PathLike] | None) -> l
 
 def animate_scene(path: str | os.PathLike, outputs: Sequence[str | os.PathLike] | None = None, *,
                   max_frames: int | None = None, facing: str = "auto", fps: float | None = None,
-                  rig_rules: str | None = None):
+                  rig_rules: str | None = None, stand_ins: bool = False):
     """Render an MVC scene to its output video (or ``outputs``); an
     :class:`~amateur_drawings.animate.api.AnimationResult` with per-stage timings. ``rig_rules``: see
-    :func:`scene_rig_rules` (default: the scene's key, else "reference")."""
+    :func:`scene_rig_rules` (default: the scene's key, else "reference"); ``stand_ins``: see :func:`load_scene`."""
+    from amateur_drawings.animate.animation import open_outputs, stream_frames
     from amateur_drawings.animate.api import AnimationResult
 
     timings: dict[str, float] = {}
     start = time.perf_counter()
-    scene = load_scene(path)
+    scene = load_scene(path, stand_ins=stand_ins)
     timings["load scene, rig characters"] = time.perf_counter() - start
     paths = scene_output(scene, outputs)
     start = time.perf_counter()
-    clip = render_scene(scene, fps=fps, max_frames=max_frames, facing=facing,
-                        for_gif=any(p.suffix.lower() == ".gif" for p in paths), rig_rules=rig_rules)
-    timings["render (retarget, ARAP, draw)"] = time.perf_counter() - start
-    written = []
+    count, fps, results, draw = scene_frames(scene, fps=fps, max_frames=max_frames, facing=facing,
+                                             for_gif=any(p.suffix.lower() == ".gif" for p in paths),
+                                             rig_rules=rig_rules)
     clear = tuple(int(round(255 * v)) for v in scene.config.view.CLEAR_COLOR[:3])
     for out in paths:
-        start = time.perf_counter()
         out.parent.mkdir(parents=True, exist_ok=True)
-        if out.suffix.lower() == ".gif":
-            written.append(write_gif(out, clip.frames, clip.fps))
-        else:
-            written.append(write_mp4(out, clip.frames, clip.fps, clear))  # type: ignore[arg-type]
-        key = f"write {out.suffix.lower().lstrip('.')}"
-        timings[key] = timings.get(key, 0.0) + time.perf_counter() - start
-    first = clip.retargeted[0]
+
+    def sinks(samples: list[np.ndarray]):
+        timings["retarget, ARAP, palette frames"] = time.perf_counter() - start
+        return open_outputs(paths, samples, fps, mp4_colour=clear)  # type: ignore[arg-type]
+
+    # Each frame goes to every writer as it is drawn (encoding on another core) and is not kept.
+    size_wh = stream_frames([None] * count, lambda f, out=None: draw(f), sinks, keep=False)  # type: ignore[list-item]
+    timings["render+encode"] = time.perf_counter() - start - timings["retarget, ARAP, palette frames"]
+    first = results[0]
     return AnimationResult(
-        outputs=written, timings_s=timings, frames=len(clip.frames), fps=clip.fps,
-        size_wh=(int(clip.frames[0].shape[1]), int(clip.frames[0].shape[0])),
+        outputs=paths, timings_s=timings, frames=count, fps=fps, size_wh=(int(size_wh[0]), int(size_wh[1])),
         vertices=sum(c.rigged.mesh.num_vertices for c in scene.characters), planes=dict(first.planes),
         facing=str(first.facing), camera="scene", character=scene.characters[0].rigged.character,
         extra={"scene": str(scene.source), "rig_rules": first.rig_rules,
                "characters": [{"character": str(c.character_cfg), "motion": str(c.motion_cfg),
                                "retarget": str(c.retarget_cfg), "planes": dict(r.planes),
                                "unmapped": list(r.unmapped)}
-                              for c, r in zip(scene.characters, clip.retargeted)]},
+                              for c, r in zip(scene.characters, results)]},
     )

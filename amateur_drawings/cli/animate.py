@@ -53,6 +53,10 @@ def register(subparsers) -> None:
     parser.add_argument("--facing", choices=["auto", "left", "right"], default="auto",
                         help="direction the character moves (auto: the way the drawing faces, frontal -> right; with "
                              "--rig-rules reference always right, as the reference)")
+    parser.add_argument("--stand-ins", action="store_true",
+                        help="where a reference config names an example file this project does not ship (char5, "
+                             "char6, jesse_dance.bvh) and it is not found, use the project's stand-in (with a "
+                             "warning) instead of stopping")
     parser.add_argument("--rig-rules", choices=["reference", "drawn"],
                         help="how the motion poses the rig: reference (AnimatedDrawings' poses and root motion, step "
                              "for step) or drawn (ours: shared limbs keep the drawing's fan, no inherited turns; "
@@ -86,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from amateur_drawings.animate import AnimationError, animate_character_folder, animate_photo
+    from amateur_drawings.animate.animation import load_motion
     from amateur_drawings.images.load import load_image
 
     if args.scene is not None:
@@ -96,16 +101,17 @@ def _run(args: argparse.Namespace) -> int:
     if args.photo is not None and not (args.detector and args.pose):
         args.detector, args.pose = default_photo_models(args.detector, args.pose)
     outputs = args.out or [f"{Path(args.motion).stem}.gif"]
+    motion = load_motion(args.motion, stand_ins=args.stand_ins)
     options = dict(fps=args.fps, projection=args.projection, facing=args.facing, retarget_config=args.retarget,
                    rig_rules=args.rig_rules,
                    max_frames=args.max_frames, max_size_px=args.max_size, camera=args.camera,
                    background=load_image(args.background, mode="RGB") if args.background else None)
     if args.photo is not None:
-        result = animate_photo(args.photo, args.detector, args.pose, args.motion, outputs,
+        result = animate_photo(args.photo, args.detector, args.pose, motion, outputs,
                                segmentation=args.segmentation, save_character_dir=args.save_character,
                                detection_long_side_px=args.detect_long_side or None, **options)
     else:
-        result = animate_character_folder(character_folder(args.character), args.motion, outputs, **options)
+        result = animate_character_folder(character_folder(args.character), motion, outputs, **options)
     summary = result.summary()
     print(json.dumps(summary) if args.json else human_summary(summary))
     return 0
@@ -133,7 +139,7 @@ def run_scene(args: argparse.Namespace) -> int:
     if args.photo is not None or args.character is not None:
         raise AnimationError("animate --scene takes its characters from the scene config; drop PHOTO/--character")
     result = animate_scene(args.scene, args.out, max_frames=args.max_frames, facing=args.facing,
-                           rig_rules=args.rig_rules)
+                           rig_rules=args.rig_rules, stand_ins=args.stand_ins)
     summary = result.summary()
     print(json.dumps(summary) if args.json else human_summary(summary))
     return 0

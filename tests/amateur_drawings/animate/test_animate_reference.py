@@ -98,9 +98,13 @@ def test_relative_paths_resolve_as_the_reference_resolves_them(tmp_path, monkeyp
     found = resolve_reference_path("examples/characters/char1/char_cfg.yaml", "s.yaml", "character_cfg")
     assert found.parent.name == "char1" and found.is_file()
     assert resolve_reference_path("examples/config/motion/dab.yaml", "s.yaml", "motion_cfg") == MOTION / "dab.yaml"
-    # A stand-in is used with a warning naming both files.
+    # A stand-in only when asked, with a warning naming both files; otherwise an error naming the file and the flag.
+    with pytest.raises(ConfigError, match=r"s\.yaml: character_cfg: 'examples/characters/char5/char_cfg\.yaml' not "
+                                          r"found \(looked in .*\); the project has a stand-in .*--stand-ins"):
+        resolve_reference_path("examples/characters/char5/char_cfg.yaml", "s.yaml", "character_cfg")
     with caplog.at_level("WARNING"):
-        stand_in = resolve_reference_path("examples/characters/char5/char_cfg.yaml", "s.yaml", "character_cfg")
+        stand_in = resolve_reference_path("examples/characters/char5/char_cfg.yaml", "s.yaml", "character_cfg",
+                                          stand_ins=True)
     assert stand_in == SIX_ARMS / "char_cfg.yaml" and "char5" in caplog.text and "six_arms" in caplog.text
     # The current directory comes first.
     monkeypatch.chdir(tmp_path)
@@ -262,8 +266,10 @@ def gif_frames(path):
                                    "four_legs_example", "different_bvh_skeleton_example", "rokoko_motion_example"])
 def test_reference_scenes_render_upright_and_moving(scene, tmp_path, capsys):
     out = tmp_path / f"{scene}.gif"
+    # char5, char6 and jesse_dance.bvh are not shipped: their scenes need the stand-ins asked for.
+    stand_ins = ["--stand-ins"] if scene in ("six_arms_example", "four_legs_example", "rokoko_motion_example") else []
     assert main(["animate", "--scene", str(MVC / f"{scene}.yaml"), "--out", str(out), "--max-frames", "40",
-                 "--json"]) == 0
+                 "--json", *stand_ins]) == 0
     summary = yaml.safe_load(capsys.readouterr().out)
     assert summary["size_wh"] == [500, 500] and summary["frames"] == 40
     frames = gif_frames(out)
@@ -339,7 +345,7 @@ def test_planes_angles_and_depths_match_the_references_retargeter(pair):
     fixture = _reference_fixture()
     expected, every = fixture["pairs"][pair], fixture["every_nth_frame"]
     motion_name, retarget_name = pair.split("+")
-    motion = load_motion(MOTION / f"{motion_name}.yaml")
+    motion = load_motion(MOTION / f"{motion_name}.yaml", stand_ins=True)  # jesse_dance: the fixture's clip too
     plan = plan_for_motion(motion.bvh, RETARGET / f"{retarget_name}.yaml", motion.settings)
     prepared = prepare_motion(motion.bvh, plan, motion.settings)
     planes = choose_planes(prepared)
@@ -415,10 +421,55 @@ def test_character_configs_list_joints_in_any_order_and_name_bad_parents(sample_
 def test_configs_named_as_in_the_references_tree(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no examples/ here: the shipped copies answer
     assert main(["animate", "--scene", "examples/config/mvc/six_arms_example.yaml", "--out", "six.gif",
-                 "--max-frames", "2"]) == 0
+                 "--max-frames", "2", "--stand-ins"]) == 0
     assert main(["animate", "--character", "char1", "--motion", "examples/config/motion/jumping.yaml", "--retarget",
                  "examples/config/retarget/fair1_ppf.yaml", "--out", "j.gif", "--max-frames", "2"]) == 0
     assert (tmp_path / "six.gif").stat().st_size > 0 and (tmp_path / "j.gif").stat().st_size > 0
+
+
+def test_a_scene_inside_a_reference_checkout_finds_the_files_beside_it_from_anywhere(tmp_path, monkeypatch,
+                                                                                   capsys, caplog):
+    """Run from outside the reference's root, a scene's relative paths resolve from that root (found from the scene
+    file's location) before the shipped copies, and the stand-ins are never taken silently."""
+    import shutil
+
+    checkout = tmp_path / "AnimatedDrawings"
+    shutil.copytree(REFERENCE_CONFIGS_DIR / "mvc", checkout / "examples" / "config" / "mvc")
+    shutil.copytree(REFERENCE_CONFIGS_DIR / "motion", checkout / "examples" / "config" / "motion")
+    shutil.copytree(REFERENCE_CONFIGS_DIR / "retarget", checkout / "examples" / "config" / "retarget")
+    # The checkout's own six-armed character: here a copy of the stand-in with its neck moved by 3 px, so the test
+    # sees which of the two was loaded.
+    shutil.copytree(SIX_ARMS, checkout / "examples" / "characters" / "char5")
+    config_path = checkout / "examples" / "characters" / "char5" / "char_cfg.yaml"
+    config = yaml.safe_load(config_path.read_text())
+    neck = next(joint for joint in config["skeleton"] if joint["name"] == "neck")
+    neck["loc"][0] += 3
+    config_path.write_text(yaml.safe_dump(config))
+    (checkout / "examples" / "bvh" / "fair1").mkdir(parents=True)
+    (checkout / "examples" / "bvh" / "fair1" / "dab.bvh").write_text("not a BVH")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    from amateur_drawings.animate.scene import load_scene
+
+    # The checkout's (broken) dab.bvh is the one read, not the shipped copy: the error names it.
+    scene_file = checkout / "examples" / "config" / "mvc" / "six_arms_example.yaml"
+    assert main(["animate", "--scene", str(scene_file), "--out", "six.gif", "--max-frames", "2"]) != 0
+    assert str(checkout / "examples" / "bvh" / "fair1" / "dab.bvh") in capsys.readouterr().err
+    shutil.copy(MOTION.parent.parent / "motions" / "fair1" / "dab.bvh", checkout / "examples" / "bvh" / "fair1")
+    with caplog.at_level("WARNING"):
+        scene = load_scene(scene_file)
+    assert "stand-in" not in caplog.text
+    character = scene.characters[0]
+    assert character.character_cfg == config_path
+    assert character.rigged.character.skeleton.position("neck")[0] == neck["loc"][0]
+    assert character.motion_cfg == checkout / "examples" / "config" / "motion" / "dab.yaml"
+    # What the checkout lacks is an error naming the scene, the key and the file, with where it looked.
+    shutil.rmtree(checkout / "examples" / "characters" / "char5")
+    assert main(["animate", "--scene", str(scene_file), "--out", "six.gif", "--max-frames", "2"]) != 0
+    err = capsys.readouterr().err
+    assert ("six_arms_example.yaml: scene.ANIMATED_CHARACTERS[0].character_cfg: "
+            "'examples/characters/char5/char_cfg.yaml' not found") in err and "--stand-ins" in err
 
 
 def test_our_own_retarget_format_drives_a_six_armed_character(tmp_path):
@@ -546,3 +597,22 @@ def test_scenes_default_to_the_reference_rules_and_take_the_key_and_flag(tmp_pat
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump(tree))
     assert main(["animate", "--scene", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "d.gif")]) != 0
     assert "bad.yaml: rig_rules" in capsys.readouterr().err
+
+
+def test_a_streamed_scene_writes_the_files_its_kept_frames_give(tmp_path):
+    """animate_scene draws one frame at a time into the writers (nothing kept); the GIF is byte for byte the one
+    write_gif makes from render_scene's kept frames, and the MP4 has as many frames."""
+    import imageio_ffmpeg
+
+    from amateur_drawings.animate.output.gif import write_gif
+    from amateur_drawings.animate.scene import animate_scene, load_scene, render_scene
+
+    scene_file = MVC / "multiple_characters_example.yaml"
+    result = animate_scene(scene_file, [tmp_path / "s.gif", tmp_path / "s.mp4"], max_frames=12)
+    clip = render_scene(load_scene(scene_file), max_frames=12, for_gif=True)
+    write_gif(tmp_path / "kept.gif", clip.frames, clip.fps)
+    assert (tmp_path / "s.gif").read_bytes() == (tmp_path / "kept.gif").read_bytes()
+    assert result.frames == 12 and result.size_wh == (500, 500)
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "s.mp4"), pix_fmt="rgba", bpp=4)
+    meta = next(reader)
+    assert tuple(meta["size"]) == (500, 500) and sum(1 for _ in reader) == 12
