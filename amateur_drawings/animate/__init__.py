@@ -19,7 +19,7 @@ _EXPORTS = {
     "bvh": ("BvhMotion", "load_bvh", "parse_bvh"),
     "character": ("Character", "character_from_coco", "character_from_keypoints", "load_character", "save_character"),
     "errors": ("AnimationError", "BvhError", "CharacterError"),
-    "scene": ("animate_scene", "load_scene"),
+    "scene": ("animate_scene", "load_scene", "render_scene"),
 }
 _MODULE_OF = {name: f"{__name__}.{module}" for module, names in _EXPORTS.items() for name in names}
 __getattr__, __dir__ = lazy_exports(globals(), _MODULE_OF)
@@ -29,5 +29,6 @@ __all__ = [
     "AnimationError", "AnimationResult", "BvhError", "BvhMotion", "Character", "CharacterError", "Clip", "Motion",
     "RiggedCharacter", "animate", "animate_character", "animate_character_folder", "animate_photo", "animate_scene",
     "builtin_motions", "character_from_coco", "character_from_keypoints", "load_bvh", "load_character", "load_motion",
-    "load_scene", "output_fps", "parse_bvh", "resolve_motion", "rig_character", "save_character", "write_clip",
+    "load_scene", "output_fps", "parse_bvh", "render_scene", "resolve_motion", "rig_character", "save_character",
+    "write_clip",
 ]

@@ -25,7 +25,7 @@ from amateur_drawings.animate.output.sink import FrameSink
 from amateur_drawings.animate.render import MeshRenderer, composite, fit_canvas, side_by_side
 from amateur_drawings.sample_data import MOTIONS_DIR  # the shipped clips live with the sample data
 from amateur_drawings.animate.retarget import (
-    Facing, MotionSettings, Projection, Retargeted, RetargetConfig, RetargetPlan, plan_for_motion, prepare_motion,
+    Facing, MotionSettings, Projection, Retargeted, RetargetConfig, RetargetPlan, plan_for_character, prepare_motion,
     resample_indices, retarget,
 )
 
@@ -155,7 +155,7 @@ def animate(
     if not keep_frames and sinks is None:
         raise AnimationError("animate: keep_frames=False needs sinks (the frames would be lost)")
     loaded = load_motion(motion)
-    plan = plan_for_motion(loaded.bvh, retarget_config, loaded.settings)
+    plan = plan_for_character(loaded.bvh, rigged.character.skeleton, retarget_config, loaded.settings)
     prepared = prepare_motion(loaded.bvh, plan, loaded.settings)
     indices = resample_indices(len(prepared.positions), prepared.frame_time_s, fps, max_frames)
     modes = ["twisted", "single"] if projection == "compare" else [projection]

@@ -97,7 +97,7 @@ def animate_character(
         outputs=written, timings_s=timings, frames=clip.num_frames, fps=clip.fps,
         size_wh=(int(clip.size_wh[0]), int(clip.size_wh[1])), vertices=rigged.mesh.num_vertices,
         planes=dict(first.planes), facing=str(first.facing), camera=clip.camera, character=character,
-        extra={"rig_rules": first.rig_rules},
+        extra={"rig_rules": first.rig_rules, "retarget": first.retarget},
     )
 
 

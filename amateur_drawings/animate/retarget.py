@@ -669,16 +669,64 @@ class Retargeted:
     root_offset: np.ndarray | None = None
     #: Character joints the runtime checks unmapped (e.g. a tadpole figure's neck).
     unmapped: tuple[str, ...] = ()
-    #: The rules the rig was posed by (:data:`RigRules`).
+    #: The rules the rig was posed by (:data:`RigRules`), and the retarget config that drove it.
     rig_rules: str = "drawn"
+    retarget: str = ""
 
 
-def check_character(plan: RetargetPlan, skeleton: Skeleton) -> None:
-    """:class:`AnimationError` naming the retarget config and the joints the character lacks."""
+def check_character(plan: RetargetPlan, skeleton: Skeleton, motion: BvhMotion | None = None,
+                    settings: MotionSettings | None = None) -> None:
+    """:class:`AnimationError` naming the retarget config and the joints the character lacks; given the ``motion``,
+    it also names the shipped retarget configs that fit this skeleton and clip (:func:`fitting_plans`)."""
     missing = sorted(plan.char_joints() - set(skeleton.names))
     if missing:
+        hint = ""
+        if motion is not None:
+            fitting = [str(path) for path, _ in fitting_plans(motion, skeleton, settings)]
+            hint = (f"; retarget configs that fit this skeleton and {Path(motion.source).name}: "
+                    f"{', '.join(fitting)} (--retarget FILE)" if fitting else
+                    "; no shipped retarget config fits it: write one (see amateur_drawings/animate/configs/ and "
+                    "amateur_drawings/sample_data/reference_configs/retarget/)")
         raise AnimationError(f"{plan.source}: names character joints the skeleton lacks: {', '.join(missing)} "
-                             f"(skeleton: {', '.join(skeleton.names)})")
+                             f"(skeleton: {', '.join(skeleton.names)}){hint}")
+
+
+def fitting_plans(motion: BvhMotion, skeleton: Skeleton,
+                  settings: MotionSettings | None = None) -> list[tuple[Path, RetargetPlan]]:
+    """The shipped retarget configs (ours in ``configs/``, then the reference's examples) whose character joints
+    ``skeleton`` has and whose BVH joints ``motion`` has, as plans, the one mapping the most character bones first
+    (a six-armed skeleton takes ``six_arms.yaml``, which maps all six arms, over one mapping two)."""
+    from amateur_drawings.animate.reference_configs import REFERENCE_CONFIGS_DIR
+
+    names = set(skeleton.names)
+    found = []
+    for path in [*sorted(CONFIG_DIR.glob("*.yaml")), *sorted((REFERENCE_CONFIGS_DIR / "retarget").glob("*.yaml"))]:
+        try:
+            plan = plan_for_motion(motion, path, settings)
+        except AnimationError:  # the clip lacks its BVH joints
+            continue
+        if plan.char_joints() <= names:
+            found.append((path, plan))
+    return sorted(found, key=lambda item: -len(item[1].bones))
+
+
+def plan_for_character(motion: BvhMotion, skeleton: Skeleton,
+                       retarget: str | os.PathLike | RetargetConfig | RetargetPlan | None = None,
+                       settings: MotionSettings | None = None) -> RetargetPlan:
+    """:func:`plan_for_motion`, checked against the character: with no ``retarget`` given and a default that names
+    joints the skeleton lacks (a six-armed character and a human clip), the shipped config that fits best
+    (:func:`fitting_plans`), picked with a log line naming it and posed by the "drawn" rules (what was asked for is
+    our format's default); otherwise an :class:`AnimationError` naming the missing joints and the configs that fit."""
+    plan = plan_for_motion(motion, retarget, settings)
+    if retarget is None and not plan.char_joints() <= set(skeleton.names):
+        fitting = fitting_plans(motion, skeleton, settings)
+        if fitting:
+            path, picked = fitting[0]
+            logger.warning("%s's default retarget config %r names joints the character lacks; using %s, which fits "
+                           "its skeleton (give --retarget to choose)", Path(motion.source).name, plan.name, path)
+            return replace(picked, rig_rules="drawn")
+    check_character(plan, skeleton, motion, settings)
+    return plan
 
 
 def runtime_unmapped(plan: RetargetPlan, skeleton: Skeleton) -> list[str]:
@@ -775,7 +823,7 @@ def retarget(
         draw_order = _draw_order(prepared, skeleton, positions3d, planes, sign)
         return Retargeted(joint_positions=out, draw_order=draw_order, frame_time_s=prepared.frame_time_s,
                           planes=planes, facing=direction, root_offset=root_offset, unmapped=tuple(unmapped),
-                          rig_rules=rules)
+                          rig_rules=rules, retarget=plan.source)
     # A joint turns with its first mapped child bone, else with its parent joint.
     joint_turn = np.zeros((num_frames, len(names)))
     for joint in range(len(names)):
@@ -798,7 +846,8 @@ def retarget(
                                                    sin * vector[0] + cos * vector[1]], axis=1)
     draw_order = _draw_order(prepared, skeleton, positions3d, planes, sign)
     return Retargeted(joint_positions=out, draw_order=draw_order, frame_time_s=prepared.frame_time_s, planes=planes,
-                      facing=direction, root_offset=root_offset, unmapped=tuple(unmapped), rig_rules=rules)
+                      facing=direction, root_offset=root_offset, unmapped=tuple(unmapped), rig_rules=rules,
+                      retarget=plan.source)
 
 
 def _reference_rig(skeleton: Skeleton, turn: np.ndarray, mapped: np.ndarray, root: np.ndarray) -> np.ndarray:

@@ -616,3 +616,38 @@ def test_a_streamed_scene_writes_the_files_its_kept_frames_give(tmp_path):
     reader = imageio_ffmpeg.read_frames(str(tmp_path / "s.mp4"), pix_fmt="rgba", bpp=4)
     meta = next(reader)
     assert tuple(meta["size"]) == (500, 500) and sum(1 for _ in reader) == 12
+
+
+def test_a_six_armed_character_with_a_built_in_motion_takes_the_config_that_fits(tmp_path, capsys, caplog):
+    """The built-in dab's own config names two arms; the six-armed character gets six_arms.yaml, picked from its
+    skeleton (with a warning naming it) and posed by our rules (its arms fanned); an explicit config that does not
+    fit is refused with the ones that do."""
+    with caplog.at_level("WARNING"):
+        assert main(["animate", "--character", str(SIX_ARMS), "--motion", "dab", "--out", str(tmp_path / "d.gif"),
+                     "--max-frames", "3", "--json"]) == 0
+    summary = yaml.safe_load(capsys.readouterr().out)
+    assert summary["retarget"].endswith("six_arms.yaml") and summary["rig_rules"] == "drawn"
+    assert "six_arms.yaml" in caplog.text and "lacks" in caplog.text
+    assert main(["animate", "--character", str(SIX_ARMS), "--motion", "dab", "--retarget",
+                 str(RETARGET / "fair1_ppf.yaml"), "--out", str(tmp_path / "e.gif")]) != 0
+    err = capsys.readouterr().err
+    assert "fair1_ppf.yaml: names character joints the skeleton lacks: left_elbow" in err
+    assert "retarget configs that fit this skeleton and dab.bvh: " in err and "six_arms.yaml" in err
+    # A human character keeps its own default.
+    assert main(["animate", "--character", "char1", "--motion", "dab", "--out", str(tmp_path / "f.gif"),
+                 "--max-frames", "2", "--json"]) == 0
+    assert yaml.safe_load(capsys.readouterr().out)["retarget"] == "fair1"
+
+
+def test_animate_scene_the_python_twin_of_the_references_render_start(tmp_path, monkeypatch):
+    """The calls docs/animation.md shows, as written there."""
+    from amateur_drawings.animate import animate_scene
+
+    monkeypatch.chdir(tmp_path)
+    result = animate_scene("examples/config/mvc/export_gif_example.yaml", max_frames=50)  # writes ./video.gif
+    assert [p.resolve() for p in result.outputs] == [(tmp_path / "video.gif").resolve()]
+    assert result.frames == 50 and result.summary()["rig_rules"] == "reference"
+    result = animate_scene("examples/config/mvc/interactive_window_example.yaml", ["dab.gif", "dab.mp4"],
+                           max_frames=50, rig_rules="drawn")
+    assert [p.name for p in result.outputs] == ["dab.gif", "dab.mp4"] and result.summary()["rig_rules"] == "drawn"
+    assert all((tmp_path / name).stat().st_size > 0 for name in ("video.gif", "dab.gif", "dab.mp4"))
