@@ -29,8 +29,13 @@ whose torch probability is within 0.01 of 0.5, where float rounding alone decide
 heads put whole regions there); the strict IoU is reported too (``min_mask_iou``). Pose parity: heatmaps within
 1e-4 (max abs); the decoded keypoints' differences are reported.
 
-``quantize_int8`` adds ``MODEL.int8.onnx`` (onnxruntime dynamic quantisation, int8 weights) and records its accuracy
-change against the float model in the parity JSON: it is reported, not required to pass.
+``quantize_int8`` adds ``MODEL.int8.onnx`` (static QDQ quantisation calibrated on generator images,
+:mod:`training.quantize`) and records its agreement with the float model in the parity JSON; given a validation set
+it also runs the accuracy gate and refuses (writes no INT8 file) when a metric drops by more than the limit.
+
+The traced graph is not torchvision's ONNX path as it stands: :mod:`training.onnx_rewrites` replaces the pieces
+onnxruntime ran slowly (the RoI merge, the mask paste, the pose head's transposed convolutions) by equivalents
+while tracing; the parity check compares against the untouched torch model.
 """
 
 from __future__ import annotations
@@ -38,7 +43,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import logging
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any, Sequence
@@ -55,6 +59,14 @@ from amateur_drawings.inference.metadata import MASK_THRESHOLD
 from training.models import model_from_checkpoint, read_model_checkpoint
 from training.inference import TorchBackend, model_metadata
 from training.models.detector import DetectorConfig
+from training.onnx_rewrites import detector_rewrites, with_phase_deconvolutions
+from training.quantize import (
+    INT8_GROUPS,
+    INT8_MAX_LOSS_POINTS,
+    accuracy_change,
+    quantize_static_int8,
+    synthetic_validation_set,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -113,11 +125,33 @@ def _torchscript_export(module: nn.Module, args: tuple, path: Path, **options) -
                           **options)
 
 
+def _own_constants(model) -> None:
+    """Give every ``Identity`` of an initializer its own copy of it and drop the node.
+
+    The TorchScript exporter shares equal constants (the zero biases of freshly initialised BatchNorm layers folded
+    into their convolutions) through ``Identity`` nodes; onnxruntime's int8 fusion wants each convolution's bias as
+    an initializer of its own, and leaves a float convolution between a dequantise and a quantise otherwise."""
+    from onnx import numpy_helper
+
+    initializers = {tensor.name: tensor for tensor in model.graph.initializer}
+    outputs = {output.name for output in model.graph.output}
+    kept = []
+    for node in model.graph.node:
+        if node.op_type == "Identity" and node.input[0] in initializers and node.output[0] not in outputs:
+            model.graph.initializer.append(
+                numpy_helper.from_array(numpy_helper.to_array(initializers[node.input[0]]), node.output[0]))
+        else:
+            kept.append(node)
+    del model.graph.node[:]
+    model.graph.node.extend(kept)
+
+
 def _finish_onnx(path: Path, metadata: dict[str, str]) -> None:
     """Attach metadata, check, and rewrite ``path`` as one self-contained file."""
     import onnx
 
     model = onnx.load(str(path))
+    _own_constants(model)
     del model.metadata_props[:]
     for key, value in metadata.items():
         entry = model.metadata_props.add()
@@ -252,12 +286,14 @@ def export_detector(
     detections_axes = {0: "detections"}
 
     def write(tmp: Path) -> None:
-        _torchscript_export(
-            _SingleImageDetector(model).eval(), (sample_images[0],), tmp,
-            input_names=["image"], output_names=["boxes", "labels", "scores", "masks"],
-            dynamic_axes={"image": {1: "height", 2: "width"}, "boxes": detections_axes, "labels": detections_axes,
-                          "scores": detections_axes, "masks": {0: "detections", 2: "height", 3: "width"}},
-        )
+        with detector_rewrites():
+            _torchscript_export(
+                _SingleImageDetector(model).eval(), (sample_images[0],), tmp,
+                input_names=["image"], output_names=["boxes", "labels", "scores", "masks"],
+                dynamic_axes={"image": {1: "height", 2: "width"}, "boxes": detections_axes,
+                              "labels": detections_axes, "scores": detections_axes,
+                              "masks": {0: "detections", 2: "height", 3: "width"}},
+            )
         _finish_onnx(tmp, metadata)
 
     return _write_with_parity(Path(out_path), write, lambda tmp: _check_detector(model, tmp, sample_images, metadata))
@@ -306,8 +342,8 @@ def export_pose(model: nn.Module, out_path: str | Path, sample_images: Tensor, c
     metadata = model_metadata("pose", model, config_sha256, (int(width), int(height)))
 
     def write(tmp: Path) -> None:
-        _torchscript_export(model, (sample_images[:1],), tmp, input_names=["image"], output_names=["heatmaps"],
-                            dynamic_axes={"image": {0: "batch"}, "heatmaps": {0: "batch"}})
+        _torchscript_export(with_phase_deconvolutions(model), (sample_images[:1],), tmp, input_names=["image"],
+                            output_names=["heatmaps"], dynamic_axes={"image": {0: "batch"}, "heatmaps": {0: "batch"}})
         _finish_onnx(tmp, metadata)
 
     return _write_with_parity(Path(out_path), write, lambda tmp: _check_pose(model, tmp, sample_images, metadata))
@@ -316,31 +352,31 @@ def export_pose(model: nn.Module, out_path: str | Path, sample_images: Tensor, c
 # --- INT8 --------------------------------------------------------------------------------------------------------
 
 
-def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tensor] | Tensor) -> dict:
-    """Write ``MODEL.int8.onnx`` (dynamic quantisation, int8 weights) and measure its change against ``MODEL.onnx``.
+def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tensor] | Tensor, *,
+                  calibration_inputs: Sequence[np.ndarray] | None = None, validation=None,
+                  max_loss_points: float = INT8_MAX_LOSS_POINTS, groups: Sequence[str] | None = None) -> dict:
+    """Write ``MODEL.int8.onnx`` (static QDQ quantisation, :mod:`training.quantize`) and measure it against
+    ``MODEL.onnx``.
 
-    Pose: heatmap and decoded-keypoint differences. Detector: the detection comparison of
-    :func:`compare_detections` per image. Returns ``{"path", "ok", ...}``; ``ok`` is False with an ``error``
-    when quantisation or inference fails (reported, never raised).
+    ``calibration_inputs``: detector images ``(3, H, W)`` or pose batches ``(B, 3, h, w)`` (default: generator
+    images of seed 1, another seed than the samples and the validation set, at the samples' size). The agreement
+    with the float model on ``sample_inputs`` is reported (pose: heatmap and keypoint differences; detector: the
+    :func:`compare_detections` of each image). With ``validation`` (``(dataset, images)``, e.g.
+    :func:`training.quantize.synthetic_validation_set`) the accuracy gate runs: when a metric drops by more than
+    ``max_loss_points`` the INT8 file is removed and the report says ``refused``. Returns ``{"path", "ok", ...}``;
+    ``ok`` is False with an ``error`` when quantisation or inference fails or the gate refuses (never raised).
     """
-    import onnx
-    from onnxruntime.quantization import QuantType, quantize_dynamic
-
     onnx_path = Path(onnx_path)
     out = int8_path(onnx_path)
-    report: dict[str, Any] = {"path": str(out), "method": "onnxruntime.quantization.quantize_dynamic, QInt8 weights"}
+    report: dict[str, Any] = {"path": str(out), "method": "onnxruntime.quantization.quantize_static, QDQ, "
+                              "per-channel int8 weights, uint8 activations (MinMax calibration)",
+                              "groups": list(groups or INT8_GROUPS[task])}
     try:
+        if calibration_inputs is None:
+            calibration_inputs = _calibration_inputs(task, sample_inputs)
+        report["calibration"] = {"inputs": len(calibration_inputs), "data": "generator images, seed 1"}
         with atomic_path(out) as tmp:
-            with tempfile.TemporaryDirectory() as scratch:
-                preprocessed = Path(scratch) / "model.onnx"
-                preprocessed.write_bytes(onnx_path.read_bytes())
-                with _quiet_root_logger():  # the quantiser logs a warning per tensor it cannot type
-                    quantize_dynamic(str(preprocessed), str(tmp), weight_type=QuantType.QInt8)
-            # quantize_dynamic does not promise to keep metadata_props: copy them over.
-            source, quantized = onnx.load(str(onnx_path)), onnx.load(str(tmp))
-            del quantized.metadata_props[:]
-            quantized.metadata_props.extend(source.metadata_props)
-            onnx.save(quantized, str(tmp), save_as_external_data=False)
+            quantize_static_int8(onnx_path, tmp, task, calibration_inputs, groups)
             float_model, int8_model = OnnxBackend(onnx_path, task), OnnxBackend(tmp, task)
             if task == "pose":
                 crops = sample_inputs.numpy()
@@ -353,6 +389,18 @@ def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tens
                     compare_detections(float_model.run(image.cpu().numpy()), int8_model.run(image.cpu().numpy()))
                     for image in sample_inputs
                 ]
+            if validation is not None:
+                dataset, images = validation
+                gate = accuracy_change(onnx_path, tmp, task, dataset, images)
+                gate["max_loss_points"] = max_loss_points
+                report["accuracy"] = gate
+                worst = max(gate["loss_points"].values())
+                if worst > max_loss_points:
+                    report["refused"] = True
+                    raise ExportError(
+                        f"{out}: INT8 loses {worst:.2f} points of "
+                        f"{max(gate['loss_points'], key=gate['loss_points'].get)} on {gate['data']} "
+                        f"(limit {max_loss_points}): not written; the float model stands")
         report["ok"] = True
         report["size_bytes"] = out.stat().st_size
         report["float_size_bytes"] = onnx_path.stat().st_size
@@ -364,15 +412,13 @@ def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tens
     return report
 
 
-@contextlib.contextmanager
-def _quiet_root_logger():
-    root = logging.getLogger()
-    level = root.level
-    root.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        root.setLevel(level)
+def _calibration_inputs(task: str, sample_inputs, count: int = 8) -> list[np.ndarray]:
+    if task == "pose":
+        batch, _, height, width = sample_inputs.shape
+        crops = synthetic_pose_crops(4 * count, (int(width), int(height)), seed=1).numpy()
+        return [crops[start:start + 8] for start in range(0, len(crops), 8)]
+    long_side = max(max(image.shape[1:]) for image in sample_inputs)
+    return [image.numpy() for image in synthetic_detector_images(count, long_side_px=int(long_side), seed=1)]
 
 
 # --- Sample inputs from synthetic drawings -------------------------------------------------------------------------
@@ -415,10 +461,13 @@ def synthetic_pose_crops(count: int = 2, input_size_wh: tuple[int, int] = (192, 
 
 
 def export_checkpoint(checkpoint_path: str | Path, out_path: str | Path, *, quantize: bool = False,
-                      num_samples: int = 2, seed: int = 0) -> dict:
+                      num_samples: int = 2, seed: int = 0, int8_max_loss_points: float = INT8_MAX_LOSS_POINTS,
+                      int8_validation_images: int = 12) -> dict:
     """Export a model checkpoint (``training.models`` format) to ONNX with parity on synthetic drawings.
 
-    Returns the parity report (also in ``MODEL.onnx.parity.json``), with an ``int8`` section when ``quantize``.
+    Returns the parity report (also in ``MODEL.onnx.parity.json``), with an ``int8`` section when ``quantize``:
+    the calibrated INT8 copy, judged on ``int8_validation_images`` synthetic validation photos (seed 2) and refused
+    (not written, ``ok`` False) when it loses more than ``int8_max_loss_points``.
     """
     task, model, config, payload_sha = model_from_checkpoint(
         read_model_checkpoint(checkpoint_path), source=str(checkpoint_path)
@@ -431,7 +480,10 @@ def export_checkpoint(checkpoint_path: str | Path, out_path: str | Path, *, quan
         report = export_pose(model, out_path, samples, payload_sha)
     report["checkpoint"] = str(checkpoint_path)
     if quantize:
-        report["int8"] = quantize_int8(out_path, task, samples)
+        long_side = max(config.max_size, 256) if isinstance(config, DetectorConfig) else 2 * max(config.input_size_wh)
+        validation = synthetic_validation_set(int8_validation_images, long_side, seed=2)
+        report["int8"] = quantize_int8(out_path, task, samples, validation=validation,
+                                       max_loss_points=int8_max_loss_points)
     atomic_write_json(parity_path(out_path), report, indent=2)
     return report
 

@@ -26,7 +26,14 @@ def register(subparsers) -> None:
                              "set, best validation mAP among its seeds) as DIR/detector.onnx and DIR/pose.onnx")
     parser.add_argument("--out-dir", help="output folder with --from-sweep")
     parser.add_argument("--quantize-int8", action="store_true",
-                        help="also write MODEL.int8.onnx (dynamic int8 quantisation) and report its accuracy change")
+                        help="also write MODEL.int8.onnx: static int8 quantisation (QDQ, per-channel weights) "
+                             "calibrated on synthetic drawings, written only when no accuracy metric on synthetic "
+                             "validation photos (detector: box and mask mAP; pose: keypoint mAP, PCK@0.1) drops by "
+                             "more than --int8-max-loss points; otherwise the command fails after the float export")
+    parser.add_argument("--int8-max-loss", type=float, default=1.0, metavar="POINTS",
+                        help="largest accuracy drop (points of 100) an INT8 copy may have (default 1.0)")
+    parser.add_argument("--int8-validation-images", type=int, default=12, metavar="N",
+                        help="synthetic validation photos the INT8 copy is judged on (default 12)")
     parser.add_argument("--parity-samples", type=int, default=2, metavar="N",
                         help="synthetic images (detector) or crops (pose) for the parity check (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic parity inputs")
@@ -64,10 +71,17 @@ def run(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace, checkpoint: str, out: str, extra: dict) -> None:
     from training.export import export_checkpoint
 
+    from amateur_drawings.errors import AmateurDrawingsError
+
     report = export_checkpoint(checkpoint, out, quantize=args.quantize_int8, num_samples=args.parity_samples,
-                               seed=args.seed)
+                               seed=args.seed, int8_max_loss_points=args.int8_max_loss,
+                               int8_validation_images=args.int8_validation_images)
     summary = {"model": out, "task": report["task"], **extra, "parity": "passed" if report["passed"] else "failed",
                "parity_report": f"{out}.parity.json"}
     if "int8" in report:
         summary["int8"] = report["int8"]["path"] if report["int8"]["ok"] else f"failed: {report['int8']['error']}"
+        if "accuracy" in report["int8"]:
+            summary["int8_loss_points"] = report["int8"]["accuracy"]["loss_points"]
     print(json.dumps(summary))
+    if "int8" in report and not report["int8"]["ok"]:
+        raise AmateurDrawingsError(f"export --quantize-int8: {report['int8']['error']} (details in {out}.parity.json)")

@@ -1,7 +1,14 @@
 """The one place that builds onnxruntime sessions, and the ONNX backend of the predictors (torch-free).
 
 Threads: ``threads=None`` leaves onnxruntime's default (one intra-op thread per core); evaluation workers that run
-one process per core pass ``threads=1``. Providers: CPU unless given (e.g. ``["CUDAExecutionProvider",
+one process per core pass ``threads=1``. Inter-op threads: one (the exported graphs are chains; sequential execution).
+Spinning: off unless asked (``spinning=True``): onnxruntime's intra-op workers otherwise busy-wait after each
+parallel op, which on a shared or oversubscribed machine burns the cores other processes (and the next op) need;
+with one thread there are no workers and the setting does nothing. Graph optimisation: every level
+(``ORT_ENABLE_ALL``: constant folding, Conv/Gemm + activation fusion, the NCHWc layout for convolutions), done when
+the session is built, so the file on disk stays a standard ONNX model any runtime reads. Profiling
+(``profile_prefix``): onnxruntime's per-node timings, written by ``session.end_profiling()`` (``bench/bench_onnx.py
+--profile`` sums them per op type). Providers: CPU unless given (e.g. ``["CUDAExecutionProvider",
 "CPUExecutionProvider"]``); a provider this onnxruntime build lacks is an error naming what it has.
 """
 
@@ -24,7 +31,7 @@ class ModelError(AmateurDrawingsError):
 
 
 def onnx_session(path: str | os.PathLike, threads: int | None = None,
-                 providers: Sequence[str] | None = None):
+                 providers: Sequence[str] | None = None, spinning: bool = False, profile_prefix: str | None = None):
     """An ``onnxruntime.InferenceSession`` of ``path`` (warnings silenced; see the module docstring)."""
     import onnxruntime
 
@@ -33,9 +40,15 @@ def onnx_session(path: str | os.PathLike, threads: int | None = None,
         raise ModelError(f"{path}: no such ONNX model")
     options = onnxruntime.SessionOptions()
     options.log_severity_level = 3
+    options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
+    options.inter_op_num_threads = 1
     if threads is not None:
         options.intra_op_num_threads = int(threads)
-        options.inter_op_num_threads = 1
+    options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
+    if profile_prefix is not None:
+        options.enable_profiling = True
+        options.profile_file_prefix = str(profile_prefix)
     wanted = list(providers or DEFAULT_PROVIDERS)
     missing = [p for p in wanted if p not in onnxruntime.get_available_providers()]
     if missing:

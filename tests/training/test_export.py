@@ -171,3 +171,20 @@ def test_read_metadata_rejects_foreign_models(tmp_path):
 def test_metadata_reader_does_not_import_torch():
     code = "import sys, amateur_drawings.inference.metadata; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_int8_is_static_qdq_and_the_gate_refuses_a_copy_that_loses_too_much(tmp_path, pose_crops):
+    from training.quantize import synthetic_validation_set
+
+    out = tmp_path / "pose.onnx"
+    export_pose(build_pose_model(POSE), out, pose_crops, config_sha256="x")
+    validation = synthetic_validation_set(2, 192)
+    kept = quantize_int8(out, "pose", pose_crops, validation=validation, max_loss_points=1000.0)
+    assert kept["ok"] and int8_path(out).exists(), kept
+    assert set(kept["accuracy"]["loss_points"]) == {"keypoint_map", "pck_0.1"}
+    op_types = {node.op_type for node in onnx.load(str(int8_path(out))).graph.node}
+    assert {"QuantizeLinear", "DequantizeLinear"} <= op_types and "ConvInteger" not in op_types  # static, not dynamic
+    # A limit no copy can meet (a gain of 1000 points): refused, and no INT8 file is left.
+    refused = quantize_int8(out, "pose", pose_crops, validation=validation, max_loss_points=-1000.0)
+    assert not refused["ok"] and refused["refused"] and "not written" in refused["error"]
+    assert not int8_path(out).exists() and out.exists()
