@@ -1,7 +1,7 @@
 """Calibrate the near-duplicate rule on a labelled split: a curation run over an upload stream with truth.
 
-    python -m filtering.calibrate CONFIG [--set KEY=VALUE ...] [--target-precision 0.98] [--out rule.json]
-    python -m filtering.calibrate CONFIG [--set KEY=VALUE ...] --copy-weights   # the kept-copy weights instead
+    amateur-drawings filter calibrate CONFIG [--target-precision 0.98] [--out rule.json] [--set KEY=VALUE ...]
+    amateur-drawings filter calibrate CONFIG --copy-weights [--set KEY=VALUE ...]   # the kept-copy weights instead
 
 ``CONFIG`` is a ``filter run`` config whose stream has a truth file and whose embed and signals stages have run
 (``amateur-drawings filter run`` does both). The split is the stream's drawings and their re-uploads (what near-
@@ -14,29 +14,32 @@ split; score it on another stream (a new seed and size) before trusting it.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-
 import numpy as np
 
-from amateur_drawings.config import load_config
-from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.errors import ConfigError
 from filtering import dedup as duplicates
 from filtering.config import FilterRunConfig
+
+
+def _truth(config: FilterRunConfig) -> dict:
+    if not config.input.truth_file:
+        raise ConfigError(f"{config.work_dir}: input.truth_file is needed to calibrate (a `filter stream` folder's "
+                          "truth.json)")
+    from amateur_drawings.synth.uploads import load_truth
+
+    return load_truth(config.input.truth_file)
 
 
 def calibration_split(config: FilterRunConfig) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, int]:
     """Candidate pairs among the stream's in-domain rows, their features, their truth and the number of true
     duplicate pairs among those rows."""
-    from amateur_drawings.synth.uploads import load_truth
     from filtering import pipeline
     from filtering.extract import load_embeddings
     from filtering.layout import Paths
 
     paths = Paths(config.work_dir)
     embeddings, manifest = load_embeddings(paths.features)
-    truth = load_truth(config.input.truth_file)
+    truth = _truth(config)
     labels = [truth[e["file_name"]] for e in manifest["entries"]]
     record, signals = pipeline.image_signals(config)
     rows = np.array([r for r, t in enumerate(labels) if t["in_domain"]], np.int64)
@@ -89,14 +92,13 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
     from pathlib import Path
 
     from amateur_drawings.images.load import load_image
-    from amateur_drawings.synth.uploads import load_truth
     from filtering import pipeline
     from filtering.extract import load_embeddings
     from filtering.layout import Paths
     from filtering.signals import analysis_size, copy_terms, image_statistics, verified_homography
 
     _, manifest = load_embeddings(Paths(config.work_dir).features)
-    truth = load_truth(config.input.truth_file)
+    truth = _truth(config)
     labels = [truth[e["file_name"]] for e in manifest["entries"]]
     _, signals = pipeline.image_signals(config)
     groups: dict = {}
@@ -133,40 +135,16 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
             "share_best": best[0], "weights": best[1]}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("config")
-    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--target-precision", type=float, default=0.98)
-    parser.add_argument("--out", default=None, help="write the calibration record (JSON) here")
-    parser.add_argument("--copy-weights", action="store_true",
-                        help="calibrate the kept-copy weights instead of the near-duplicate rule")
-    args = parser.parse_args(argv)
-    config = load_config(args.config, FilterRunConfig, overrides=args.set).model
-    if not config.input.truth_file:
-        print(f"{args.config}: input.truth_file is needed to calibrate", file=sys.stderr)
-        return 1
-    if args.copy_weights:
-        result = calibrate_copy_weights(config)
-        print(json.dumps(result, indent=1))
-        if args.out:
-            atomic_write_json(args.out, result, indent=1)
-        return 0
+def calibrate(config: FilterRunConfig, target_precision: float = 0.98) -> dict:
+    """The near-duplicate rule calibrated on the run's stream at ``target_precision``, with its precision and recall
+    on this split, the recall of each embedding alone and what the split holds."""
     pairs, features, is_duplicate, true_pairs = calibration_split(config)
-    result = duplicates.calibrate_rule(features, is_duplicate, args.target_precision)
+    result = duplicates.calibrate_rule(features, is_duplicate, target_precision)
     result["rule"] = [{"same_file_min": 1.0}] + [c for c in result["rule"] if c != {"same_file_min": 1.0}]
     decided = duplicates.rule_matches(result["rule"], features)
     hit = int((decided & is_duplicate).sum())
     result.update(precision=round(hit / max(1, int(decided.sum())), 4), recall=round(hit / max(1, true_pairs), 4),
                   true_pairs=true_pairs, candidate_recall=round(int(is_duplicate.sum()) / max(1, true_pairs), 4),
                   stream=config.input.truth_file, candidate_neighbours=config.dedup.candidate_neighbours,
-                  embedding_alone=embedding_alone(features, is_duplicate, true_pairs, args.target_precision,
-                                                  decided))
-    print(json.dumps(result, indent=1))
-    if args.out:
-        atomic_write_json(args.out, result, indent=1)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+                  embedding_alone=embedding_alone(features, is_duplicate, true_pairs, target_precision, decided))
+    return result

@@ -165,7 +165,7 @@ class ClusterConfig(StrictModel):
 
 #: The near-duplicate rule calibrated on a labelled stream (clauses OR-ed, bounds in a clause AND-ed;
 #: :func:`filtering.dedup.rule_matches`): `amateur-drawings filter stream runs/calib --num 1000 --seed 0`, `filter run
-#: configs/filter/stream_cpu.yaml` on it, then `python -m filtering.calibrate` (docs/curation.md,
+#: configs/filter/stream_cpu.yaml` on it, then `amateur-drawings filter calibrate` (docs/curation.md,
 #: "Calibrating the near-duplicate rule") at target precision 0.995: precision 1.0, recall 0.964 of the 168 true pairs
 #: among that stream's drawings.
 CALIBRATED_RULE: tuple[dict[str, float], ...] = (

@@ -130,6 +130,6 @@ def test_curate(workspace):
     assert "next: amateur-drawings filter run configs/filter/stream_cpu.yaml" in stream
     assert "wrote runs/filter_stream3k/report.md" in run
     assert "review pages: runs/filter_stream3k/review/batch_000.html" in run
-    assert "then amateur-drawings filter review import configs/filter/stream_cpu.yaml" in run
+    assert "then amateur-drawings filter review-import configs/filter/stream_cpu.yaml" in run
     report = (work / "runs" / "filter_stream3k" / "report.md").read_text()
     assert "precision" in report.lower() and "recall" in report.lower()

@@ -1,5 +1,5 @@
-"""``amateur-drawings data {validate,stats,split,show,clean-review,clean-import}``: inspect and prepare an
-annotation file, and review the clean pool the splits draw from."""
+"""``amateur-drawings data {validate,stats,split,show,merge,compare,from-characters,review,review-import}``: inspect
+and prepare an annotation file, and review the clean pool the splits draw from."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from amateur_drawings.cli.common import add_old_spelling
 from amateur_drawings.util.progress import progress_bar
 
 
@@ -53,23 +54,19 @@ def register(subparsers) -> None:
     split.add_argument("--clean-ids", help="JSON list (or split manifest) of reviewed 'clean' image ids")
     split.set_defaults(handler=run_split)
 
-    clean = commands.add_parser(
-        "clean-review", help="write clean-pool review pages (accept/reject each image's annotation)",
+    review = commands.add_parser(
+        "review", help="write clean-pool review pages (accept/reject each image's annotation)",
         description="Self-contained, keyboard-driven pages showing each image with its mask, box and joints: "
-        "a accept, 1-4 the paper's rejection reasons, t note, e export. Import the exports with clean-import.")
-    clean.add_argument("annotations")
-    clean.add_argument("--images", required=True, help="image folder")
-    clean.add_argument("--out", required=True, help="review folder (pages, review.json, later the decisions)")
-    clean.add_argument("--ids", help="JSON list or split manifest of the image ids to review (default: all)")
-    clean.add_argument("--batch-size", type=int, default=100, help="images per page")
-    clean.add_argument("--tile-size", type=int, default=320)
-    clean.set_defaults(handler=run_clean_review)
+        "a accept, 1-4 the paper's rejection reasons, t note, e export. Import the exports with `data review-import`.")
+    _review_arguments(review)
+    review.set_defaults(handler=run_review)
 
-    clean_import = commands.add_parser(
-        "clean-import", help="import clean-review exports; write clean_pool.json and the rejection summary")
-    clean_import.add_argument("review_dir")
-    clean_import.add_argument("exports", nargs="*", help="exported decisions JSON files (none: just summarise)")
-    clean_import.set_defaults(handler=run_clean_import)
+    review_import = commands.add_parser(
+        "review-import", help="import review exports; write clean_pool.json and the rejection summary")
+    _review_import_arguments(review_import)
+    review_import.set_defaults(handler=run_review_import)
+    add_old_spelling(commands, "data clean-review", "data review", _review_arguments, run_review)
+    add_old_spelling(commands, "data clean-import", "data review-import", _review_import_arguments, run_review_import)
 
     merge = commands.add_parser(
         "merge", help="concatenate annotation files (ids renumbered, file names prefixed per input)",
@@ -195,7 +192,22 @@ def run_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_clean_review(args: argparse.Namespace) -> int:
+def _review_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("annotations")
+    parser.add_argument("--images", required=True, help="image folder")
+    parser.add_argument("--out", required=True, help="review folder (pages, review.json, later the decisions)")
+    parser.add_argument("--ids", help="JSON list or split manifest of the image ids to review (default: all)")
+    parser.add_argument("--batch-size", type=int, default=100, help="images per page")
+    parser.add_argument("--tile-size", type=int, default=320)
+
+
+def _review_import_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("review_dir", metavar="REVIEW_DIR", help="the folder `data review --out` wrote")
+    parser.add_argument("exports", nargs="*", metavar="EXPORT.json",
+                        help="exported decisions JSON files (none: just summarise)")
+
+
+def run_review(args: argparse.Namespace) -> int:
     from amateur_drawings.dataset_tools.clean_pool import write_clean_review
     from amateur_drawings.coco import load_coco
 
@@ -208,7 +220,7 @@ def run_clean_review(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_clean_import(args: argparse.Namespace) -> int:
+def run_review_import(args: argparse.Namespace) -> int:
     from amateur_drawings.dataset_tools.clean_pool import CLEAN_POOL_FILE, finalize_clean_pool, import_clean_decisions
 
     appended = import_clean_decisions(args.review_dir, args.exports)

@@ -198,12 +198,12 @@ def _run_review(args: argparse.Namespace) -> int:
 def _add_review_import(eval_subparsers) -> None:
     parser = eval_subparsers.add_parser(
         "review-import", help="import review decisions; human success rates and agreement (accuracy, kappa)",
-        description="Append EXPORT.json (downloaded from the `eval review` page) to EVAL_DIR's decision log "
+        description="Append each EXPORT.json (downloaded from the `eval review` page) to EVAL_DIR's decision log "
                     "(another evaluation's file is refused; importing twice appends nothing) and write "
                     "review_agreement_<segmentation>.json and review_decisions_<segmentation>.csv.",
     )
     parser.add_argument("eval_dir", metavar="EVAL_DIR")
-    parser.add_argument("export", metavar="EXPORT.json")
+    parser.add_argument("exports", nargs="+", metavar="EXPORT.json")
     parser.add_argument("--segmentation", default="selector", choices=("selector", "image_processing", "maskrcnn"))
     parser.set_defaults(handler=_run_review_import)
 
@@ -211,8 +211,9 @@ def _add_review_import(eval_subparsers) -> None:
 def _run_review_import(args: argparse.Namespace) -> int:
     from eval.review import import_review
 
-    result = import_review(args.eval_dir, args.export, args.segmentation)
-    print(json.dumps({"appended": result["appended"], **result["agreement"],
+    results = [import_review(args.eval_dir, export, args.segmentation) for export in args.exports]
+    result = results[-1]  # the agreement after the last import covers every decision imported
+    print(json.dumps({"appended": sum(r["appended"] for r in results), **result["agreement"],
                       "files": {k: str(v) for k, v in result["files"].items()}}))
     return 0
 

@@ -1,7 +1,9 @@
 """``amateur-drawings filter``: the dataset-curation funnel (implemented in the ``filtering`` package).
 
 ``filter run CONFIG`` runs every stage; ``filter embed|cluster|apply|dedup|review|report CONFIG`` one stage;
-``filter stream OUT`` writes a synthetic upload stream with ground truth to try it on.
+``filter review-import CONFIG EXPORT.json ...`` takes the review pages' exports; ``filter stream OUT`` writes a
+synthetic upload stream with ground truth to try it on; ``filter calibrate CONFIG`` calibrates the near-duplicate
+rule (or the kept copy's weights) on such a stream.
 """
 
 from __future__ import annotations
@@ -12,7 +14,10 @@ import shlex
 import sys
 from pathlib import Path
 
-from amateur_drawings.cli.common import add_overrides_argument
+from amateur_drawings.cli.common import add_overrides_argument, note_old_spelling
+
+#: ``filter review ACTION CONFIG``, the old spelling of the manual review's three steps, and the new command of each.
+OLD_REVIEW_ACTIONS = {"export": "review", "import": "review-import", "finalize": "review-import"}
 
 
 #: ``filter run --help``: what the config's input keys mean and which shipped config fits which machine.
@@ -48,7 +53,7 @@ def register(subparsers) -> None:
                                    "stage writes manifests under the config's work_dir.")
     commands = parser.add_subparsers(dest="filter_command", metavar="STAGE", required=True)
     run = commands.add_parser("run", description=RUN_DESCRIPTION,
-                              help="every stage: embed, cluster, apply decisions, dedup, review export, report",
+                              help="every stage: embed, cluster, apply decisions, dedup, review pages, report",
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_config(run)
     run.set_defaults(handler=_run, stage="run")
@@ -63,11 +68,34 @@ def register(subparsers) -> None:
     _add_config(apply)
     apply.add_argument("--decisions", nargs="+", default=[], help="exported cluster_decisions JSON file(s)")
     apply.set_defaults(handler=_run, stage="apply")
-    review = commands.add_parser("review", help="manual review: export pages, import decisions, finalize")
-    review.add_argument("action", choices=("export", "import", "finalize"))
+    review = commands.add_parser("review", help="write the manual review pages (import them with review-import)")
     _add_config(review)
-    review.add_argument("--decisions", nargs="+", default=[], help="exported review_decisions JSON file(s)")
+    # the old spelling `filter review export|import|finalize CONFIG [--decisions F ...]`, said and run as the new one
+    review.add_argument("old_config", nargs="?", help=argparse.SUPPRESS)
+    review.add_argument("--decisions", nargs="+", default=[], help=argparse.SUPPRESS)
     review.set_defaults(handler=_run, stage="review")
+    review_import = commands.add_parser(
+        "review-import", help="import review exports; write review/final.json and the exclusion reasons",
+        description="Append each EXPORT.json (downloaded from a review page) to WORK_DIR/review/decisions.jsonl "
+                    "(another review's file is refused; importing twice appends nothing), then write "
+                    "review/final.json (the accepted uploads) and review/exclusions.json (the paper's reasons).")
+    review_import.add_argument("config", help="filter config YAML (see configs/filter/)")
+    review_import.add_argument("exports", nargs="*", metavar="EXPORT.json",
+                               help="exported review decisions (none: just summarise); before --set")
+    add_overrides_argument(review_import, "work_dir=runs/x")
+    review_import.set_defaults(handler=_run, stage="review-import")
+    calibrate = commands.add_parser(
+        "calibrate", help="calibrate the near-duplicate rule on a stream with truth (or --copy-weights)",
+        description="On a `filter run` of an upload stream with a truth file: the stream's drawings and their "
+                    "re-uploads, their candidate pairs and pair features, and the greedy rule at the target "
+                    "precision (for dedup.rule or filtering.config.CALIBRATED_RULE), printed as JSON with its "
+                    "precision and recall on this split. Score it on another stream before trusting it.")
+    _add_config(calibrate)
+    calibrate.add_argument("--target-precision", type=float, default=0.98)
+    calibrate.add_argument("--out", metavar="RECORD.json", help="also write the calibration record here")
+    calibrate.add_argument("--copy-weights", action="store_true",
+                           help="calibrate the kept-copy weights instead of the near-duplicate rule")
+    calibrate.set_defaults(handler=_calibrate)
     stream = commands.add_parser("stream", help="write a synthetic upload stream with ground truth")
     stream.add_argument("out_dir")
     stream.add_argument("--num", type=int, required=True)
@@ -115,10 +143,8 @@ def stream_run_command(stream_dir: Path) -> str:
 def _command(args: argparse.Namespace, stage: str, extra: str = "") -> str:
     """The command line of ``filter STAGE`` on this run's config and overrides (``extra`` appended unquoted, so a
     ``*`` in it stays a pattern for the shell)."""
-    words = ["amateur-drawings", "filter", *stage.split(), args.config]
-    if args.overrides:
-        words += ["--set", *args.overrides]
-    return shlex.join(words) + (f" {extra}" if extra else "")
+    command = shlex.join(["amateur-drawings", "filter", *stage.split(), args.config]) + (f" {extra}" if extra else "")
+    return command + (" " + shlex.join(["--set", *args.overrides]) if args.overrides else "")
 
 
 def _next_steps(args: argparse.Namespace, work: Path, after: str) -> list[str]:
@@ -133,7 +159,7 @@ def _next_steps(args: argparse.Namespace, work: Path, after: str) -> list[str]:
         return ["next: " + _command(args, "run") + "   (image page, dedup, review pages, report)"]
     if after == "dedup":
         return [f"groups: {work / 'dedup' / 'groups.png'} (each group's KEEP and its copies)",
-                "next: " + _command(args, "review export")]
+                "next: " + _command(args, "review")]
     lines = []
     image_page = work / "image_review" / "images.html"
     image_retained = work / "image_review" / "retained.json"
@@ -142,16 +168,28 @@ def _next_steps(args: argparse.Namespace, work: Path, after: str) -> list[str]:
         if pending:
             lines += [f"image page: {image_page} ({pending} images undecided: k keep, d discard, e export), then "
                       + _command(args, "run", "--set image_review.decisions_file=EXPORT.json")]
-    if after in ("run", "review export"):
+    if after in ("run", "review"):
         batches = sorted((work / "review").glob("batch_*.html"))
         if batches:
             lines += [f"review pages: {batches[0]}" + (f" .. {batches[-1].name}" if len(batches) > 1 else "")
                       + " (a accept, 1-7 reasons, t note, e export)",
-                      "  then " + _command(args, "review import", "--decisions review_decisions_*.json"),
-                      "  then " + _command(args, "review finalize")]
-    if after == "review import":
-        lines += ["next: " + _command(args, "review finalize") + "   (review/final.json + exclusions.json)"]
+                      "  then " + _command(args, "review-import", "review_decisions_*.json")
+                      + "   (review/final.json + exclusions.json)"]
     return lines
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from amateur_drawings.config import load_config
+    from amateur_drawings.util.fileio import atomic_write_json
+    from filtering.calibrate import calibrate, calibrate_copy_weights
+    from filtering.config import FilterRunConfig
+
+    config = load_config(args.config, FilterRunConfig, args.overrides).model
+    result = calibrate_copy_weights(config) if args.copy_weights else calibrate(config, args.target_precision)
+    print(json.dumps(result, indent=1))
+    if args.out:
+        print(f"wrote {atomic_write_json(args.out, result, indent=1)}", file=sys.stderr)
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -159,12 +197,16 @@ def _run(args: argparse.Namespace) -> int:
     from filtering import pipeline, report as curation_report
     from filtering.config import FilterRunConfig
 
+    if args.stage == "review" and args.config in OLD_REVIEW_ACTIONS and args.old_config:
+        action, args.config = args.config, args.old_config
+        args.stage, args.exports = OLD_REVIEW_ACTIONS[action], args.decisions
+        note_old_spelling(f"filter review {action}", f"filter {args.stage}")
     resolved = load_config(args.config, FilterRunConfig, args.overrides)
     config = resolved.model
     work = Path(config.work_dir)
     work.mkdir(parents=True, exist_ok=True)
     dump_resolved(resolved, config.work_dir)
-    stage = args.stage if args.stage != "review" else f"review {args.action}"
+    stage = args.stage
     if stage == "run":
         report = pipeline.run_all(config)
         print(curation_report.format_report(report), end="")
@@ -187,16 +229,15 @@ def _run(args: argparse.Namespace) -> int:
         retained = pipeline.stage_dedup(config)
         print(f"{retained['num_groups']} duplicate groups, {len(retained['removed_rows'])} removed, "
               f"{retained['num_rows']} kept; wrote {work / 'dedup' / 'retained.json'}")
-    elif stage == "review export":
+    elif stage == "review":
         record = pipeline.stage_review_export(config)
         print(f"review {record['review_id']}: {len(record['batches'])} pages in {work / 'review'}")
-    elif stage == "review import":
-        print(f"imported {pipeline.review_import(config, args.decisions)} decisions into "
-              f"{work / 'review' / 'decisions.jsonl'}")
-    elif stage == "review finalize":
+    elif stage == "review-import":
+        appended = pipeline.review_import(config, args.exports)
         summary = pipeline.review_finalize(config)
-        print(json.dumps(summary, indent=1))  # stdout stays JSON; where it went, on stderr
-        print(f"wrote {work / 'review' / 'final.json'} and exclusions.json", file=sys.stderr)
+        print(json.dumps({"appended": appended, **summary}, indent=1))  # stdout stays JSON; where it went, on stderr
+        print(f"imported {appended} decision(s) into {work / 'review' / 'decisions.jsonl'}; wrote "
+              f"{work / 'review' / 'final.json'} and exclusions.json", file=sys.stderr)
     elif stage == "report":
         print(curation_report.format_report(curation_report.write_report(config)), end="")
         print(f"wrote {work / 'report.md'}")

@@ -95,7 +95,7 @@ def write_clean_review(dataset: CocoDataset, images_dir: str | os.PathLike, out_
     iterator = enumerate(batches)
     if progress:
         from amateur_drawings.util.progress import progress_bar
-        iterator = progress_bar(iterator, total=len(batches), desc="clean-review pages", unit="page")
+        iterator = progress_bar(iterator, total=len(batches), desc="review pages", unit="page")
     pages = []
     for number, batch_ids in iterator:
         cards = []
@@ -124,7 +124,7 @@ def read_review(review_dir: str | os.PathLike) -> dict:
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise DecisionError(f"{path}: no clean-pool review here (run `amateur-drawings data clean-review` "
+        raise DecisionError(f"{path}: no clean-pool review here (run `amateur-drawings data review` "
                             "first)") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise DecisionError(f"{path}: not a clean-pool review record ({error})") from None

@@ -8,7 +8,7 @@
 # farthest of each cluster) and discards a cluster when most of them are out of domain by the truth file, or marks
 # it mixed; then it decides the images of the image page (scores that contradict their cluster, mixed clusters).
 # Near-duplicates: joined signals (file hash, tolerant pHash and ink pHash, verified ORB matches, box-crop and
-# whole-image embeddings) decided by the rule calibrated with `python -m filtering.calibrate`
+# whole-image embeddings) decided by the rule calibrated with `amateur-drawings filter calibrate`
 # (filtering/config.py: CALIBRATED_RULE); the kept copy by filtering/signals.py: copy_quality and ORB coverage.
 input:
   images_dir: runs/stream3k

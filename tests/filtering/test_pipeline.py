@@ -40,6 +40,12 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
     copies = calibrate_copy_weights(config)  # the kept-copy weights' grid search on this stream's true groups
     assert copies["groups"] >= 1 and set(copies["weights"]) == set(COPY_WEIGHT_GRID)
     assert 0 <= copies["share_resolution_and_sharpness"] <= copies["share_best"] <= 1
+    capsys.readouterr()
+    record = tmp_path / "rule.json"  # the rule's calibration on this stream, from the command line
+    assert main(["filter", "calibrate", str(config_path), "--target-precision", "0.99", "--out", str(record)]) == 0
+    calibrated = json.loads(capsys.readouterr().out)
+    assert calibrated == json.loads(record.read_text()) and calibrated["rule"][0] == {"same_file_min": 1.0}
+    assert 0 <= calibrated["recall"] <= 1 and calibrated["true_pairs"] >= 1
     for name in ("cluster/gallery.html", "dedup/histogram.png", "dedup/groups.json", "review/batch_000.html",
                  "signals/signals.json", "image_review/images.html", "image_review/scores.npy",
                  "config.resolved.yaml", "cluster/retained.json", "dedup/retained.json"):
@@ -53,13 +59,17 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
         {"index": r, "decision": "keep"} for r in rows[1:]]
     export.write_text(json.dumps({"kind": "review_decisions", "run_id": record["review_id"], "batch": 0,
                                   "decisions": decisions}))
-    assert main(["filter", "review", "import", str(config_path), "--decisions", str(export)]) == 0
+    assert main(["filter", "review-import", str(config_path), str(export)]) == 0
+    assert json.loads(capsys.readouterr().out)["appended"] == len(rows)
     log = work / "review" / "decisions.jsonl"
     lines = log.read_text()
     capsys.readouterr()
-    # re-importing the same export is a no-op (the shared importer skips a known export_sha256)
+    # re-importing the same export is a no-op (the shared importer skips a known export_sha256); the old spelling
+    # still works and says the new one
     assert main(["filter", "review", "import", str(config_path), "--decisions", str(export)]) == 0
-    assert "imported 0 decisions" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["appended"] == 0
+    assert "`amateur-drawings filter review import` is now `amateur-drawings filter review-import`" in captured.err
     assert log.read_text() == lines
     # so is applying the cluster decisions again (the simulated reviewer's export is deterministic)
     cluster_log = work / "cluster" / "decisions.jsonl"

@@ -78,7 +78,7 @@ def test_report_html_runs_no_script_from_attributes_or_paths(payload_data, tmp_p
 
 def test_clean_review_page_runs_no_script_from_names_attributes_or_notes(payload_data, tmp_path, browser_page):
     out = tmp_path / "clean"
-    assert main(["data", "clean-review", str(payload_data["annotations"]), "--images",
+    assert main(["data", "review", str(payload_data["annotations"]), "--images",
                  str(payload_data["images_dir"]), "--out", str(out)]) == 0
     page_path = out / "batch_000.html"
     assert _open(browser_page, page_path) == []

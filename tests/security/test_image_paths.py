@@ -80,7 +80,7 @@ def test_lenient_validate_show_and_review_never_open_an_outside_file(escaping_da
     assert "root:" not in report.read_text()
     assert main(["data", "show", annotations, "--images", images_dir, "--out", str(tmp_path / "show.png"),
                  "--ids", "1,2,3"]) == 0
-    assert main(["data", "clean-review", annotations, "--images", images_dir, "--out", str(tmp_path / "r")]) == 1
+    assert main(["data", "review", annotations, "--images", images_dir, "--out", str(tmp_path / "r")]) == 1
     assert "file_name" in capsys.readouterr().err
     _assert_inside(opened, escaping_dataset["images_dir"])
 

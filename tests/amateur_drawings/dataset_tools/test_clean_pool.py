@@ -24,7 +24,7 @@ def test_review_in_headless_chromium_then_split_from_the_clean_pool(synth_dir, t
                                                                     download_export, capsys):
     annotations = synth_dir / "annotations.json"
     review_dir = tmp_path / "review"
-    assert main(["data", "clean-review", str(annotations), "--images", str(synth_dir / "images"),
+    assert main(["data", "review", str(annotations), "--images", str(synth_dir / "images"),
                  "--out", str(review_dir), "--batch-size", "4"]) == 0
     record = json.loads((review_dir / "review.json").read_text())
     assert [len(b["image_ids"]) for b in record["batches"]] == [4, 2]
@@ -43,9 +43,14 @@ def test_review_in_headless_chromium_then_split_from_the_clean_pool(synth_dir, t
     exported = download_export(page, ["ArrowRight", "a"], tmp_path / "export.json")
     assert page.errors == []
 
-    assert main(["data", "clean-import", str(review_dir), str(exported)]) == 0
+    assert main(["data", "review-import", str(review_dir), str(exported)]) == 0
     assert "3 decision(s) imported; 2 accepted, 1 rejected, 3 undecided" in capsys.readouterr().out
     assert import_clean_decisions(review_dir, [exported]) == 0  # the same file again appends nothing
+    # the old spelling still works, and says the new one
+    assert main(["data", "clean-import", str(review_dir), str(exported)]) == 0
+    captured = capsys.readouterr()
+    assert "0 decision(s) imported; 2 accepted" in captured.out
+    assert "`amateur-drawings data clean-import` is now `amateur-drawings data review-import`" in captured.err
     summary = json.loads((review_dir / "rejections.json").read_text())
     reasons = {r["reason"]: r["images"] for r in summary["reasons"]}
     assert reasons == {"mask_misses_figure": 0, "mask_includes_background": 0, "limbs_fused": 1,
@@ -88,5 +93,5 @@ def test_unknown_ids_and_missing_review_are_clear_errors(synth_dir, tmp_path, ca
     dataset = load_coco(synth_dir / "annotations.json")
     with pytest.raises(Exception, match="not in the dataset"):
         write_clean_review(dataset, synth_dir / "images", tmp_path / "x", [999999])
-    assert main(["data", "clean-import", str(tmp_path / "nowhere")]) == 1
+    assert main(["data", "review-import", str(tmp_path / "nowhere")]) == 1
     assert "no clean-pool review here" in capsys.readouterr().err
