@@ -34,13 +34,12 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from amateur_drawings.animate.character import load_character
+from amateur_drawings.animate.character import load_character, load_character_photo
+from amateur_drawings.animate.errors import CharacterError
 from amateur_drawings.animate.rig import keypoints_from_skeleton
 from amateur_drawings.coco.masks import mask_bbox_xywh
-from amateur_drawings.config.loader import read_yaml_file
-from amateur_drawings.errors import AmateurDrawingsError, ConfigError
+from amateur_drawings.errors import AmateurDrawingsError
 from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
-from amateur_drawings.images.load import load_image
 from amateur_drawings.synth.config import PhotoConfig
 from amateur_drawings.viz.overlays import draw_figures, make_gallery, save_png
 from amateur_drawings.coco.evaluation import EvaluationError
@@ -52,7 +51,6 @@ DRAWING, SYNTHETIC_PHOTO, PHOTO = "drawing", "synthetic photo", "photo"
 VIEWS = (DRAWING, SYNTHETIC_PHOTO, PHOTO)
 PCK_FRACTIONS = (0.05, 0.1)
 METRICS = ("box_iou", "mask_iou", "pck_0.05", "pck_0.1", "joint_error_px", "joint_error_fraction")
-PHOTO_FILE, BOX_FILE = "image.png", "bounding_box.yaml"
 LEGEND = ("Overlays (`overlays/<character>.png`): the true figure box in purple, the predicted box and mask in teal, "
           "the predicted skeleton in colour, the true joints as white dots with a yellow line to each predicted one.")
 #: The synthetic photo's long side: about a phone photo resized to the reference's 1,000 px.
@@ -141,25 +139,16 @@ def synthetic_photo(texture_rgb: np.ndarray, mask: np.ndarray, keypoints: np.nda
 
 
 def _photo_view(folder: Path, texture_shape: tuple[int, int], mask: np.ndarray, keypoints: np.ndarray) -> View | None:
-    photo, box_file = folder / PHOTO_FILE, folder / BOX_FILE
-    if not photo.is_file():
-        return None
-    if not box_file.is_file():
-        raise EvaluationError(f"{photo}: a photo needs {BOX_FILE} beside it (left, top, right, bottom of the texture "
-                              "in the photo) to place the ground truth")
     try:
-        box = read_yaml_file(box_file)
-        left, top, right, bottom = (int(box[key]) for key in ("left", "top", "right", "bottom"))
-    except (ConfigError, TypeError, KeyError, ValueError, OverflowError) as error:
-        raise EvaluationError(f"{box_file}: needs integer left, top, right, bottom ({error})") from None
-    image = load_image(photo, mode="RGB")
+        found = load_character_photo(folder, texture_shape)
+    except CharacterError as error:
+        raise EvaluationError(str(error)) from None
+    if found is None:
+        return None
+    image, (left, top) = found
     height, width = texture_shape
-    if (right - left, bottom - top) != (width, height) or left < 0 or top < 0 or \
-            right > image.shape[1] or bottom > image.shape[0]:
-        raise EvaluationError(f"{box_file}: box {left},{top},{right},{bottom} does not hold the {width}x{height} "
-                              f"texture inside the {image.shape[1]}x{image.shape[0]} {PHOTO_FILE}")
     full = np.zeros(image.shape[:2], bool)
-    full[top:bottom, left:right] = mask
+    full[top:top + height, left:left + width] = mask
     moved = keypoints.copy()
     moved[:, :2] += np.where(keypoints[:, 2:] > 0, [left, top], 0.0)
     return View(folder.name, PHOTO, image, full, moved)

@@ -284,7 +284,36 @@ def score_segmentation(
                                                   desc="eval segmentation")
     logger.info("scored %d figures of %d images with %s", len(figures), len(rows), method or masks_dir or "baseline")
     name = method or (f"masks:{masks_dir}" if masks_dir else BASELINE_NAME)
-    return SegmentationScores(method_name=name, figures=figures, summary=summarize(figures))
+    return SegmentationScores(method_name=name, figures=figures,
+                              summary={**summarize(figures), "ground_truth": ground_truth_source(dataset)})
+
+
+#: The COCO ``info.description`` of the synthetic generator's files (amateur_drawings.synth.generate).
+_SYNTHETIC_DESCRIPTION = "Synthetic photos of children's drawings"
+
+
+def ground_truth_source(dataset: CocoDataset) -> dict:
+    """Where the masks scored against come from, when the file tells: ``{"description", "circular"}``, circular
+    when they were made by the image-processing method itself (AnimatedDrawings character folders, whose
+    ``mask.png`` is the reference pipeline's segmentation: ``data from-characters`` records it in
+    ``info.ground_truth``), so scoring that baseline on them measures it against its own output."""
+    info = dataset.info if isinstance(dataset.info, dict) else {}
+    recorded = info.get("ground_truth")
+    if isinstance(recorded, dict) and isinstance(recorded.get("description"), str):
+        return {"description": recorded["description"],
+                "circular": recorded.get("mask_made_by") == "image processing"}
+    description = str(info.get("description") or "")
+    if description.startswith(_SYNTHETIC_DESCRIPTION):
+        noisy = "label noise" in description
+        return {"description": "the synthetic generator's exact masks" + (
+            ", edited by its label noise (annotations_noisy.json)" if noisy else ""), "circular": False}
+    return {"description": "the annotation file's masks (its info does not record where they come from)",
+            "circular": False}
+
+
+CIRCULAR_NOTE = ("these masks were made by the image-processing method, the baseline here, so its scores measure it "
+                 "against its own output, not its accuracy: judge a method against it on other data (synthetic "
+                 "drawings with exact masks, or masks drawn by hand)")
 
 
 def _aggregate(entries: Iterable[dict]) -> dict:
@@ -337,6 +366,7 @@ def _markdown(scores: SegmentationScores, worst: list[dict]) -> str:
     lines = [
         "# Segmentation scoring", "",
         f"Method: `{scores.method_name}`; figures scored: {scores.summary['figures']} (cropped by their GT box).", "",
+        *_ground_truth_lines(scores.summary.get("ground_truth")),
         "| method | success rate | mean mask IoU | mean boundary F |", "|---|---|---|---|",
     ]
     for key, label in (("method", scores.method_name), (BASELINE_NAME, "image processing (built-in baseline)")):
@@ -347,11 +377,14 @@ def _markdown(scores: SegmentationScores, worst: list[dict]) -> str:
     lines += ["", "## Failure reasons (figures failing for each; a figure can fail for several)", "",
               "| reason | method | image processing |", "|---|---|---|"]
     reasons = sorted(set(overall["method"]["reasons"]) | set(overall[BASELINE_NAME]["reasons"]))
+    if not reasons:
+        lines.append("| (none: every figure passed with both) | 0 | 0 |")
     for reason in reasons:
         lines.append(f"| {reason} | {overall['method']['reasons'].get(reason, 0)} | "
                      f"{overall[BASELINE_NAME]['reasons'].get(reason, 0)} |")
-    lines += ["", "## By attribute", "", "| attribute | value | figures | method success | method IoU | "
-              "image processing success | image processing IoU |", "|---|---|---|---|---|---|---|"]
+    if scores.summary["by_attribute"]:  # synthetic data: its attributes; real files usually have none
+        lines += ["", "## By attribute", "", "| attribute | value | figures | method success | method IoU | "
+                  "image processing success | image processing IoU |", "|---|---|---|---|---|---|---|"]
     for attribute, values in scores.summary["by_attribute"].items():
         for value, both in values.items():
             m, b = both["method"], both[BASELINE_NAME]
@@ -362,6 +395,15 @@ def _markdown(scores: SegmentationScores, worst: list[dict]) -> str:
         lines.append(f"| {figure['file_name']} | {figure['annotation_id']} | {_num(figure['method']['iou'])} | "
                      f"{', '.join(figure['method']['reasons']) or '-'} |")
     return "\n".join(lines) + "\n"
+
+
+def _ground_truth_lines(ground_truth: dict | None) -> list[str]:
+    if not ground_truth:
+        return []
+    lines = [f"Ground truth: {ground_truth['description']}.", ""]
+    if ground_truth.get("circular"):
+        lines += [f"**Circular:** {CIRCULAR_NOTE}.", ""]
+    return lines
 
 
 def _overlay_png(crop: np.ndarray, gt: np.ndarray, pred_rle: dict | None) -> str:

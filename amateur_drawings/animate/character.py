@@ -28,6 +28,8 @@ from amateur_drawings.images.load import load_image
 TEXTURE_FILE = "texture.png"
 MASK_FILE = "mask.png"
 CONFIG_FILE = "char_cfg.yaml"
+#: What the reference tool also writes: the photo (as it resized it) and where the texture lies in it.
+PHOTO_FILE, BOX_FILE = "image.png", "bounding_box.yaml"
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,6 +90,35 @@ def load_character(folder: str | os.PathLike) -> Character:
     if not figure.any():
         raise CharacterError(f"{folder / MASK_FILE}: the mask is empty (no figure pixels)")
     return Character(texture=texture, mask=figure, skeleton=skeleton, name=folder.name)
+
+
+def load_character_photo(folder: str | os.PathLike, texture_shape: tuple[int, int]
+                         ) -> tuple[np.ndarray, tuple[int, int]] | None:
+    """A character folder's photo (``image.png``, RGB) and the ``(left, top)`` where its texture of
+    ``texture_shape`` (height, width) lies in it, from ``bounding_box.yaml`` (``left``, ``top``, ``right``,
+    ``bottom``); None when the folder has no photo. :class:`CharacterError` names a missing or inconsistent box."""
+    folder = Path(folder)
+    photo, box_file = folder / PHOTO_FILE, folder / BOX_FILE
+    if not photo.is_file():
+        return None
+    if not box_file.is_file():
+        raise CharacterError(f"{photo}: a photo needs {BOX_FILE} beside it (left, top, right, bottom of the texture "
+                             "in the photo) to place the ground truth")
+    try:
+        box = read_yaml_file(box_file)
+        left, top, right, bottom = (int(box[key]) for key in ("left", "top", "right", "bottom"))
+    except (ConfigError, TypeError, KeyError, ValueError, OverflowError) as error:
+        raise CharacterError(f"{box_file}: needs integer left, top, right, bottom ({error})") from None
+    try:
+        image = load_image(photo, mode="RGB")
+    except ImageLoadError as error:
+        raise CharacterError(str(error)) from None
+    height, width = texture_shape
+    if (right - left, bottom - top) != (width, height) or left < 0 or top < 0 or \
+            right > image.shape[1] or bottom > image.shape[0]:
+        raise CharacterError(f"{box_file}: box {left},{top},{right},{bottom} does not hold the {width}x{height} "
+                             f"texture inside the {image.shape[1]}x{image.shape[0]} {PHOTO_FILE}")
+    return image, (left, top)
 
 
 def skeleton_from_config(entries: object, source: str | os.PathLike) -> Skeleton:

@@ -30,12 +30,17 @@ def register(commands) -> None:
     convert = commands.add_parser(
         "from-characters",
         help="write AnimatedDrawings character folders (char_cfg.yaml, mask.png, texture.png) as a COCO file",
-        description="One image (texture.png) and one annotation per folder: the mask's box and RLE and the 17 COCO "
+        description="One image (texture.png, or image.png with --image photo) and one annotation per folder: the "
+        "mask's box and RLE and the 17 COCO "
         "keypoints from the rig's joints (neck = nose, hands = wrists, feet = ankles). Eyes and ears are not "
         "labelled (v=0); the rig's root, hip and torso (mid-points) are skipped.",
     )
     convert.add_argument("characters", nargs="+", help="character folders or folders of them")
     convert.add_argument("--out", required=True, help="COCO file to write")
+    convert.add_argument("--image", choices=["texture", "photo"], default="texture",
+                         help="texture (default): texture.png, the drawing cropped to the figure; photo: image.png, "
+                              "the whole photo, the mask and joints placed by bounding_box.yaml (both written by the "
+                              "reference tool; the shipped characters have only texture.png)")
     convert.set_defaults(handler=run_from_characters)
 
 
@@ -83,11 +88,12 @@ def run_from_characters(args: argparse.Namespace) -> int:
     from amateur_drawings.dataset_tools.character_coco import characters_to_coco
     from amateur_drawings.coco.io import save_coco_dict
 
-    coco = characters_to_coco(args.characters)
+    coco = characters_to_coco(args.characters, setting=args.image)
     path = save_coco_dict(coco, args.out)
     skipped, missing = coco["info"]["skipped_joints"], coco["info"]["missing_joints"]
     print(f"{path}: {len(coco['images'])} characters; skipped joints: rig only {', '.join(skipped['rig_only'])}; "
           f"COCO only (not labelled) {', '.join(skipped['coco_only'])}")
     for name, joints in missing.items():
         print(f"{name}: no {', '.join(joints)} joint(s): those keypoints are not labelled")
+    print(f"ground truth: {coco['info']['ground_truth']['description']}")
     return 0

@@ -77,7 +77,7 @@ def _add_segmentation(eval_subparsers) -> None:
 
 def _run_segmentation(args: argparse.Namespace) -> int:
     from amateur_drawings.config import dump_resolved
-    from eval.segmentation_scoring import BASELINE_NAME, score_segmentation, write_reports
+    from eval.segmentation_scoring import BASELINE_NAME, CIRCULAR_NOTE, score_segmentation, write_reports
 
     resolved = load_criteria(args)
     os.makedirs(args.out, exist_ok=True)
@@ -86,8 +86,12 @@ def _run_segmentation(args: argparse.Namespace) -> int:
                                 criteria=resolved.model, workers=args.workers, pass_keypoints=args.with_keypoints)
     paths = write_reports(scores, args.out, args.annotations, args.images, worst_count=args.worst)
     overall = scores.summary["overall"]
+    ground_truth = scores.summary["ground_truth"]
+    if ground_truth["circular"]:
+        print(f"warning: {args.annotations}: {CIRCULAR_NOTE}", file=sys.stderr)
     print(json.dumps({
         "figures": scores.summary["figures"],
+        "ground_truth": ground_truth["description"],
         "method": scores.method_name,
         "success_rate": overall["method"]["success_rate"],
         "mean_iou": overall["method"]["mean_iou"],

@@ -1,13 +1,16 @@
 """AnimatedDrawings character folders (``char_cfg.yaml``, ``mask.png``, ``texture.png``) as one COCO keypoint file.
 
 So that ``data compare`` (and everything else that reads COCO) can take real characters. Each folder becomes one
-image (its ``texture.png``, file name relative to the folders' common parent) with one annotation: the box and RLE
+image (its ``texture.png``, or in the photo setting its ``image.png`` placed by ``bounding_box.yaml``; file name
+relative to the folders' common parent) with one annotation: the box and RLE
 mask of ``mask.png`` and the 17 COCO keypoints mapped from the rig joints (``neck`` is the reference's name for the
 nose keypoint, ``*_hand`` the wrists, ``*_foot`` the ankles; see :mod:`amateur_drawings.animate.rig`).
 Joints that only one skeleton has are skipped and listed in ``info.skipped_joints``: the rig's ``root``, ``hip``
 and ``torso`` (mid-hip and mid-shoulder, recomputed from the hips and shoulders) and any joint of its own (a third
 arm, a tail), and COCO's eyes and ears (v = 0, not labelled). A character whose skeleton lacks one of the mapped
-joints gets that keypoint unlabelled (v = 0), listed per character in ``info.missing_joints``.
+joints gets that keypoint unlabelled (v = 0), listed per character in ``info.missing_joints``. ``info.ground_truth``
+says where the masks come from: the reference pipeline's image-processing segmentation, so scoring that baseline on
+them measures it against its own output.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 from typing import Sequence
+
+import numpy as np
 
 from amateur_drawings.coco.masks import mask_bbox_xywh, mask_to_rle
 from amateur_drawings.coco.schema import CATEGORY_ID, category_dict
@@ -40,11 +45,28 @@ def character_folders(paths: Sequence[str | os.PathLike]) -> list[Path]:
     return folders
 
 
-def characters_to_coco(paths: Sequence[str | os.PathLike]) -> dict:
-    """A COCO dict of the character folders in ``paths`` (see :func:`character_folders`)."""
-    from amateur_drawings.animate.character import TEXTURE_FILE, load_character
+#: Where a character folder's ground truth comes from, for whoever scores a method on it (``eval segmentation``).
+GROUND_TRUTH = {
+    "description": "mask.png of AnimatedDrawings character folders, the reference pipeline's image-processing "
+                   "segmentation of the drawing as its tool made it",
+    "mask_made_by": "image processing",
+}
+SETTINGS = ("texture", "photo")
+
+
+def characters_to_coco(paths: Sequence[str | os.PathLike], setting: str = "texture") -> dict:
+    """A COCO dict of the character folders in ``paths`` (see :func:`character_folders`).
+
+    ``setting``: ``texture`` (the image is ``texture.png``, the drawing cropped to the figure) or ``photo`` (the
+    image is ``image.png``, the whole photo the reference tool resized, with the mask and joints moved to where
+    ``bounding_box.yaml`` puts the texture: the setting of a detector, which sees the sheet around the figure)."""
+    from amateur_drawings.animate.character import (BOX_FILE, PHOTO_FILE, TEXTURE_FILE, load_character,
+                                                    load_character_photo)
     from amateur_drawings.animate.errors import CharacterError
     from amateur_drawings.animate.rig import _FROM_KEYPOINT, keypoints_from_skeleton
+
+    if setting not in SETTINGS:
+        raise AnnotationError(f"characters_to_coco: setting must be one of {', '.join(SETTINGS)}, got {setting!r}")
 
     folders = character_folders(paths)
     parent = Path(os.path.commonpath([str(f.resolve()) for f in folders]))
@@ -63,9 +85,23 @@ def characters_to_coco(paths: Sequence[str | os.PathLike]) -> dict:
         if lacking:
             missing[folder.name] = lacking
         skipped_rig.update(set(skeleton.names) - set(_FROM_KEYPOINT))
-        mask = character.mask
-        file_name = (folder.resolve() / TEXTURE_FILE).relative_to(parent).as_posix()
-        images.append({"id": number, "file_name": file_name, "width": character.width, "height": character.height,
+        mask, image_file, (height, width) = character.mask, TEXTURE_FILE, (character.height, character.width)
+        if setting == "photo":
+            try:
+                photo = load_character_photo(folder, mask.shape)
+            except CharacterError as error:
+                raise AnnotationError(str(error)) from None
+            if photo is None:
+                raise AnnotationError(f"{folder}: no {PHOTO_FILE}: the photo setting needs {PHOTO_FILE} and "
+                                      f"{BOX_FILE} (the reference tool writes both; the shipped characters have "
+                                      f"only {TEXTURE_FILE}: use the texture setting)")
+            (height, width), (left, top) = photo[0].shape[:2], photo[1]
+            placed = np.zeros((height, width), bool)
+            placed[top:top + mask.shape[0], left:left + mask.shape[1]] = mask
+            mask, image_file = placed, PHOTO_FILE
+            keypoints[:, :2] += np.where(keypoints[:, 2:] > 0, [left, top], 0.0)
+        file_name = (folder.resolve() / image_file).relative_to(parent).as_posix()
+        images.append({"id": number, "file_name": file_name, "width": width, "height": height,
                        "attributes": {"character": folder.name}})
         annotations.append({
             "id": number, "image_id": number, "category_id": CATEGORY_ID, "iscrowd": 0,
@@ -76,6 +112,7 @@ def characters_to_coco(paths: Sequence[str | os.PathLike]) -> dict:
         })
     return {
         "info": {"description": f"AnimatedDrawings character folders under {parent.name or parent}",
+                 "setting": setting, "ground_truth": GROUND_TRUTH,
                  "skipped_joints": {"rig_only": sorted(skipped_rig), "coco_only": list(COCO_ONLY)},
                  "missing_joints": missing},
         "licenses": [], "categories": [category_dict()], "images": images, "annotations": annotations,

@@ -17,6 +17,7 @@ from amateur_drawings.animate.rig import keypoints_from_skeleton
 from amateur_drawings.cli.main import main
 from amateur_drawings.inference import Detections
 from amateur_drawings.coco.evaluation import EvaluationError
+from character_photos import add_photo
 from eval.real import (DRAWING, PHOTO, SYNTHETIC_PHOTO, character_views, evaluate_real, keypoint_scores, score_view,
                        summary_markdown)
 
@@ -117,13 +118,7 @@ def test_perfect_predictions_score_perfectly_through_the_animation_path(sample_d
 def test_a_photo_with_its_bounding_box_is_a_third_view(sample_data_dir, tmp_path):
     folder = tmp_path / "char1"
     shutil.copytree(sample_data_dir / "characters" / "char1", folder)
-    character = load_character(folder)
-    height, width = character.mask.shape
-    photo = np.full((height + 150, width + 200, 3), 250, np.uint8)
-    photo[100:100 + height, 70:70 + width] = character.texture[..., :3]
-    Image.fromarray(photo).save(folder / "image.png")
-    (folder / "bounding_box.yaml").write_text(yaml.safe_dump({"left": 70, "top": 100, "right": 70 + width,
-                                                               "bottom": 100 + height}))
+    width, height = add_photo(folder, left=70, top=100)
     views = {view.name: view for view in character_views(folder)}
     assert set(views) == {DRAWING, SYNTHETIC_PHOTO, PHOTO}
     np.testing.assert_allclose(views[PHOTO].box_xyxy, views[DRAWING].box_xyxy + [70, 100, 70, 100])

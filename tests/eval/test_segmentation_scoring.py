@@ -101,6 +101,7 @@ def test_cli_writes_both_reports(synthetic, tmp_path, capsys) -> None:
     page = (out / "report.html").read_text()
     assert "42.4%" in markdown and "24.7%" in markdown and "method_error" in markdown
     assert "| schema |" in markdown and "| style |" in markdown and "| failure_modes.open_outline |" in markdown
+    assert "Ground truth: the synthetic generator's exact masks." in markdown and "Circular" not in markdown
     assert page.count("data:image/png;base64,") == 2 * 3  # method and baseline panels of the 3 worst cases
     assert "<script src" not in page and "http://" not in page and "https://" not in page  # self-contained
     summary = json.loads((out / "summary.json").read_text())
@@ -132,3 +133,23 @@ def test_a_method_module_in_the_working_directory_is_found(synthetic, tmp_path, 
     scores = score_segmentation(annotations, images, method="my_local_method:segment", workers=2)
     assert scores.summary["figures"] > 0
     assert all("includes_background" in f["method"]["reasons"] for f in scores.figures)  # the whole crop
+
+
+def test_the_reference_characters_say_their_masks_are_the_baselines_own(sample_data_dir, tmp_path, capsys) -> None:
+    """Scoring the image-processing baseline on the masks it made is circular: the report and the command say so,
+    and a file without per-figure attributes prints no empty "By attribute" table."""
+    characters = tmp_path / "characters.json"
+    assert main(["data", "from-characters", str(sample_data_dir / "characters"), "--out", str(characters)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "scores"
+    assert main(["eval", "segmentation", str(characters), "--images", str(sample_data_dir / "characters"),
+                 "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    printed = json.loads(captured.out)
+    assert "reference pipeline's image-processing segmentation" in printed["ground_truth"]
+    assert "warning:" in captured.err and "against its own output" in captured.err
+    markdown = (out / "report.md").read_text()
+    assert "Ground truth: mask.png of AnimatedDrawings character folders" in markdown
+    assert "**Circular:**" in markdown and "## By attribute" not in markdown
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ground_truth"]["circular"] is True and summary["by_attribute"] == {}

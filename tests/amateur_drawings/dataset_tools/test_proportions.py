@@ -186,6 +186,37 @@ def test_data_from_characters_cli(tmp_path, sample_data_dir, capsys):
     assert len(load_coco(out)) == 3
 
 
+def test_data_from_characters_offers_the_photo_setting(tmp_path, sample_data_dir, capsys):
+    """``--image photo``: the reference tool's image.png, the mask and joints placed by bounding_box.yaml."""
+    import shutil
+
+    from amateur_drawings.animate.character import load_character
+    from character_photos import add_photo
+
+    folder = tmp_path / "characters" / "char1"
+    shutil.copytree(sample_data_dir / "characters" / "char1", folder)
+    texture_setting = tmp_path / "texture.json"
+    assert main(["data", "from-characters", str(folder.parent), "--out", str(texture_setting)]) == 0
+    assert main(["data", "from-characters", str(folder.parent), "--image", "photo", "--out", str(tmp_path / "x.json")]
+                ) == 1
+    assert "char1: no image.png: the photo setting needs image.png and bounding_box.yaml" in capsys.readouterr().err
+    width, height = add_photo(folder, left=70, top=100)
+    character = load_character(folder)
+    out = tmp_path / "photo.json"
+    assert main(["data", "from-characters", str(folder.parent), "--image", "photo", "--out", str(out)]) == 0
+    texture, placed = load_coco(texture_setting), load_coco(out)
+    image = placed.image(1)
+    assert (image.file_name, image.width, image.height) == ("char1/image.png", width + 200, height + 150)
+    assert placed.info["setting"] == "photo" and placed.info["ground_truth"]["mask_made_by"] == "image processing"
+    before, after = texture.annotations_for(1)[0], placed.annotations_for(1)[0]
+    np.testing.assert_allclose(after.bbox_xywh, before.bbox_xywh + np.array([70, 100, 0, 0]))
+    assert np.array_equal(after.mask(image.height, image.width)[100:100 + height, 70:70 + width], character.mask)
+    assert after.mask(image.height, image.width).sum() == character.mask.sum()
+    labelled = before.keypoints[:, 2] > 0
+    np.testing.assert_allclose(after.keypoints[labelled, :2], before.keypoints[labelled, :2] + [70, 100])
+    assert np.array_equal(after.keypoints[~labelled], before.keypoints[~labelled])
+
+
 def test_data_compare_errors_name_the_file(tmp_path, sample_data_dir, tiny_coco_dict, write_coco, capsys):
     characters = str(sample_data_dir / "characters")
     not_coco = tmp_path / "notes.json"
