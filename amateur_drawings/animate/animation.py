@@ -18,6 +18,8 @@ from amateur_drawings.animate.bvh import BvhMotion, load_bvh
 from amateur_drawings.animate.character import Character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.mesh import DEFAULT_TARGET_VERTICES, Mesh, build_mesh
+from amateur_drawings.safety.limits import (MAX_OUTPUT_FRAMES, MAX_SIDE_PX, check_deformation, check_fps,
+                                              check_frame_count, check_frame_size, checked_int)
 from amateur_drawings.animate.output.gif import gif_fps, open_gif, write_gif
 from amateur_drawings.animate.output.gif_palette import gif_palette, gif_palette_samples
 from amateur_drawings.animate.output.mp4 import open_mp4, write_mp4
@@ -154,11 +156,13 @@ def animate(
     """
     if not keep_frames and sinks is None:
         raise AnimationError("animate: keep_frames=False needs sinks (the frames would be lost)")
+    check_options(fps, max_frames, max_size_px)
     loaded = load_motion(motion)
     plan = plan_for_character(loaded.bvh, rigged.character.skeleton, retarget_config, loaded.settings)
     prepared = prepare_motion(loaded.bvh, plan, loaded.settings)
     indices = resample_indices(len(prepared.positions), prepared.frame_time_s, fps, max_frames)
     modes = ["twisted", "single"] if projection == "compare" else [projection]
+    check_deformation(len(indices) * len(modes), rigged.mesh.num_vertices, "animate: the clip")
     skeleton = rigged.character.skeleton
     results = [retarget(prepared, skeleton, mode, facing, indices, rig_rules)  # type: ignore[arg-type]
                for mode in modes]
@@ -175,6 +179,9 @@ def animate(
                                             np.zeros(len(indices))], axis=1)[:, None, :]
                        for vertices, result in zip(vertex_sets, results)]
     canvas = fit_canvas(vertex_sets, max_size_px=max_size_px // len(modes))
+    check_frame_size(canvas.width * len(modes), canvas.height, "animate: the output frame")
+    if keep_frames:
+        check_frame_count(len(indices), canvas.width * len(modes), canvas.height, "animate: the kept clip")
 
     single = len(modes) == 1
     # Kept frames of one view share one block (one allocation: mapped in huge pages, instead of each fresh frame
@@ -353,7 +360,17 @@ class _Composited:
 
 def output_fps(outputs: Sequence[str | os.PathLike], fps: float) -> float:
     """The rate to render at: a GIF's playable rate when any output is a GIF (the MP4 then matches it)."""
+    fps = check_fps(fps, "animate: --fps")
     return gif_fps(fps) if any(Path(out).suffix.lower() == ".gif" for out in outputs) else fps
+
+
+def check_options(fps: object = DEFAULT_FPS, max_frames: object = None, max_size_px: object = 512) -> None:
+    """The options that set a clip's allocations, against the documented limits (:mod:`amateur_drawings.safety.
+    limits`); :class:`~amateur_drawings.safety.limits.LimitError` names the option."""
+    check_fps(fps, "animate: --fps")
+    if max_frames is not None:
+        checked_int(max_frames, "animate: --max-frames", 1, MAX_OUTPUT_FRAMES)
+    checked_int(max_size_px, "animate: --max-size (px)", 2, MAX_SIDE_PX)
 
 
 def write_clip(clip: Clip, outputs: Sequence[str | os.PathLike], background: np.ndarray | None = None) -> list[Path]:

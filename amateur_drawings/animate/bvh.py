@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import io
 import logging
+import math
 import os
 import re
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ from typing import Literal, Sequence
 import numpy as np
 
 from amateur_drawings.animate.errors import BvhError
+from amateur_drawings.safety.limits import MAX_BVH_DEPTH, MAX_BVH_JOINT_FRAMES, MAX_BVH_JOINTS, LimitError
 
 logger = logging.getLogger(__name__)
 
@@ -207,9 +209,12 @@ class _Tokens:
         line = self.line()
         token = self.next(what)
         try:
-            return float(token)
+            value = float(token)
         except ValueError:
             raise BvhError(f"{self.source}:{line}: {what} must be a number, found {token!r}") from None
+        if not math.isfinite(value):
+            raise BvhError(f"{self.source}:{line}: {what} must be a finite number, found {token!r}")
+        return value
 
 
 def parse_bvh(text: str, source: str = "<memory>") -> BvhMotion:
@@ -227,8 +232,13 @@ def parse_bvh(text: str, source: str = "<memory>") -> BvhMotion:
     offsets: list[list[float]] = []
     channels: list[tuple[str, ...]] = []
 
-    def parse_joint(parent: int, keyword: str) -> None:
+    def parse_joint(parent: int, keyword: str, depth: int = 1) -> None:
         line = tokens.line()
+        if depth > MAX_BVH_DEPTH:
+            raise LimitError(f"{source}:{line}: the hierarchy is more than {MAX_BVH_DEPTH} joints deep (the limit on "
+                             f"BVH nesting)")
+        if len(names) >= MAX_BVH_JOINTS:
+            raise LimitError(f"{source}:{line}: more than {MAX_BVH_JOINTS:,} joints (the limit on BVH joints)")
         if keyword == "End":
             tokens.expect("Site")
             if parent < 0:
@@ -271,9 +281,9 @@ def parse_bvh(text: str, source: str = "<memory>") -> BvhMotion:
             if token == "}":
                 return
             if token.upper() == "JOINT" and keyword != "End":
-                parse_joint(index, "JOINT")
+                parse_joint(index, "JOINT", depth + 1)
             elif token == "End" and keyword != "End":
-                parse_joint(index, "End")
+                parse_joint(index, "End", depth + 1)
             else:
                 raise BvhError(f"{source}:{line}: unexpected {token!r} inside joint {name}")
 
@@ -287,7 +297,8 @@ def parse_bvh(text: str, source: str = "<memory>") -> BvhMotion:
             "only one skeleton per file is supported"
         )
 
-    frames, frame_time_s = _parse_motion(text[found.end():], motion_line, sum(len(c) for c in channels), source)
+    frames, frame_time_s = _parse_motion(text[found.end():], motion_line, sum(len(c) for c in channels), source,
+                                         len(names))
     raw_names = tuple(names)
     stripped = tuple(strip_namespace(name) for name in raw_names)
     if len(set(stripped)) != len(stripped):
@@ -312,7 +323,8 @@ _FRAMES = re.compile(r"^\s*frames\s*:\s*(\S+)\s*$", re.IGNORECASE)
 _FRAME_TIME = re.compile(r"^\s*frame\s+time\s*:\s*(\S+)\s*$", re.IGNORECASE)
 
 
-def _parse_motion(text: str, motion_line: int, num_channels: int, source: str) -> tuple[np.ndarray, float]:
+def _parse_motion(text: str, motion_line: int, num_channels: int, source: str, num_joints: int = 1
+                  ) -> tuple[np.ndarray, float]:
     """The ``Frames:`` / ``Frame Time:`` header and the frame values after the MOTION line (``text`` starts after
     that line; ``motion_line`` is its 0-based line number, for messages). The values are read in one block by
     numpy's C text reader; only a file that fails it is read again line by line, to name the line at fault."""
@@ -339,8 +351,14 @@ def _parse_motion(text: str, motion_line: int, num_channels: int, source: str) -
         frame_time_s = float(time_match.group(1))
     except ValueError:
         raise BvhError(f"{source}:{frames_number + 1}: Frames must be an integer and Frame Time a number") from None
-    if not frame_time_s > 0:
-        raise BvhError(f"{source}:{time_number + 1}: Frame Time must be positive, found {frame_time_s}")
+    if not (frame_time_s > 0 and math.isfinite(frame_time_s)):
+        raise BvhError(f"{source}:{time_number + 1}: Frame Time must be positive and finite, found "
+                       f"{time_match.group(1)!r}")
+    if declared < 0:
+        raise BvhError(f"{source}:{frames_number + 1}: Frames must not be negative, found {declared}")
+    if declared * num_joints > MAX_BVH_JOINT_FRAMES:  # forward kinematics keeps ~300 bytes per joint and frame
+        raise LimitError(f"{source}:{frames_number + 1}: {num_joints:,} joints x {declared:,} frames = "
+                         f"{num_joints * declared:,} is above the limit of {MAX_BVH_JOINT_FRAMES:,} joint-frames")
     data = text[position:]
     frames = None
     if data.strip():

@@ -8,6 +8,7 @@ retarget config names the joints it drives, and retargeting checks them.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ from amateur_drawings.config.loader import read_yaml_file
 from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.util.fileio import atomic_path, atomic_write_text
 from amateur_drawings.images.load import load_image
+from amateur_drawings.safety.limits import check_image_size
 
 TEXTURE_FILE = "texture.png"
 MASK_FILE = "mask.png"
@@ -73,7 +75,9 @@ def load_character(folder: str | os.PathLike) -> Character:
     width, height = config["width"], config["height"]
     if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (width, height)):
         raise CharacterError(f"{config_path}: width and height must be positive integers, got {width!r}, {height!r}")
+    check_image_size(width, height, str(config_path), "character")
     skeleton = skeleton_from_config(config["skeleton"], config_path)
+    check_joint_positions(skeleton.names, skeleton.positions, width, height, str(config_path))
 
     try:
         texture = load_image(folder / TEXTURE_FILE, mode="RGBA")
@@ -131,7 +135,8 @@ def skeleton_from_config(entries: object, source: str | os.PathLike) -> Skeleton
         if not isinstance(entry, dict) or not {"name", "parent", "loc"} <= set(entry):
             raise CharacterError(f"{source}: skeleton[{index}] must have name, parent and loc")
         loc = entry["loc"]
-        if not (isinstance(loc, (list, tuple)) and len(loc) == 2 and all(isinstance(v, (int, float)) for v in loc)):
+        if not (isinstance(loc, (list, tuple)) and len(loc) == 2 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in loc)):
             raise CharacterError(f"{source}: skeleton[{index}] ({entry['name']}): loc must be [x, y], got {loc!r}")
         rows.append((str(entry["name"]), None if entry["parent"] is None else str(entry["parent"]), tuple(loc)))
     roots = [name for name, parent, _ in rows if parent is None]
@@ -141,6 +146,20 @@ def skeleton_from_config(entries: object, source: str | os.PathLike) -> Skeleton
         return skeleton_from_table(_parents_first(rows, source))
     except CharacterError as error:
         raise CharacterError(f"{source}: {error}") from None
+
+
+def check_joint_positions(names: Sequence[str], positions: np.ndarray, width: int, height: int, where: str) -> None:
+    """Joints may lie outside the texture (a pose model's joints often do, a little), but not further than the
+    texture's own size: anything beyond is a broken file (1e6 px in a 168x199 texture), refused naming the joint
+    rather than moved."""
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    far = ~np.isfinite(positions).all(axis=1) | (positions[:, 0] < -width) | (positions[:, 0] > 2 * width) \
+        | (positions[:, 1] < -height) | (positions[:, 1] > 2 * height)
+    if far.any():
+        k = int(np.flatnonzero(far)[0])
+        x, y = positions[k]
+        raise CharacterError(f"{where}: joint {names[k]!r} at ({x:g}, {y:g}) lies more than the texture's own size "
+                             f"outside the {width}x{height} texture")
 
 
 def _parents_first(rows: list, source: Path) -> list:

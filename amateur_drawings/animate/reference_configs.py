@@ -32,6 +32,7 @@ from pydantic import Field
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.config.loader import _read_yaml_mapping, _YamlLoader, validate
 from amateur_drawings.errors import ConfigError
+from amateur_drawings.safety.limits import MAX_SIDE_PX, check_frame_size
 from amateur_drawings.sample_data import CHARACTERS_DIR, MOTIONS_DIR, SAMPLE_DATA_DIR
 
 logger = logging.getLogger(__name__)
@@ -145,7 +146,8 @@ Unit = Annotated[float, Field(ge=0.0, le=1.0)]
 class ViewSection(StrictModel):
     CLEAR_COLOR: tuple[Unit, Unit, Unit, Unit] = (1.0, 1.0, 1.0, 0.0)
     BACKGROUND_IMAGE: str | None = None
-    WINDOW_DIMENSIONS: tuple[Annotated[int, Field(gt=0)], Annotated[int, Field(gt=0)]] = (500, 500)
+    WINDOW_DIMENSIONS: tuple[Annotated[int, Field(gt=0, le=MAX_SIDE_PX)], Annotated[int, Field(gt=0, le=MAX_SIDE_PX)]] = (
+        500, 500)
     DRAW_AD_RIG: bool = False
     DRAW_AD_TXTR: bool = True
     DRAW_AD_COLOR: bool = False
@@ -197,7 +199,9 @@ def load_mvc_config(path: str | os.PathLike) -> MvcConfig:
     for section in ("view", "controller"):
         if tree.get(section) is None:  # an empty section (``view:``) keeps the base values
             tree.pop(section, None)
-    return validate(tree, MvcConfig, path)
+    config = validate(tree, MvcConfig, path)
+    check_frame_size(*config.view.WINDOW_DIMENSIONS, f"{path}: view.WINDOW_DIMENSIONS")
+    return config
 
 
 def is_reference_retarget(path: str | os.PathLike) -> bool:

@@ -39,6 +39,7 @@ from amateur_drawings.animate.rig import Skeleton
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.config.loader import read_yaml_file
 from amateur_drawings.errors import ConfigError
+from amateur_drawings.safety.limits import MAX_OUTPUT_FRAMES, LimitError, check_fps, checked_int
 
 logger = logging.getLogger(__name__)
 
@@ -966,11 +967,16 @@ def _draw_order(prepared: PreparedMotion, skeleton: Skeleton, positions3d: np.nd
 
 def resample_indices(num_frames: int, frame_time_s: float, fps: float, max_frames: int | None = None) -> np.ndarray:
     """Source frame per output frame at ``fps`` (nearest in time), so playback speed is the capture's."""
-    if fps <= 0:
-        raise AnimationError(f"fps must be positive, got {fps}")
-    duration = num_frames * frame_time_s
-    count = max(1, int(np.floor(duration * fps + 1e-9)))
+    fps = check_fps(fps, "animate: frame rate")
     if max_frames is not None:
-        count = min(count, int(max_frames))
+        max_frames = checked_int(max_frames, "animate: --max-frames", 1, MAX_OUTPUT_FRAMES)
+    duration = num_frames * frame_time_s
+    count = duration * fps + 1e-9
+    if max_frames is not None:
+        count = min(count, max_frames)
+    if not count < MAX_OUTPUT_FRAMES + 1:
+        raise LimitError(f"animate: {num_frames} frames of {frame_time_s:g} s at {fps:g} fps make {count:.4g} output "
+                         f"frames, above the limit of {MAX_OUTPUT_FRAMES:,} (pass --max-frames or lower the rate)")
+    count = max(1, int(np.floor(count)))
     times = np.arange(count) / fps
     return np.clip(np.round(times / frame_time_s).astype(np.int64), 0, num_frames - 1)

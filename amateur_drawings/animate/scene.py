@@ -32,6 +32,7 @@ from amateur_drawings.animate.retarget import (
     RetargetPlan, Retargeted, plan_for_motion, prepare_motion, resample_indices, retarget,
 )
 from amateur_drawings.errors import AmateurDrawingsError
+from amateur_drawings.safety.limits import check_deformation, check_fps, check_frame_count, check_frame_size
 
 logger = logging.getLogger(__name__)
 
@@ -228,12 +229,16 @@ def scene_frames(scene: Scene, fps: float | None = None, max_frames: int | None 
     if any(abs(t - times[0]) > 1e-9 for t in times):
         logger.warning("%s: the characters' BVH frame times differ (%s); playing at the first one's", scene.source,
                        ", ".join(f"{t:g}" for t in times))
-    fps = fps or 1.0 / (scene.config.controller.FRAME_TIME or times[0])
+    frame_time = scene.config.controller.FRAME_TIME
+    where = f"{scene.source}: controller.FRAME_TIME" if frame_time and not fps else "animate --scene: --fps"
+    fps = check_fps(fps or 1.0 / (frame_time or times[0]), where)
     if for_gif:
         fps = gif_fps(fps)
-    count = max(len(resample_indices(len(p.positions), p.frame_time_s, fps)) for p in prepared)
-    if max_frames is not None:
-        count = min(count, int(max_frames))
+    count = max(len(resample_indices(len(p.positions), p.frame_time_s, fps, max_frames)) for p in prepared)
+    check_frame_size(width, height, f"{scene.source}: view.WINDOW_DIMENSIONS")
+    check_frame_count(count, width, height, f"{scene.source}: the scene's clip", kept=False)
+    for character in scene.characters:
+        check_deformation(count, character.rigged.mesh.num_vertices, f"{scene.source}: the scene's clip")
     background = None
     if scene.background is not None:
         background = cv2.resize(scene.background, (width, height), interpolation=cv2.INTER_AREA)
@@ -278,6 +283,8 @@ def render_scene(scene: Scene, fps: float | None = None, max_frames: int | None 
     """Every frame of the scene (:func:`scene_frames`, same options), kept: for a file, :func:`animate_scene`
     streams them instead."""
     count, fps, results, draw = scene_frames(scene, fps, max_frames, facing, for_gif, rig_rules)
+    width, height = scene.config.view.WINDOW_DIMENSIONS
+    check_frame_count(count, width, height, f"{scene.source}: the kept clip")
     return SceneClip([draw(f) for f in range(count)], fps, results)
 
 

@@ -118,9 +118,9 @@ def _rebuild(images: list[dict], figures: list[tuple[int, dict, dict | None]], s
         record.setdefault("category_id", 1)
         record.setdefault("iscrowd", 0)
         record["bbox"] = [_number(v) for v in figure["bbox"]]
-        if figure["mask"] is not None:
-            record["segmentation"] = mask_to_rle(figure["mask"])
-            mask = figure["mask"]
+        if figure["mask"] is not None:  # the readers hand masks over as compressed RLE (one raster at a time)
+            record["segmentation"] = figure["mask"] if isinstance(figure["mask"], dict) else mask_to_rle(figure["mask"])
+            mask = rle_to_mask(record["segmentation"])
         else:
             polygons = [[_number(v) for v in p] for p in (figure["polygons"] or [])]
             record["segmentation"] = polygons
@@ -327,6 +327,14 @@ def label_studio_image_names(urls: list[str]) -> list[str]:
     return [name if name is not None else trimmed[index] for index, name in enumerate(names)]
 
 
+def _compress_masks(figures) -> None:
+    """Each figure's raster mask as compressed RLE, once its image is read: a file of many images then holds one
+    image's rasters at a time, not every figure's."""
+    for figure in figures:
+        if isinstance(figure["mask"], np.ndarray):
+            figure["mask"] = mask_to_rle(figure["mask"])
+
+
 def _mapping(value: object, where: str) -> dict:
     """``value`` when it is a JSON object, ``{}`` when it is missing (null); else :class:`AnnotateError`."""
     if value is None:
@@ -438,6 +446,7 @@ def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoData
                 _inside(x, y, width, height, f"{region_where}: keypoint {name}")
                 figure["keypoints"][KEYPOINT_NAMES.index(name)] = (x, y, 1 if hidden else 2)
         annotation_sides = _mapping(coco.get("annotations"), f"{where}: data.coco.annotations")
+        _compress_masks(regions.values())
         for region in order:
             annotation_side = annotation_sides.get(region[1:]) if region.startswith("a") else None
             figures.append((image.get("id"), regions[region], _mapping(annotation_side, f"{where}: data.coco."
@@ -643,6 +652,7 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
                     _inside(x, y, width, height, f"{shape_where}: point {name}")
                     keypoints[KEYPOINT_NAMES.index(name)] = (x, y, 1 if point.get("occluded") == "1" else 2)
                 group(child)["keypoints"] = keypoints
+        _compress_masks(groups.values())
         for key in order:
             figure = groups[key]
             if figure["bbox"] is None:

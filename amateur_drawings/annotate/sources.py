@@ -436,7 +436,7 @@ class CharacterSource:
         return mask_to_runs(_segment(texture, box_xywh, str(self.folder)))
 
     def save(self, key: str, revision: object, figures: object) -> dict:
-        from amateur_drawings.animate.character import Character, save_character
+        from amateur_drawings.animate.character import Character, check_joint_positions, save_character
 
         self._check_key(key)
         where = str(self.folder)
@@ -462,6 +462,7 @@ class CharacterSource:
         if not cropped_mask.any():
             raise AnnotateError(f"{where}: the mask is empty inside the box; a character needs figure pixels")
         positions = keypoints[:, :2] - (x0, y0)
+        check_joint_positions(character.skeleton.names, positions, x1 - x0, y1 - y0, f"{where}.keypoints")
         changed = {"bbox": (x0, y0, x1, y1) != (0, 0, width, height),
                    "mask": not np.array_equal(mask, character.mask),
                    "keypoints": not np.allclose(positions + (x0, y0), character.skeleton.positions, rtol=0,

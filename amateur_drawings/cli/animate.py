@@ -93,6 +93,9 @@ def _run(args: argparse.Namespace) -> int:
     from amateur_drawings.animate.animation import load_motion
     from amateur_drawings.images.load import load_image
 
+    from amateur_drawings.animate.animation import check_options
+
+    check_options(args.fps, args.max_frames, args.max_size)  # before any photo is read or model run
     if args.scene is not None:
         return run_scene(args)
     if (args.photo is None) == (args.character is None):

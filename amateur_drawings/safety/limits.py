@@ -28,6 +28,9 @@ MAX_FRAME_PIXELS = 2 ** 25
 MAX_OUTPUT_FRAMES = 100_000
 #: The most bytes of RGBA frames one clip may hold in memory (frames x width x height x 4).
 MAX_CLIP_BYTES = 4 * 2 ** 30
+#: The most mesh vertices x output frames one animation deforms (the deformed clip is held as float64 pairs:
+#: 2^26 of them is 1 GiB; char1's 1,991 vertices x 5 minutes at 25 fps is 15 M).
+MAX_FRAME_VERTICES = 2 ** 26
 #: Output frame rates (``--fps``, ``1 / FRAME_TIME``): a GIF delay is at most 655.35 s; above 1,000 fps no player
 #: shows the frames.
 MIN_FPS, MAX_FPS = 0.01, 1000.0
@@ -86,16 +89,23 @@ def check_fps(fps: object, where: str) -> float:
     return float(fps)
 
 
-def check_frame_count(frames: int, width: int, height: int, where: str) -> None:
-    """A clip of ``frames`` frames of ``width x height`` RGBA: at most :data:`MAX_OUTPUT_FRAMES` frames and
-    :data:`MAX_CLIP_BYTES` bytes."""
+def check_frame_count(frames: int, width: int, height: int, where: str, kept: bool = True) -> None:
+    """A clip of ``frames`` frames of ``width x height`` RGBA: at most :data:`MAX_OUTPUT_FRAMES` frames and, when
+    the frames are ``kept`` in memory (not streamed to the writers), :data:`MAX_CLIP_BYTES` bytes."""
     if frames > MAX_OUTPUT_FRAMES:
         raise LimitError(f"{where}: {frames:,} output frames is above the limit of {MAX_OUTPUT_FRAMES:,} (shorten the "
                          f"clip, lower the frame rate or pass --max-frames)")
-    if frames * width * height * 4 > MAX_CLIP_BYTES:
+    if kept and frames * width * height * 4 > MAX_CLIP_BYTES:
         raise LimitError(f"{where}: {frames:,} frames of {width}x{height} RGBA = {frames * width * height * 4:,} bytes "
                          f"is above the limit of {MAX_CLIP_BYTES:,} bytes a clip (lower the size or the frame rate, "
                          f"or pass --max-frames)")
+
+
+def check_deformation(frames: int, vertices: int, where: str) -> None:
+    """``frames`` output frames of a ``vertices``-vertex mesh: at most :data:`MAX_FRAME_VERTICES`."""
+    if frames * vertices > MAX_FRAME_VERTICES:
+        raise LimitError(f"{where}: {frames:,} frames x {vertices:,} mesh vertices = {frames * vertices:,} is above "
+                         f"the limit of {MAX_FRAME_VERTICES:,} vertex-frames (pass --max-frames or lower the rate)")
 
 
 def checked_int(value: object, where: str, low: int, high: int) -> int:

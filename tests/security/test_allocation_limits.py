@@ -1,0 +1,91 @@
+"""Issue 21, memory blow-ups and tracebacks: sizes, frame counts and joints x frames products from small files
+asked for gigabytes (CVAT / Label Studio 1e5 sizes 9.3 GiB, a scene's WINDOW_DIMENSIONS 37 GiB a frame,
+FRAME_TIME 1e-9 with an MP4 193 GiB, a 2,000-joint x 8,000-frame BVH over 3 GiB), and bad animate options and BVH
+values gave tracebacks or were silently changed. Each is now refused before allocating, in one line naming the
+field and the limit (``amateur_drawings/safety/limits.py``)."""
+
+from __future__ import annotations
+
+import pytest
+
+from amateur_drawings.cli.main import main
+from isolated_run import assert_one_line_error, run_cli
+
+SCENE = """scene:
+  ANIMATED_CHARACTERS:
+    - character_cfg: examples/characters/char1/char_cfg.yaml
+      motion_cfg: examples/config/motion/zombie.yaml
+      retarget_cfg: examples/config/retarget/fair1_spf.yaml
+view:
+  WINDOW_DIMENSIONS: {window}
+controller:
+  MODE: video_render
+  OUTPUT_VIDEO_PATH: ./video.mp4
+  {controller}
+"""
+
+
+def test_cvat_mask_of_1e5_by_1e5_is_refused(tmp_path):
+    path = tmp_path / "big.xml"
+    path.write_text('<annotations><image id="0" name="a.png" width="20" height="20">'
+                    '<box label="human figure" xtl="0" ytl="0" xbr="10" ybr="10" group_id="1"/>'
+                    '<mask label="human figure" rle="0, 10000000000" left="0" top="0" width="100000" height="100000"'
+                    ' group_id="1"/></image></annotations>')
+    result = run_cli(["annotate", "big.xml", "--import", "cvat", "--out", "out.json"], tmp_path)
+    assert_one_line_error(result, "big.xml", "<mask>", "leaves the 20x20 image")
+
+
+def test_scene_window_of_1e5_by_1e5_is_refused(tmp_path):
+    (tmp_path / "scene.yaml").write_text(SCENE.format(window="[100000, 100000]", controller=""))
+    result = run_cli(["animate", "--scene", "scene.yaml", "--out", "x.mp4"], tmp_path)
+    assert_one_line_error(result, "scene.yaml", "WINDOW_DIMENSIONS")
+    (tmp_path / "scene.yaml").write_text(SCENE.format(window="[30000, 30000]", controller=""))
+    result = run_cli(["animate", "--scene", "scene.yaml", "--out", "x.mp4"], tmp_path)
+    assert_one_line_error(result, "scene.yaml", "WINDOW_DIMENSIONS", "33,554,432")
+
+
+def test_scene_frame_time_of_a_nanosecond_is_refused(tmp_path):
+    (tmp_path / "scene.yaml").write_text(SCENE.format(window="[200, 200]", controller="FRAME_TIME: 1.0e-9"))
+    result = run_cli(["animate", "--scene", "scene.yaml", "--out", "x.mp4"], tmp_path)
+    assert_one_line_error(result, "scene.yaml", "controller.FRAME_TIME", "1000")
+
+
+def _bvh(joints: str, channels: int, frames: int, frame_time: str = "0.04", offset: str = "0 0 0") -> str:
+    row = " ".join(["0"] * channels) + "\n"
+    names = " ".join(["Xrotation", "Yrotation", "Zrotation"][:channels])
+    return (f"HIERARCHY\nROOT Hips\n{{\nOFFSET {offset}\nCHANNELS {channels} {names}\n{joints}}}\nMOTION\n"
+            f"Frames: {frames}\nFrame Time: {frame_time}\n" + row * frames)
+
+
+def test_bvh_of_2000_joints_by_8000_frames_is_refused(tmp_path):
+    joints = "".join(f"JOINT j{k}\n{{\nOFFSET 0 1 0\n}}\n" for k in range(2000))
+    (tmp_path / "big.bvh").write_text(_bvh(joints, 3, 8000))
+    result = run_cli(["animate", "--character", "char1", "--motion", "big.bvh", "--out", "x.gif"], tmp_path)
+    assert_one_line_error(result, "big.bvh", "joint-frames", "4,194,304")
+
+
+@pytest.mark.parametrize("name, text, fragment", [
+    ("nan_offset", _bvh("", 3, 2, offset="nan 0 0"), "OFFSET of Hips must be a finite number"),
+    ("inf_frame_time", _bvh("", 3, 2, frame_time="inf"), "Frame Time must be positive and finite"),
+    ("deep", _bvh("".join(f"JOINT j{k}\n{{\nOFFSET 0 1 0\n" for k in range(3000)) + "}\n" * 3000, 3, 2),
+     "more than 256 joints deep"),
+])
+def test_bvh_values_give_one_line_errors(tmp_path, capsys, name, text, fragment):
+    (tmp_path / f"{name}.bvh").write_text(text)
+    code = main(["animate", "--character", "char1", "--motion", str(tmp_path / f"{name}.bvh"), "--out",
+                 str(tmp_path / "x.gif"), "--max-frames", "2"])
+    err = capsys.readouterr().err
+    assert code == 1 and err.startswith("error: ") and f"{name}.bvh" in err and fragment in err, err
+
+
+@pytest.mark.parametrize("option, value, fragment", [
+    ("--max-size", "0", "--max-size"), ("--max-size", "-5", "--max-size"), ("--max-size", "70000", "65,535"),
+    ("--fps", "0", "--fps"), ("--fps", "nan", "--fps"), ("--fps", "inf", "--fps"), ("--fps", "1e-9", "--fps"),
+    ("--fps", "-3", "--fps"), ("--max-frames", "0", "--max-frames"),
+])
+def test_animate_options_give_one_line_errors(tmp_path, capsys, option, value, fragment):
+    extra = [] if option == "--max-frames" else ["--max-frames", "2"]
+    code = main(["animate", "--character", "char1", "--out", str(tmp_path / "x.gif"), option, value, *extra])
+    err = capsys.readouterr().err
+    assert code == 1 and err.startswith("error: ") and fragment in err, err
+    assert not (tmp_path / "x.gif").exists()
