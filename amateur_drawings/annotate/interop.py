@@ -11,7 +11,9 @@ So a team can do the correction step in those tools. What maps to what:
   RLE mask as the same pixels (written back as compressed COCO RLE).
 - keypoints: Label Studio ``keypointlabels`` (one region per labelled joint; a hidden joint, visibility 1, carries
   ``meta.text = ["hidden"]``); CVAT ``<skeleton>`` of ``<points>`` (``occluded="1"`` for hidden, ``outside="1"``
-  for unlabelled).
+  for unlabelled). The reader also takes one top-level ``<points>`` per joint, labelled with its name and joined to
+  its figure by ``group_id`` (or, without one, to the image's only figure): the form datumaro writes, which has no
+  skeletons.
 - which regions make one figure: Label Studio ``parentID`` (the box's region id, ``a<annotation id>``); CVAT
   ``group_id`` (the annotation id).
 - what neither tool models (image and annotation ids, ``area``, ``iscrowd``, extra keys such as ``attributes``
@@ -265,7 +267,8 @@ LABEL_STUDIO_CONFIG = (
     f'  <PolygonLabels name="polygon" toName="image"><Label value="{CATEGORY_NAME}"/></PolygonLabels>\n'
     f'  <BrushLabels name="mask" toName="image"><Label value="{CATEGORY_NAME}"/></BrushLabels>\n'
     '  <KeyPointLabels name="keypoints" toName="image">'
-    + "".join(f'<Label value="{name}"/>' for name in KEYPOINT_NAMES)
+    # model_index: the keypoint order of Label Studio's own COCO export, which refuses a config without it
+    + "".join(f'<Label value="{name}" model_index="{k}"/>' for k, name in enumerate(KEYPOINT_NAMES))
     + "</KeyPointLabels>\n</View>\n"
 )
 
@@ -579,6 +582,22 @@ def _cvat_side(root, source: str) -> tuple[dict | None, list, dict]:
     return side, images, _mapping(side.get("annotations"), f"{source}: meta/coco.annotations")
 
 
+def _joint(point: ElementTree.Element, keypoints: np.ndarray, width: int, height: int, where: str) -> None:
+    """One ``<points>`` labelled with a joint's name into ``keypoints`` (17, 3): ``outside="1"`` leaves it unlabelled
+    (v = 0), ``occluded="1"`` is hidden (v = 1), else visible (v = 2)."""
+    name = point.get("label")
+    if name not in KEYPOINT_NAMES:
+        raise AnnotateError(f"{where}: point label {str(name)[:40]!r} is not a COCO keypoint")
+    if point.get("outside") == "1":
+        return
+    xy = _points(point.get("points"), where)
+    if xy.shape != (1, 2):
+        raise AnnotateError(f"{where}: point {name}: points must be one 'x,y' pair")
+    x, y = xy[0]
+    _inside(x, y, width, height, f"{where}: point {name}")
+    keypoints[KEYPOINT_NAMES.index(name)] = (x, y, 1 if point.get("occluded") == "1" else 2)
+
+
 def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
     """A checked dataset from a CVAT for images 1.1 XML document."""
     try:
@@ -602,6 +621,7 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
         images.append(image)
         groups: dict[str, dict] = {}
         order: list[str] = []
+        loose_points: list[tuple[ElementTree.Element, str]] = []
 
         def group(child) -> dict:
             key = child.get("group_id") or f"shape{len(order)}"
@@ -640,18 +660,22 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
             elif child.tag == "skeleton":
                 keypoints = np.zeros((len(KEYPOINT_NAMES), 3))
                 for point in child.iter("points"):
-                    name = point.get("label")
-                    if name not in KEYPOINT_NAMES:
-                        raise AnnotateError(f"{shape_where}: point label {str(name)[:40]!r} is not a COCO keypoint")
-                    if point.get("outside") == "1":
-                        continue
-                    xy = _points(point.get("points"), shape_where)
-                    if xy.shape != (1, 2):
-                        raise AnnotateError(f"{shape_where}: point {name}: points must be one 'x,y' pair")
-                    x, y = xy[0]
-                    _inside(x, y, width, height, f"{shape_where}: point {name}")
-                    keypoints[KEYPOINT_NAMES.index(name)] = (x, y, 1 if point.get("occluded") == "1" else 2)
+                    _joint(point, keypoints, width, height, shape_where)
                 group(child)["keypoints"] = keypoints
+            elif child.tag == "points":  # one shape per joint, as CVAT's and datumaro's files without skeletons
+                loose_points.append((child, shape_where))
+        for child, shape_where in loose_points:
+            key = child.get("group_id")
+            if key is None:  # no group: the image's one figure
+                if len(order) != 1:
+                    raise AnnotateError(f"{shape_where}: a <points> without group_id on an image of {len(order)} "
+                                        f"figures: give it the group_id of its figure's <box>")
+                key = order[0]
+            if key not in groups:
+                raise AnnotateError(f"{shape_where}: no <box> has group_id {key}")
+            if groups[key]["keypoints"] is None:
+                groups[key]["keypoints"] = np.zeros((len(KEYPOINT_NAMES), 3))
+            _joint(child, groups[key]["keypoints"], width, height, shape_where)
         _compress_masks(groups.values())
         for key in order:
             figure = groups[key]

@@ -208,3 +208,24 @@ def test_characters_without_side_records_import_with_their_folders(prefix, sampl
     assert "duplicate file_name 'char1/texture.png'" in error and "data validate" not in error
     assert "no COCO file was written" in error and "data.image" in error
     assert not (tmp_path / "again.json").exists()
+
+
+def test_cvat_points_one_per_joint_as_datumaro_writes_them():
+    """No <skeleton>: a top-level <points> per joint, joined by group_id, or to the image's only figure."""
+    def xml(points: str, boxes: str = '<box label="human figure" xtl="2" ytl="1" xbr="12" ybr="9" group_id="4"/>'):
+        return f"""<annotations><version>1.1</version><image id="0" name="a.png" width="20" height="10">{boxes}
+            {points}</image></annotations>"""
+
+    grouped = ('<points label="nose" occluded="0" outside="0" points="5.50,3.00" group_id="4"/>'
+               '<points label="left_eye" occluded="1" outside="0" points="6.00,2.00" group_id="4"/>'
+               '<points label="right_eye" occluded="0" outside="1" points="0.00,0.00" group_id="4"/>')
+    keypoints = interop.from_cvat_xml(xml(grouped)).annotations_for(1)[0].keypoints
+    assert keypoints[:3].tolist() == [[5.5, 3, 2], [6, 2, 1], [0, 0, 0]] and not keypoints[3:].any()
+    ungrouped = grouped.replace(' group_id="4"', "")
+    assert interop.from_cvat_xml(xml(ungrouped)).annotations_for(1)[0].keypoints.tolist() == keypoints.tolist()
+    two_figures = '<box label="human figure" xtl="2" ytl="1" xbr="12" ybr="9" group_id="4"/>' \
+                  '<box label="human figure" xtl="0" ytl="0" xbr="5" ybr="5" group_id="5"/>'
+    with pytest.raises(AnnotateError, match="without group_id on an image of 2 figures"):
+        interop.from_cvat_xml(xml(ungrouped, two_figures))
+    with pytest.raises(AnnotateError, match="no <box> has group_id 9"):
+        interop.from_cvat_xml(xml(grouped.replace('group_id="4"', 'group_id="9"')))
