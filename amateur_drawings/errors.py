@@ -37,3 +37,7 @@ class SegmentationError(AmateurDrawingsError):
 
 class SplitError(AmateurDrawingsError):
     """A split cannot be made (too few images) or a split manifest is invalid."""
+
+
+class OutputError(AmateurDrawingsError):
+    """An output would replace one of the command's own inputs."""

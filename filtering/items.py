@@ -6,13 +6,16 @@ groups, review decisions) refers to rows, and the manifest maps rows back to fil
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from amateur_drawings.images.load import image_path, load_image
+from amateur_drawings.images.load import image_path, list_image_files, load_image
+
+logger = logging.getLogger(__name__)
 
 #: File endings listed in folder mode (the loader itself goes by the bytes, not the name).
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".gif", ".tif", ".tiff")
@@ -41,7 +44,9 @@ def list_items(images_dir: str | os.PathLike, coco_file: str | os.PathLike | Non
     (images without annotations give one whole-image item), in file order."""
     images_dir = Path(images_dir)
     if coco_file is None:
-        paths = sorted(p for p in images_dir.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+        paths, refused = list_image_files(images_dir, tuple(IMAGE_SUFFIXES))
+        for problem in refused:
+            logger.warning("%s: %s: left out", images_dir, problem)
         return [Item(row=i, file_name=p.relative_to(images_dir).as_posix()) for i, p in enumerate(paths)]
     from amateur_drawings.coco import load_coco
 

@@ -8,6 +8,7 @@ retarget config names the joints it drives, and retargeting checks them.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from amateur_drawings.animate.errors import CharacterError
 from amateur_drawings.animate.rig import Skeleton, skeleton_from_keypoints, skeleton_from_table
 from amateur_drawings.config.loader import read_yaml_file
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.util.fileio import finish_pending_writes, write_files_together
 from amateur_drawings.images.load import load_image
 from amateur_drawings.safety.limits import check_image_size
 
@@ -55,6 +56,8 @@ class Character:
 def load_character(folder: str | os.PathLike) -> Character:
     """Read a character folder; :class:`CharacterError` names the missing file or the inconsistent field."""
     folder = Path(folder)
+    if folder.is_dir():
+        finish_pending_writes(folder)  # a save killed after its commit point is completed first
     if not folder.is_dir():
         raise CharacterError(f"{folder}: not a character folder (expected a directory with {TEXTURE_FILE}, "
                              f"{MASK_FILE} and {CONFIG_FILE})")
@@ -184,14 +187,12 @@ def _parents_first(rows: list, source: Path) -> list:
     return ordered
 
 
-def save_character(character: Character, folder: str | os.PathLike) -> Path:
-    """Write ``character`` as a reference-compatible folder (each file atomically) and return the folder."""
+def save_character(character: Character, folder: str | os.PathLike,
+                   extra_files: dict[str, bytes] | None = None) -> Path:
+    """Write ``character`` as a reference-compatible folder and return the folder. The three files (and
+    ``extra_files``, name -> bytes, such as the editor's record) are replaced together (:func:`write_files_together`):
+    after a ``kill -9`` at any point the folder holds the old character or the new one."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    with atomic_path(folder / TEXTURE_FILE) as tmp:
-        Image.fromarray(np.ascontiguousarray(character.texture), mode="RGBA").save(tmp, format="PNG")
-    with atomic_path(folder / MASK_FILE) as tmp:
-        Image.fromarray(np.where(character.mask, 255, 0).astype(np.uint8), mode="L").save(tmp, format="PNG")
     skeleton = character.skeleton
     entries = [
         {
@@ -202,8 +203,16 @@ def save_character(character: Character, folder: str | os.PathLike) -> Path:
         for index, name in enumerate(skeleton.names)
     ]
     config = {"height": character.height, "skeleton": entries, "width": character.width}
-    atomic_write_text(folder / CONFIG_FILE, yaml.safe_dump(config, sort_keys=True))
-    return folder
+    contents = {TEXTURE_FILE: _png(Image.fromarray(np.ascontiguousarray(character.texture), mode="RGBA")),
+                MASK_FILE: _png(Image.fromarray(np.where(character.mask, 255, 0).astype(np.uint8), mode="L")),
+                CONFIG_FILE: yaml.safe_dump(config, sort_keys=True).encode("utf-8"), **(extra_files or {})}
+    return write_files_together(folder, contents)
+
+
+def _png(image: Image.Image) -> bytes:
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG")
+    return buffer.getvalue()
 
 
 def character_from_keypoints(

@@ -27,8 +27,8 @@ from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.coco.masks import mask_to_rle, polygons_to_mask, rle_to_mask
 from amateur_drawings.coco.schema import KEYPOINT_FLIP_PAIRS, KEYPOINT_NAMES, SKELETON
 from amateur_drawings.errors import AmateurDrawingsError, ImageLoadError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_json
-from amateur_drawings.images.load import load_image
+from amateur_drawings.util.fileio import atomic_path
+from amateur_drawings.images.load import link_problem, load_image
 
 logger = logging.getLogger(__name__)
 
@@ -222,10 +222,16 @@ class CocoSource:
         """The image file, confined to the images folder (a ``file_name`` with ``..`` or an absolute path that
         leaves it is refused)."""
         file_name = self.original.image(image_id).file_name
-        path = (self._images_root / file_name).resolve()
-        if self._images_root not in path.parents:
-            raise AnnotateError(f"{self.source_path}: image {image_id}: file_name {file_name!r} leaves the images "
-                                f"folder {self.images_dir}")
+        problem = link_problem(self._images_root, self._images_root / file_name)  # the one image-folder rule
+        try:
+            path = Path(os.path.realpath(self._images_root / file_name))
+        except (OSError, RuntimeError, ValueError):
+            problem = problem or "cannot be followed"
+        if problem is None and self._images_root not in path.parents:
+            problem = "leaves the images folder"
+        if problem is not None:
+            raise AnnotateError(f"{self.source_path}: image {image_id}: file_name {file_name!r} {problem} "
+                                f"{self.images_dir}")
         if check and not path.is_file():
             raise AnnotateError(f"{self.images_dir}: image {image_id}: {file_name!r} not found")
         return path
@@ -473,8 +479,8 @@ class CharacterSource:
         corrected = Character(texture=np.ascontiguousarray(character.texture[y0:y1, x0:x1]),
                               mask=np.ascontiguousarray(cropped_mask),
                               skeleton=character.skeleton.with_positions(positions), name=character.name)
-        save_character(corrected, self.folder)
-        atomic_write_json(self.folder / CHARACTER_EDITS_FILE, {EDITS_KEY: edits, "backup": BACKUP_DIR}, indent=1)
+        record = json.dumps({EDITS_KEY: edits, "backup": BACKUP_DIR}, indent=1, ensure_ascii=False)
+        save_character(corrected, self.folder, {CHARACTER_EDITS_FILE: record.encode("utf-8")})  # all files or none
         self._load()
         self.revision += 1
         self.saved = True

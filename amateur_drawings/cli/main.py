@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 
 from amateur_drawings import __version__
 from amateur_drawings.cli import (animate, annotate, data, evaluate, export, filter, models, quickstart, report,
                                   segment, sweep, synth, train)
-from amateur_drawings.errors import AmateurDrawingsError, AnnotationError
+from amateur_drawings.errors import AmateurDrawingsError, AnnotationError, OutputError
+from amateur_drawings.safety.names import OneLineFormatter, printable, printable_lines
 from amateur_drawings.util.progress import set_progress_mode
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
@@ -65,14 +67,16 @@ def print_commands(parser: argparse.ArgumentParser) -> int:
 def configure_output(args: argparse.Namespace) -> None:
     """Log level and progress mode for this run (and the worker processes it spawns)."""
     level = args.log_level or ("debug" if args.verbose else "error" if args.quiet else "warning")
-    logging.basicConfig(level=getattr(logging, level.upper()), format="%(levelname)s %(name)s: %(message)s")
+    handler = logging.StreamHandler()
+    handler.setFormatter(OneLineFormatter("%(levelname)s %(name)s: %(message)s"))  # a file name cannot forge a line
+    logging.basicConfig(level=getattr(logging, level.upper()), handlers=[handler])
     set_progress_mode("quiet" if args.quiet else "auto")
 
 
 def format_error(error: AmateurDrawingsError) -> str:
     """Every line of the error (all problems of a config, every bad ``--set`` value), and a hint only where it
     applies: ``data validate`` checks annotation files, nothing else."""
-    lines = str(error).strip("\n").splitlines() or [type(error).__name__]
+    lines = printable_lines(str(error).strip("\n")).split("\n") if str(error).strip("\n") else [type(error).__name__]
     if isinstance(error, AnnotationError) and error.problems:
         lines.append("hint: " + (error.hint if error.hint is not None else
                                  "`amateur-drawings data validate ANNOTATIONS.json` writes every problem to a JSON "
@@ -80,11 +84,35 @@ def format_error(error: AmateurDrawingsError) -> str:
     return "error: " + "\n".join(lines)
 
 
+#: The options that name what a command writes; every other path argument is something it reads.
+OUTPUT_OPTIONS = ("out", "report", "save_results", "out_dir", "save_character")
+
+
+def refuse_writing_over_inputs(args: argparse.Namespace) -> None:
+    """No command writes over its own input: an output option naming the same file as any input argument (the
+    same path, a link to it or a hard link: ``os.path.samefile``) is refused before the command runs."""
+    def values(value) -> list[str]:
+        items = value if isinstance(value, (list, tuple)) else [value]
+        return [str(item) for item in items if isinstance(item, (str, os.PathLike))]
+
+    outputs = [(dest, path) for dest in OUTPUT_OPTIONS for path in values(getattr(args, dest, None))]
+    inputs = [path for dest, value in vars(args).items() if dest not in OUTPUT_OPTIONS for path in values(value)]
+    for dest, output in outputs:
+        if not os.path.isfile(output):
+            continue
+        for source in inputs:
+            if os.path.isfile(source) and os.path.samefile(output, source):
+                raise OutputError(f"--{dest.replace('_', '-')} {printable(output)}: is the input "
+                                  f"{printable(source)}; write to another file (a command never writes over its "
+                                  f"input)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_output(args)
     try:
+        refuse_writing_over_inputs(args)
         return int(args.handler(args) or 0)
     except AmateurDrawingsError as error:
         print(format_error(error), file=sys.stderr)

@@ -89,10 +89,55 @@ def image_path(images_dir: str | os.PathLike, file_name: str, allow_outside: boo
     if allow_outside is None:
         allow_outside = outside_paths_allowed()
     problem = None if allow_outside else file_name_problem(str(file_name))
+    path = Path(images_dir) / file_name
+    if problem is None and not allow_outside:
+        problem = link_problem(images_dir, path)
     if problem is not None:
         raise ImageLoadError(f"file_name {str(file_name)!r} {problem}: image paths must stay inside the images "
                              f"folder {images_dir} (set {OUTSIDE_PATHS_ENV}=1 for a dataset that needs them)")
-    return Path(images_dir) / file_name
+    return path
+
+
+def link_problem(folder: str | os.PathLike, path: str | os.PathLike) -> str | None:
+    """Why ``path``, inside ``folder`` by its name, is not inside it once symbolic links are followed (a link
+    leaving the folder, a link loop), or None. A path that does not exist has no problem here (its reader says it
+    is missing)."""
+    try:
+        real = os.path.realpath(path, strict=True)
+    except FileNotFoundError:
+        return None
+    except OSError as error:  # ELOOP: a link loop
+        return f"cannot be followed ({error.strerror or error})"
+    root = os.path.realpath(folder)
+    if os.path.commonpath([real, root]) != root:
+        named = os.path.abspath(folder)
+        by_name = os.path.commonpath([os.path.abspath(path), named]) == named
+        return "is a symbolic link that leaves the images folder" if by_name else "leaves the images folder"
+    return None
+
+
+def list_image_files(folder: str | os.PathLike, suffixes: tuple[str, ...]) -> tuple[list[Path], list[str]]:
+    """Every file under ``folder`` whose suffix is one of ``suffixes`` (sorted), and the problems of the entries
+    left out, one line each (file names escaped): links that leave the folder or loop are refused, links to folders
+    are not followed. The one rule for image folders, as :func:`image_path` applies it to recorded names."""
+    folder = Path(folder)
+    files: list[Path] = []
+    refused: list[str] = []
+    for root, dirs, names in os.walk(folder, followlinks=False):
+        for name in sorted(dirs):
+            if os.path.islink(os.path.join(root, name)):
+                refused.append(f"{os.path.relpath(os.path.join(root, name), folder)!r}: a link to a folder "
+                               "(not followed)")
+        for name in names:
+            path = Path(root) / name
+            if path.suffix.lower() not in suffixes:
+                continue
+            problem = link_problem(folder, path) if path.is_symlink() else None
+            if problem is not None:
+                refused.append(f"{path.relative_to(folder).as_posix()!r} {problem}")
+            elif path.is_file():
+                files.append(path)
+    return sorted(files), refused
 
 
 def load_image(

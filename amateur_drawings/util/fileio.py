@@ -1,4 +1,5 @@
-"""The one atomic-write helper: outputs appear complete or not at all (temp file in the same folder + rename)."""
+"""The one atomic-write helper: outputs appear complete or not at all (temp file in the same folder + rename); and
+:func:`write_files_together`, the same for several files of one folder (a character's texture, mask and config)."""
 
 from __future__ import annotations
 
@@ -101,3 +102,85 @@ def append_jsonl(path: str | os.PathLike, record: dict) -> None:
         handle.write(json.dumps(record, ensure_ascii=False) + "\n")
         handle.flush()
         os.fsync(handle.fileno())
+
+
+#: The journal of a multi-file write (:func:`write_files_together`): present only between the moment every new file
+#: is complete on disk and the moment every one has replaced its target.
+JOURNAL_FILE = ".write_files_together.json"
+
+
+def write_files_together(folder: str | os.PathLike, contents: dict[str, bytes]) -> Path:
+    """Replace the files ``contents`` names (plain names inside ``folder``) all or none, even after ``kill -9``.
+
+    Each new file is written and flushed beside its target under a temporary name; then a journal listing them is
+    written atomically (the commit point); then each replaces its target and the journal goes. A reader that calls
+    :func:`finish_pending_writes` first (``load_character`` does) completes a committed write a killed writer left
+    half-renamed, and drops the temporary files of one killed before its commit: it sees the old files or the new
+    ones, never a mix."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    finish_pending_writes(folder)
+    for name in contents:
+        if Path(name).name != name or name in ("", ".", "..", JOURNAL_FILE):
+            raise ValueError(f"write_files_together: {name!r} is not a plain file name")
+    temporaries: dict[str, str] = {}
+    try:
+        for name, data in contents.items():
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{name}.{os.getpid()}-", suffix=".together.tmp", dir=folder)
+            temporaries[name] = Path(tmp_name).name
+            with os.fdopen(fd, "wb") as handle:
+                handle.write(data)
+                handle.flush()
+                os.fsync(handle.fileno())
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp_name, 0o666 & ~umask)
+        atomic_write_json(folder / JOURNAL_FILE, {"replace": temporaries})
+    except BaseException:
+        for tmp_name in temporaries.values():
+            with contextlib.suppress(FileNotFoundError):
+                (folder / tmp_name).unlink()
+        raise
+    _fsync_folder(folder)
+    finish_pending_writes(folder)
+    return folder
+
+
+def finish_pending_writes(folder: str | os.PathLike) -> None:
+    """Complete the committed multi-file write a killed writer left in ``folder`` (its journal), and delete the
+    temporary files of writers killed before their commit (their pid no longer alive). Nothing to do, nothing
+    written: a read-only folder reads as it is."""
+    folder = Path(folder)
+    journal = folder / JOURNAL_FILE
+    if journal.is_file():
+        try:
+            pending = json.loads(journal.read_text(encoding="utf-8"))["replace"]
+            items = [(str(name), str(tmp)) for name, tmp in pending.items()]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            items = None  # a journal is written atomically: an unreadable one is not ours
+        if items is not None:
+            for name, tmp_name in items:
+                if Path(name).name != name or Path(tmp_name).name != tmp_name:
+                    continue
+                with contextlib.suppress(FileNotFoundError):  # already moved by the writer or an earlier reader
+                    os.replace(folder / tmp_name, folder / name)
+            _fsync_folder(folder)
+            with contextlib.suppress(FileNotFoundError):
+                journal.unlink()
+    pattern = re.compile(r"^\..+\.(\d+)-[^/]*\.together\.tmp$")
+    with contextlib.suppress(OSError):
+        for candidate in folder.glob(".*.together.tmp"):
+            match = pattern.match(candidate.name)
+            if match is not None and int(match.group(1)) != os.getpid() and not _alive(int(match.group(1))):
+                if not journal.is_file():
+                    with contextlib.suppress(FileNotFoundError):
+                        candidate.unlink()
+
+
+def _fsync_folder(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
