@@ -17,7 +17,7 @@ from amateur_drawings.animate.arap import ArapDeformer
 from amateur_drawings.animate.bvh import BvhMotion, load_bvh
 from amateur_drawings.animate.character import Character
 from amateur_drawings.animate.errors import AnimationError
-from amateur_drawings.animate.mesh import DEFAULT_TARGET_VERTICES, Mesh, build_mesh
+from amateur_drawings.animate.mesh import DEFAULT_TARGET_VERTICES, Mesh, build_mesh, skirt_triangles
 from amateur_drawings.safety.limits import (MAX_OUTPUT_FRAMES, MAX_SIDE_PX, check_deformation, check_fps,
                                               check_frame_count, check_frame_size, checked_int)
 from amateur_drawings.animate.output.gif import gif_fps, open_gif, write_gif
@@ -102,11 +102,17 @@ class RiggedCharacter:
         return self.deformer.deform(joint_positions)
 
 
-def rig_character(character: Character, target_vertices: int = DEFAULT_TARGET_VERTICES) -> RiggedCharacter:
-    """Mesh (triangles grouped by their closest bone), ARAP set-up and renderer for ``character``."""
+def rig_character(character: Character, target_vertices: int = DEFAULT_TARGET_VERTICES,
+                  skirt: bool = True) -> RiggedCharacter:
+    """Mesh (triangles grouped by their closest bone), ARAP set-up and renderer for ``character``. With ``skirt``,
+    a skirt's triangles (:func:`~amateur_drawings.animate.mesh.skirt_triangles`) turn with the pelvis (the root to
+    torso bone) and may stretch, instead of folding with the thighs into a pouch between wide-apart legs."""
     start = time.perf_counter()
     mesh = build_mesh(character.mask, character.skeleton, target_vertices=target_vertices)
-    deformer = ArapDeformer(mesh.vertices, mesh.triangles, character.skeleton.positions)
+    skeleton = character.skeleton
+    followers = skirt_triangles(mesh, character.mask, skeleton) if skirt else np.zeros(0, np.int64)
+    follow = (followers, skeleton.index("root"), skeleton.index("torso")) if len(followers) else None
+    deformer = ArapDeformer(mesh.vertices, mesh.triangles, skeleton.positions, follow=follow)
     renderer = MeshRenderer(mesh, character.texture, character.mask)
     setup_s = time.perf_counter() - start
     logger.debug("rig %s: %d vertices, %d triangles, %.3f s",

@@ -25,7 +25,12 @@ class ArapDeformer:
     """Deforms one rest mesh; build once per character, then call :meth:`deform` per frame (or for many frames)."""
 
     def __init__(self, vertices: np.ndarray, triangles: np.ndarray, handles_rest: np.ndarray,
-                 handle_weight: float = 1000.0):
+                 handle_weight: float = 1000.0, follow: tuple[np.ndarray, int, int] | None = None,
+                 max_stretch: float = 2.0):
+        """``follow`` = ``(triangle indices, handle a, handle b)``: those triangles take the turn of the handle
+        a -> b line in step 2a instead of their own fitted rotation, scaled by their step-1 similarity's scale
+        clipped to ``[1, max_stretch]`` (they may stretch, never shrink). A skirt follows the pelvis so: moving
+        with the thighs, it folded into a pouch between wide-apart legs (see mesh.skirt_triangles)."""
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.triangles = np.asarray(triangles, dtype=np.int64)
         handles_rest = np.asarray(handles_rest, dtype=np.float64).reshape(-1, 2)
@@ -73,6 +78,14 @@ class ArapDeformer:
         # Step 2b's edge targets are the rest edges rotated by each triangle's (cos, sin), so E^T @ targets is
         # linear in (cos, sin) too: one (2V, 2T) sparse matrix gives the x and y right-hand sides.
         self._rotation_rhs = _rotation_rhs_matrix(self._edge_matrix_t, self._rest_centered)
+        self._follow = None
+        if follow is not None and len(follow[0]):
+            followers, first, second = np.asarray(follow[0], dtype=np.int64), int(follow[1]), int(follow[2])
+            line = handles_rest[second] - handles_rest[first]
+            # A triangle's unnormalised fit is its similarity's scale times its rest second moment.
+            moment = (self._rest_centered[followers] ** 2).sum(axis=(1, 2))
+            self._follow = (followers, first, second, float(np.arctan2(line[1], line[0])), moment,
+                            float(max_stretch))
 
     def deform(self, handles: np.ndarray) -> np.ndarray:
         """``(V, 2)`` vertex positions for handle positions ``(H, 2)``, or ``(F, V, 2)`` for ``(F, H, 2)``."""
@@ -100,7 +113,15 @@ class ArapDeformer:
         num_vertices, num_triangles = len(self.vertices), len(self.triangles)
         # Steps 1 and 2a: each triangle's best similarity from rest to the step-1 shape, scaled to a rotation.
         cos_sin = np.asarray(fit(handles.reshape(frames, -1).T)).reshape(2, num_triangles, frames)
-        cos_sin /= np.maximum(np.hypot(cos_sin[0], cos_sin[1]), 1e-12)[None]
+        norm = np.maximum(np.hypot(cos_sin[0], cos_sin[1]), 1e-12)
+        cos_sin /= norm[None]
+        if self._follow is not None:
+            followers, first, second, rest_angle, moment, max_stretch = self._follow
+            line = handles[:, second] - handles[:, first]  # (F, 2)
+            turn = np.arctan2(line[:, 1], line[:, 0]) - rest_angle
+            scale = np.clip(norm[followers] / moment[:, None], 1.0, max_stretch)  # (N, F)
+            cos_sin[0, followers] = scale * np.cos(turn)[None]
+            cos_sin[1, followers] = scale * np.sin(turn)[None]
         # Step 2b: edges towards the rotated rest triangles' edges, handles as before; x and y of all frames at once.
         rhs_edges = (self._rotation_rhs @ cos_sin.reshape(2 * num_triangles, frames)).reshape(2, num_vertices, frames)
         handle_columns = self._handle_matrix_t @ handles.transpose(1, 2, 0).reshape(num_handles, 2 * frames)

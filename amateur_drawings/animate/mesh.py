@@ -121,3 +121,52 @@ def point_segment_distances(points: np.ndarray, start: np.ndarray, end: np.ndarr
     t = np.clip((relative * direction[None]).sum(axis=2) / length_sq[None], 0.0, 1.0)
     closest = start[None] + t[..., None] * direction[None]
     return np.linalg.norm(points[:, None, :] - closest, axis=2)
+
+
+#: The thigh rows (hip to knee) a drawing must fill between its thighs, from the hips down without a gap, for the
+#: cloth there to count as a skirt: char2's skirt fills 77% of them; char1's and char3's crotches 33% (bodies
+#: reaching below the hip joints, legs apart beneath).
+SKIRT_MIN_THIGH_FRACTION = 0.5
+SKIRT_JOINTS = ("root", "torso", "left_hip", "right_hip", "left_knee", "right_knee")
+
+
+def skirt_triangles(mesh: Mesh, mask: np.ndarray, skeleton: Skeleton,
+                    min_thigh_fraction: float = SKIRT_MIN_THIGH_FRACTION) -> np.ndarray:
+    """Indices of the triangles of a skirt (or a dress, a long coat): the cloth that fills the space between the
+    thighs, from the hips down over at least ``min_thigh_fraction`` of the hip-to-knee rows of the rest drawing. On
+    each such row, the mask's run through the point midway between the two thigh bones, from side to side; the
+    triangles whose centroids lie in those runs. Empty when the skeleton lacks the human hips, knees, root and torso,
+    or the legs are apart beneath the hips (most drawings). See :class:`~amateur_drawings.animate.arap.ArapDeformer`'s
+    ``follow``: the skirt turns with the pelvis instead of folding with the thighs."""
+    if not set(SKIRT_JOINTS) <= set(skeleton.names):
+        return np.zeros(0, np.int64)
+    right_hip, right_knee, left_hip, left_knee = (skeleton.position(name) for name in
+                                                  ("right_hip", "right_knee", "left_hip", "left_knee"))
+    top, bottom = int(np.ceil(max(right_hip[1], left_hip[1]))), int(np.floor(min(right_knee[1], left_knee[1])))
+    height, width = mask.shape
+    if bottom - top < 2 or top < 0 or bottom > height:
+        return np.zeros(0, np.int64)
+
+    def along(start: np.ndarray, end: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return start[0] + (y - start[1]) / (end[1] - start[1]) * (end[0] - start[0])
+
+    rows = np.arange(top, bottom)
+    middle = np.round(0.5 * (along(right_hip, right_knee, rows) + along(left_hip, left_knee, rows))).astype(np.int64)
+    inside = (middle >= 0) & (middle < width)
+    covered = inside & mask[rows, np.clip(middle, 0, width - 1)].astype(bool)
+    hem = int(np.argmin(covered)) if not covered.all() else len(rows)  # covered rows from the hips down
+    if hem < min_thigh_fraction * len(rows):
+        return np.zeros(0, np.int64)
+    runs = {}
+    for y, x in zip(rows[:hem], middle[:hem]):
+        line = mask[y].astype(bool)
+        left = x - int(np.argmin(line[x::-1])) + 1 if not line[x::-1].all() else 0
+        right = x + int(np.argmin(line[x:])) - 1 if not line[x:].all() else width - 1
+        runs[int(y)] = (left, right)
+    centroids = mesh.vertices[mesh.triangles].mean(axis=1)
+    keep = []
+    for index, (x, y) in enumerate(centroids):
+        run = runs.get(int(np.floor(y)))
+        if run is not None and run[0] <= x <= run[1] + 1:
+            keep.append(index)
+    return np.asarray(keep, np.int64)

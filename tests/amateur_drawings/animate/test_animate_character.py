@@ -177,3 +177,43 @@ def test_arap_rest_pose_stays_at_rest_and_rigid_motion_is_rigid(char1):
     leg = mesh.groups == char1.skeleton.index("right_foot")
     leg_vertices = np.unique(mesh.triangles[leg])
     assert np.abs(deformer.deform(bent)[leg_vertices] - mesh.vertices[leg_vertices]).max() < 2.0
+
+
+def _covered_px(vertices, triangles):
+    """Pixels (at 1/4 px) the union of ``triangles`` covers: a folded cloth covers less than it did at rest."""
+    offset = vertices.min(axis=0) - 2
+    size = np.ceil(np.ptp(vertices, axis=0) + 6).astype(int)
+    image = np.zeros((size[1] * 4, size[0] * 4), np.uint8)
+    for triangle in triangles:
+        cv2.fillConvexPoly(image, np.round((vertices[triangle] - offset) * 16).astype(np.int32), 1, shift=2)
+    return int(image.sum())
+
+
+def test_a_skirt_turns_with_the_pelvis_instead_of_folding_between_wide_apart_legs(sample_data_dir):
+    """char2's skirt fills the space between her thighs; in dab's wide squat (frames 240-300) the thighs pulled it
+    into a pouch covering down to 82% of its drawn area. Following the pelvis, it keeps its area (102-105%); char1
+    and char3 have no skirt (their crotches fill a third of the thigh rows) and are rigged as before."""
+    from amateur_drawings.animate.animation import load_motion, rig_character
+    from amateur_drawings.animate.mesh import skirt_triangles
+    from amateur_drawings.animate.retarget import plan_for_character, prepare_motion, retarget
+
+    for name in ("char1", "char3"):
+        character = load_character(sample_data_dir / "characters" / name)
+        mesh = build_mesh(character.mask, character.skeleton)
+        assert len(skirt_triangles(mesh, character.mask, character.skeleton)) == 0, name
+    character = load_character(sample_data_dir / "characters" / "char2")
+    motion = load_motion("dab")
+    plan = plan_for_character(motion.bvh, character.skeleton, None, motion.settings)
+    frames = np.arange(240, 301, 10)
+    posed = retarget(prepare_motion(motion.bvh, plan, motion.settings), character.skeleton, frame_indices=frames)
+    covered = {}
+    for skirt in (False, True):
+        rigged = rig_character(character, skirt=skirt)
+        followers = skirt_triangles(rigged.mesh, character.mask, character.skeleton)
+        assert len(followers) > 0.1 * len(rigged.mesh.triangles)
+        skirt_mesh = rigged.mesh.triangles[followers]
+        rest = _covered_px(rigged.mesh.vertices, skirt_mesh)
+        np.testing.assert_allclose(rigged.deform(character.skeleton.positions), rigged.mesh.vertices, atol=1e-6)
+        covered[skirt] = [_covered_px(vertices, skirt_mesh) / rest for vertices in rigged.deform(posed.joint_positions)]
+    assert min(covered[False]) < 0.9  # the pouch
+    assert min(covered[True]) > 0.97 and max(covered[True]) < 1.3, covered[True]  # kept, stretched a little
