@@ -58,8 +58,14 @@ class EditorServer:
             raise AnnotateError(f"annotate: the editor only listens on this machine (127.0.0.1), not {host!r}")
         self.source = source
         self.token = secrets.token_urlsafe(24)
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise AnnotateError(f"annotate: --port {port} is not a port number (0..65535; 0: any free one)")
         handler = type("Handler", (_Handler,), {"editor": self})
-        self.httpd = ThreadingHTTPServer((host, port), handler)
+        try:
+            self.httpd = ThreadingHTTPServer((host, port), handler)
+        except OSError as error:  # in use, or a port below 1024 without the right
+            raise AnnotateError(f"annotate: cannot listen on {host}:{port}: {error.strerror or error} (give another "
+                                f"--port, or 0 for any free one)") from None
         self.httpd.daemon_threads = True
         self.port = int(self.httpd.server_address[1])
         self._thread: threading.Thread | None = None
@@ -93,6 +99,10 @@ class EditorServer:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+class _BadRequest(AnnotateError):
+    """A request this server cannot read (answered 400, not 500)."""
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -131,13 +141,14 @@ class _Handler(BaseHTTPRequestHandler):
         self._json(status, {"error": message})
 
     def _body(self) -> dict:
-        length = int(self.headers.get("Content-Length") or 0)
+        text = (self.headers.get("Content-Length") or "0").strip()
+        length = int(text) if text.isascii() and text.isdigit() else -1
         if length <= 0 or length > MAX_BODY_BYTES:
-            raise AnnotateError(f"request body of {length} bytes (expected 1 to {MAX_BODY_BYTES})")
+            raise _BadRequest(f"Content-Length {text[:40]!r}: expected a request body of 1 to {MAX_BODY_BYTES} bytes")
         try:
             value = json.loads(self.rfile.read(length))
-        except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise AnnotateError(f"request body is not JSON: {error}") from None
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
+            raise _BadRequest(f"request body is not JSON: {str(error)[:200]}") from None
         if not isinstance(value, dict):
             raise AnnotateError("request body must be a JSON object")
         return value
@@ -181,6 +192,8 @@ class _Handler(BaseHTTPRequestHandler):
             return self._error(HTTPStatus.NOT_FOUND, f"no such address: {method} {parts.path}")
         except StaleSaveError as error:
             return self._error(HTTPStatus.CONFLICT, str(error))
+        except _BadRequest as error:
+            return self._error(HTTPStatus.BAD_REQUEST, str(error))
         except AmateurDrawingsError as error:
             return self._error(HTTPStatus.UNPROCESSABLE_ENTITY, str(error))
         except Exception as error:  # the page must hear of it; the server keeps serving the other images

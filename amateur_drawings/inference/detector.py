@@ -11,6 +11,7 @@ never sees more than the copy, and no full-size probability map of every detecti
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -120,6 +121,17 @@ def resized_for_detection(image: np.ndarray, long_side_px: int | None) -> tuple[
     return copy, (width / size_wh[0], height / size_wh[1])
 
 
+def _unit(metadata: dict, key: str, source: str) -> float:
+    try:
+        value = float(metadata[key])
+    except (KeyError, TypeError, ValueError):
+        value = math.nan
+    if not 0.0 <= value <= 1.0:
+        raise ModelError(f"{source}: detector metadata {key} must be a number in 0..1, got "
+                         f"{str(metadata.get(key))[:80]!r}")
+    return value
+
+
 class DetectorPredictor:
     """``predictor(image_rgb) -> Detections`` (see the module docstring)."""
 
@@ -135,9 +147,12 @@ class DetectorPredictor:
         self.source = backend.source
         self.detection_long_side_px = detection_long_side_px
         metadata = backend.metadata
-        self.score_threshold = float(metadata["score_threshold"])
-        self.mask_threshold = float(metadata["mask_threshold"])
-        names = list(metadata["class_names"])
+        self.score_threshold = _unit(metadata, "score_threshold", self.source)
+        self.mask_threshold = _unit(metadata, "mask_threshold", self.source)
+        names = metadata.get("class_names")
+        if not (isinstance(names, list) and all(isinstance(name, str) for name in names)):
+            raise ModelError(f"{self.source}: detector metadata class_names must be a list of names, got "
+                             f"{str(names)[:80]}")
         if CATEGORY_NAME not in names:
             raise ModelError(f"{self.source}: class_names {names} lack {CATEGORY_NAME!r}")
         self.figure_label = names.index(CATEGORY_NAME)

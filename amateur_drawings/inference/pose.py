@@ -10,6 +10,8 @@ turns it off.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from amateur_drawings.coco.schema import KEYPOINT_NAMES
@@ -18,14 +20,29 @@ from amateur_drawings.datasets.heatmaps import (
 )
 from amateur_drawings.inference.detector import Backend
 from amateur_drawings.inference.sessions import ModelError, OnnxBackend, check_task
+from amateur_drawings.safety.limits import MAX_MODEL_INPUT_PIXELS, MAX_SIDE_PX
 from amateur_drawings.inference.metadata import POSE_INPUT_FORMAT
 
 
-def _vector(metadata: dict, key: str, length: int, source: str) -> np.ndarray:
+def _vector(metadata: dict, key: str, length: int, source: str, positive: bool = False) -> np.ndarray:
     value = metadata.get(key)
-    if not isinstance(value, list) or len(value) != length:
-        raise ModelError(f"{source}: pose metadata {key} must be a list of {length} numbers, got {value!r}")
+    if not (isinstance(value, list) and len(value) == length and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and (v > 0 or not positive)
+            for v in value)):
+        kind = "positive finite numbers" if positive else "finite numbers"
+        raise ModelError(f"{source}: pose metadata {key} must be a list of {length} {kind}, got {str(value)[:80]}")
     return np.asarray(value, dtype=np.float64)
+
+
+def _positive(metadata: dict, key: str, source: str) -> float:
+    try:
+        value = float(metadata[key])
+    except (KeyError, TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ModelError(f"{source}: pose metadata {key} must be a positive finite number, got "
+                         f"{str(metadata.get(key))[:80]!r}")
+    return value
 
 
 def pose_crop(image_rgb: np.ndarray, box_xywh: np.ndarray, input_size_wh: tuple[int, int], aspect_ratio_wh: float,
@@ -55,16 +72,24 @@ class PosePredictor:
         if list(metadata.get("keypoint_names", [])) != list(KEYPOINT_NAMES):
             raise ModelError(f"{source}: keypoint_names {metadata.get('keypoint_names')} are not the 17 COCO "
                              "keypoints in COCO order")
-        width, height = (int(v) for v in _vector(metadata, "input_size_wh", 2, source))
+        size = _vector(metadata, "input_size_wh", 2, source, positive=True)
+        width, height = (int(v) for v in size)
+        if not (np.all(size == np.round(size)) and max(width, height) <= MAX_SIDE_PX
+                and width * height <= MAX_MODEL_INPUT_PIXELS):
+            raise ModelError(f"{source}: pose metadata input_size_wh {size.tolist()} must be whole numbers of pixels, "
+                             f"at most {MAX_MODEL_INPUT_PIXELS:,} of them")
         self.input_size_wh = (width, height)
         self.mean_rgb = _vector(metadata, "normalization_mean", 3, source).astype(np.float32)
-        self.std_rgb = _vector(metadata, "normalization_std", 3, source).astype(np.float32)
-        self.heatmap_stride = float(metadata["heatmap_stride"])
-        self.bbox_padding = float(metadata["bbox_padding"])
-        self.aspect_ratio_wh = float(metadata["aspect_ratio_wh"])
-        self.flip_index = np.asarray(metadata["flip_index"], dtype=np.int64)
-        if sorted(self.flip_index.tolist()) != list(range(len(KEYPOINT_NAMES))):
-            raise ModelError(f"{source}: flip_index {self.flip_index.tolist()} is not a permutation of the keypoints")
+        self.std_rgb = _vector(metadata, "normalization_std", 3, source, positive=True).astype(np.float32)
+        self.heatmap_stride = _positive(metadata, "heatmap_stride", source)
+        self.bbox_padding = _positive(metadata, "bbox_padding", source)
+        self.aspect_ratio_wh = _positive(metadata, "aspect_ratio_wh", source)
+        flip = metadata.get("flip_index")
+        if not (isinstance(flip, list) and all(isinstance(v, int) and not isinstance(v, bool) for v in flip)
+                and sorted(flip) == list(range(len(KEYPOINT_NAMES)))):
+            raise ModelError(f"{source}: pose metadata flip_index {str(flip)[:80]} is not a permutation of the "
+                             f"{len(KEYPOINT_NAMES)} keypoints")
+        self.flip_index = np.asarray(flip, dtype=np.int64)
         self.flip_test = bool(metadata.get("flip_test", True)) if flip_test is None else bool(flip_test)
         self.batch_size = int(batch_size)
 

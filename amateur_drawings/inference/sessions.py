@@ -53,10 +53,61 @@ def onnx_session(path: str | os.PathLike, threads: int | None = None,
     missing = [p for p in wanted if p not in onnxruntime.get_available_providers()]
     if missing:
         raise ModelError(f"{path}: onnxruntime has no {missing} (available: {onnxruntime.get_available_providers()})")
+    check_external_data(path)
     try:
         return onnxruntime.InferenceSession(str(path), sess_options=options, providers=wanted)
     except Exception as error:  # onnxruntime raises its own exception types for corrupt or unsupported graphs
         raise ModelError(f"{path}: cannot load ONNX model: {error}") from None
+
+
+def check_external_data(path: str | os.PathLike) -> None:
+    """Refuse a model whose tensors name external data outside its own folder (an absolute ``location``, one that
+    climbs out with ``..``, or a link that leaves), before any runtime opens it: onnxruntime checks this itself
+    only from 1.32, and a model file is data. Files without external data (ours) cost one scan of their bytes."""
+    import mmap
+
+    path = Path(path)
+    with open(path, "rb") as handle:
+        try:
+            with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as view:
+                if view.find(b"location") < 0:
+                    return
+        except ValueError:  # an empty file: onnxruntime names it
+            return
+    import onnx  # protobuf only, no torch
+
+    try:
+        model = onnx.load(os.fspath(path), load_external_data=False)
+    except Exception as error:
+        raise ModelError(f"{path}: cannot be read as an ONNX model: {str(error)[:200]}") from None
+    folder = os.path.realpath(path.parent)
+    for tensor in _tensors(model.graph):
+        if tensor.data_location != onnx.TensorProto.EXTERNAL:
+            continue
+        location = next((entry.value for entry in tensor.external_data if entry.key == "location"), "")
+        target = os.path.realpath(os.path.join(folder, location))
+        if not location or os.path.isabs(location) or os.path.commonpath([target, folder]) != folder:
+            raise ModelError(f"{path}: tensor {tensor.name!r} names external data {location!r} outside the model's "
+                             f"folder; refused")
+
+
+def _tensors(graph):
+    """Every tensor of a graph: initializers, and the tensor attributes of its nodes and their subgraphs."""
+    import onnx
+
+    stack = [graph]
+    while stack:
+        current = stack.pop()
+        yield from current.initializer
+        yield from (sparse.values for sparse in current.sparse_initializer)
+        for node in current.node:
+            for attribute in node.attribute:
+                if attribute.type == onnx.AttributeProto.TENSOR:
+                    yield attribute.t
+                yield from attribute.tensors
+                if attribute.type == onnx.AttributeProto.GRAPH:
+                    stack.append(attribute.g)
+                stack.extend(attribute.graphs)
 
 
 def check_task(metadata: dict[str, Any], task: str, source: str) -> None:
@@ -75,6 +126,12 @@ class OnnxBackend:
         props = dict(self.session.get_modelmeta().custom_metadata_map)
         check_task(props, task, self.source)
         self.metadata = parse_metadata(props, source=self.source)
+        inputs = [(i.name, i.type) for i in self.session.get_inputs()]
+        if [name for name, _ in inputs] != ["image"]:
+            raise ModelError(f"{self.source}: the model's inputs are {[name for name, _ in inputs]}; a {task} model "
+                             f"exported by amateur-drawings has one input, 'image'")
+        if inputs[0][1] != "tensor(float)":
+            raise ModelError(f"{self.source}: input 'image' is {inputs[0][1]}, expected tensor(float)")
         self.output_names = [o.name for o in self.session.get_outputs()]
 
     def run(self, image: np.ndarray) -> dict[str, np.ndarray]:
