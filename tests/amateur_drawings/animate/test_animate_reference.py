@@ -593,6 +593,16 @@ def test_scenes_default_to_the_reference_rules_and_take_the_key_and_flag(tmp_pat
         assert main(["animate", "--character", "char2", "--motion", "dab", "--out", str(tmp_path / "c.gif"),
                      "--max-frames", "2", "--json", *retarget_args]) == 0
         assert yaml.safe_load(capsys.readouterr().out)["rig_rules"] == expected
+    # Our own retarget format takes the key too.
+    from amateur_drawings.animate.retarget import CONFIG_DIR
+
+    ours = yaml.safe_load((CONFIG_DIR / "fair1.yaml").read_text())
+    ours["rig_rules"] = "reference"
+    (tmp_path / "fair1_reference.yaml").write_text(yaml.safe_dump(ours))
+    assert main(["animate", "--character", "char2", "--motion", "dab", "--retarget",
+                 str(tmp_path / "fair1_reference.yaml"), "--out", str(tmp_path / "g.gif"), "--max-frames", "2",
+                 "--json"]) == 0
+    assert yaml.safe_load(capsys.readouterr().out)["rig_rules"] == "reference"
     tree["rig_rules"] = "theirs"
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump(tree))
     assert main(["animate", "--scene", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "d.gif")]) != 0
