@@ -770,8 +770,8 @@ def retarget(
       mapped bone's turn from the drawing is written as its parent joint's local rotation, less the parent's own
       turn when the parent's bone is mapped too (so an unmapped parent's inherited turn is added: upper arms under
       the unmapped shoulders also take the neck's turn), the last mapped child listed winning; shared segments give
-      their bones one orientation; lateral root motion is the reference's sum (:attr:`PreparedMotion.reference_lateral`);
-      ``facing="auto"`` moves right."""
+      their bones one orientation; lateral root motion is the reference's sum
+      (:attr:`PreparedMotion.reference_lateral`); ``facing="auto"`` moves right."""
     plan = prepared.config
     rules = rig_rules or plan.rig_rules
     if rules not in RIG_RULES:

@@ -9,16 +9,18 @@ own ``Config``, ``Scene``, ``AnimatedDrawing`` (rig, retargeter, mesh and ARAP),
 frames as the longest clip, ``update_transforms`` then ``progress_time`` by the first clip's frame time); after each
 ``update_transforms`` the rig's world joint positions go through its camera and perspective matrix to window pixels
 (y down, as the written video is). Nothing is drawn: ``OpenGL`` is stubbed (the draw calls are never reached) and so
-are numpy-2 incompatibilities (``np.bool8``; ``math.sqrt`` and ``int`` of a one-element array, in its quaternions and ARAP). Needs scikit-image, shapely
-and scikit-learn (what the reference imports), in this project's Python rather than the reference's 3.8.
+are numpy-2 incompatibilities (``np.bool8``; ``math.sqrt`` and ``int`` of a one-element array, in its quaternions
+and ARAP). Needs scikit-image, shapely and scikit-learn (what the reference imports), in this project's Python
+rather than the reference's 3.8.
 
 What is not the reference's own input, and why: ``rokoko_motion_example``'s Rokoko capture (``jesse_dance.bvh``,
 1.4 MB) is replaced by the project's Mixamo-named stand-in clip (``reference_configs/bvh/mixamo_style.bvh``), so the
 test needs no file it does not ship. The six-armed and four-legged characters (char5, char6) are the reference's
 own: their ``char_cfg.yaml`` (the skeleton, all a pose depends on) is stored in the JSON.
 
-Not part of the test suite; tests/amateur_drawings/animate/test_animate_reference_poses.py compares the project's
-``rig_rules: reference`` poses with this file. MIT-licensed outputs of MIT-licensed code and data (notice beside).
+Not part of the test suite; ``test_reference_rig_rules_reproduce_the_references_joints`` in
+tests/amateur_drawings/animate/test_animate_reference.py compares the project's ``rig_rules: reference`` poses
+with this file. MIT-licensed outputs of MIT-licensed code and data (notice beside).
 """
 
 from __future__ import annotations
