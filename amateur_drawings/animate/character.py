@@ -24,15 +24,17 @@ from amateur_drawings.animate.errors import CharacterError
 from amateur_drawings.animate.rig import Skeleton, skeleton_from_keypoints, skeleton_from_table
 from amateur_drawings.config.loader import read_yaml_file
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.util.fileio import finish_pending_writes, write_files_together
+from amateur_drawings.util.fileio import atomic_write_bytes, finish_pending_writes, write_files_together
 from amateur_drawings.images.load import load_image
 from amateur_drawings.safety.limits import check_image_size
 
 TEXTURE_FILE = "texture.png"
 MASK_FILE = "mask.png"
 CONFIG_FILE = "char_cfg.yaml"
-#: What the reference tool also writes: the photo (as it resized it) and where the texture lies in it.
+#: What the reference tool also writes: the photo (as it resized it) and where the texture lies in it; and a
+#: picture of the joints over the texture, for a person to check the rig.
 PHOTO_FILE, BOX_FILE = "image.png", "bounding_box.yaml"
+JOINT_OVERLAY_FILE = "joint_overlay.png"
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,6 +215,31 @@ def _png(image: Image.Image) -> bytes:
     buffer = io.BytesIO()
     image.save(buffer, format="PNG")
     return buffer.getvalue()
+
+
+def joint_overlay(character: Character) -> np.ndarray:
+    """The texture on white with each bone and joint drawn (``(H, W, 3)`` uint8 RGB), as the reference tool's
+    ``joint_overlay.png`` shows a rig: black bones, a dot per joint, its name beside it."""
+    alpha = character.texture[..., 3:].astype(np.float32) / 255.0
+    canvas = np.ascontiguousarray(np.round(character.texture[..., :3] * alpha + 255.0 * (1.0 - alpha))
+                                  .astype(np.uint8))
+    points = [tuple(int(round(float(v))) for v in position) for position in character.skeleton.positions]
+    for parent, child in character.skeleton.bones():
+        cv2.line(canvas, points[parent], points[child], (0, 0, 0), 2, cv2.LINE_AA)
+    for (x, y), name in zip(points, character.skeleton.names):
+        cv2.circle(canvas, (x, y), 5, (220, 30, 30), -1, cv2.LINE_AA)
+        cv2.putText(canvas, name, (x + 7, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return canvas
+
+
+def joint_overlay_png(character: Character) -> bytes:
+    """:func:`joint_overlay` as the bytes of ``joint_overlay.png``."""
+    return _png(Image.fromarray(joint_overlay(character), mode="RGB"))
+
+
+def save_joint_overlay(character: Character, folder: str | os.PathLike) -> Path:
+    """``folder/joint_overlay.png`` of :func:`joint_overlay`, written atomically."""
+    return atomic_write_bytes(Path(folder) / JOINT_OVERLAY_FILE, joint_overlay_png(character))
 
 
 def character_from_keypoints(

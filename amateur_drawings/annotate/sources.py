@@ -364,8 +364,11 @@ class CharacterSource:
     """One character folder (``texture.png``, ``mask.png``, ``char_cfg.yaml``), edited in place.
 
     The box is a crop of the texture (initially all of it): a smaller box crops the texture and the mask and
-    shifts the joints. Before the first save the three original files are copied to ``annotate_backup/``; each
-    file is then replaced atomically, and ``annotate_edits.json`` records which parts a person changed.
+    shifts the joints. Before the first save the three original files (and ``joint_overlay.png``, when the
+    reference tool wrote one) are copied to ``annotate_backup/``; each file is then replaced atomically, and
+    ``annotate_edits.json`` records which parts a person changed. A ``joint_overlay.png`` (the reference's picture
+    of the rig, for a person to check it) is redrawn from the saved joints, so it never shows the old rig; a folder
+    without one gets none.
     """
 
     kind = "character"
@@ -391,9 +394,11 @@ class CharacterSource:
         self._load()
 
     def _files(self) -> list[Path]:
-        from amateur_drawings.animate.character import CONFIG_FILE, MASK_FILE, TEXTURE_FILE
+        """The files a save writes: the three of a character, the edits record, then the joint overlay."""
+        from amateur_drawings.animate.character import CONFIG_FILE, JOINT_OVERLAY_FILE, MASK_FILE, TEXTURE_FILE
 
-        return [self.folder / name for name in (TEXTURE_FILE, MASK_FILE, CONFIG_FILE, CHARACTER_EDITS_FILE)]
+        return [self.folder / name for name in (TEXTURE_FILE, MASK_FILE, CONFIG_FILE, CHARACTER_EDITS_FILE,
+                                                JOINT_OVERLAY_FILE)]
 
     def _load(self) -> None:
         from amateur_drawings.animate.character import load_character
@@ -442,7 +447,8 @@ class CharacterSource:
         return mask_to_runs(_segment(texture, box_xywh, str(self.folder)))
 
     def save(self, key: str, revision: object, figures: object) -> dict:
-        from amateur_drawings.animate.character import Character, check_joint_positions, save_character
+        from amateur_drawings.animate.character import (JOINT_OVERLAY_FILE, Character, check_joint_positions,
+                                                        joint_overlay_png, save_character)
 
         self._check_key(key)
         where = str(self.folder)
@@ -480,7 +486,10 @@ class CharacterSource:
                               mask=np.ascontiguousarray(cropped_mask),
                               skeleton=character.skeleton.with_positions(positions), name=character.name)
         record = json.dumps({EDITS_KEY: edits, "backup": BACKUP_DIR}, indent=1, ensure_ascii=False)
-        save_character(corrected, self.folder, {CHARACTER_EDITS_FILE: record.encode("utf-8")})  # all files or none
+        extra = {CHARACTER_EDITS_FILE: record.encode("utf-8")}
+        if self._files()[4].is_file():  # the reference's picture of the rig: redrawn, never left showing the old one
+            extra[JOINT_OVERLAY_FILE] = joint_overlay_png(corrected)
+        save_character(corrected, self.folder, extra)  # all files or none
         self._load()
         self.revision += 1
         self.saved = True
@@ -488,14 +497,16 @@ class CharacterSource:
                 "message": f"saved {self.folder} (originals in {BACKUP_DIR}/)"}
 
     def _backup(self) -> None:
-        """Copy the three original files to ``annotate_backup/`` once, complete or not at all."""
+        """Copy the original files (the three of a character and a joint overlay) to ``annotate_backup/`` once,
+        complete or not at all."""
         backup = self.folder / BACKUP_DIR
         if backup.is_dir():
             return
         partial = self.folder / f".{BACKUP_DIR}.partial"
         shutil.rmtree(partial, ignore_errors=True)
         partial.mkdir()
-        for path in self._files()[:3]:
+        files = self._files()
+        for path in files[:3] + [path for path in files[4:] if path.is_file()]:
             shutil.copy2(path, partial / path.name)
         os.replace(partial, backup)
 

@@ -340,3 +340,43 @@ def test_mask_and_joint_tools(synth_dir, tmp_path, browser_page):
         page.keyboard.press("p")
         page.wait_for_selector("#progress:has-text('2 / 3')", timeout=30000)
         assert page.errors == []
+
+
+def test_joints_on_one_spot_separate_with_one_drag_and_the_joint_overlay_follows(sample_data_dir, tmp_path,
+                                                                                 browser_page):
+    """char1's root and hip lie on one pixel: a click selects the nearest, the next click the other, and one drag
+    moves the selected one off. A folder's joint_overlay.png (the reference tool writes one) is redrawn on save."""
+    from amateur_drawings.animate.character import JOINT_OVERLAY_FILE, joint_overlay, load_character, save_joint_overlay
+
+    folder = tmp_path / "char1"
+    shutil.copytree(sample_data_dir / "characters" / "char1", folder)
+    save_joint_overlay(load_character(folder), folder)
+    old_overlay = (folder / JOINT_OVERLAY_FILE).read_bytes()
+    config = yaml.safe_load((folder / "char_cfg.yaml").read_text())
+    names = [joint["name"] for joint in config["skeleton"]]
+    locations = {joint["name"]: joint["loc"] for joint in config["skeleton"]}
+    spot = locations["root"]
+    assert locations["hip"] == spot  # the reason for the feature
+    page = browser_page
+    with EditorServer(CharacterSource(folder)) as server:
+        open_editor(page, server)
+        click(page, spot)
+        assert page.inner_text("#joint-label").startswith("root")
+        assert "2 joints here (root, hip)" in page.inner_text("#status")
+        click(page, spot)
+        assert page.inner_text("#joint-label").startswith("hip")
+        click(page, spot)
+        assert page.inner_text("#joint-label").startswith("root")
+        click(page, spot)
+        drag(page, spot, (15, 10))  # the selected one, hip, and only it
+        assert page.inner_text("#joint-label").startswith("hip")
+        page.keyboard.press("s")
+        page.wait_for_selector("body[data-saved='1']", timeout=30000)
+        assert page.inner_text("#error") == "" and page.errors == []
+    saved = {joint["name"]: joint["loc"] for joint in yaml.safe_load((folder / "char_cfg.yaml").read_text())["skeleton"]}
+    assert saved["hip"] == [spot[0] + 15, spot[1] + 10] and saved["root"] == spot
+    assert {name: saved[name] for name in names if name != "hip"} == {n: locations[n] for n in names if n != "hip"}
+    overlay = np.asarray(Image.open(folder / JOINT_OVERLAY_FILE).convert("RGB"))
+    assert np.array_equal(overlay, joint_overlay(load_character(folder)))  # the saved rig, not the old one
+    assert (folder / JOINT_OVERLAY_FILE).read_bytes() != old_overlay
+    assert (folder / "annotate_backup" / JOINT_OVERLAY_FILE).read_bytes() == old_overlay
