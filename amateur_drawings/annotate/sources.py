@@ -365,8 +365,8 @@ class CharacterSource:
 
     The box is a crop of the texture (initially all of it): a smaller box crops the texture and the mask and
     shifts the joints. Before the first save the three original files (and ``joint_overlay.png``, when the
-    reference tool wrote one) are copied to ``annotate_backup/``; each file is then replaced atomically, and
-    ``annotate_edits.json`` records which parts a person changed. A ``joint_overlay.png`` (the reference's picture
+    reference tool wrote one) are copied to ``annotate_backup/``; a save then replaces the files together (all or
+    none), and ``annotate_edits.json`` records which parts a person changed. A ``joint_overlay.png`` (the reference's picture
     of the rig, for a person to check it) is redrawn from the saved joints, so it never shows the old rig; a folder
     without one gets none.
     """
