@@ -116,7 +116,7 @@ def test_the_characters_round_trip_through_a_running_label_studio(characters, sa
     back_path = tmp_path / "back.json"
     assert main(["annotate", str(exported), "--import", "labelstudio", "--out", str(back_path)]) == 0
     back = load_coco(back_path)
-    assert_same_figures(source, back, "Label Studio JSON export")
+    assert assert_same_figures(source, back, "Label Studio JSON export") == {"box_px": 0.0, "mask_iou": 1.0}
     assert back.to_dict()["images"] == source.to_dict()["images"]  # ids, names, sizes, attributes
     assert main(["annotate", str(bare_exported), "--import", "labelstudio", "--out", str(tmp_path / "bare.json")]) == 0
     bare_back = load_coco(tmp_path / "bare.json")
@@ -137,7 +137,7 @@ def test_the_characters_round_trip_through_a_running_label_studio(characters, sa
         ours = source.annotations_for(image.id)[0].mask(image.height, image.width)
         theirs = np.zeros(image.height * image.width, bool)
         theirs[pixels] = True
-        assert iou(ours, theirs.reshape(ours.shape)) >= 0.99, image.file_name
+        assert iou(ours, theirs.reshape(ours.shape)) == 1.0, image.file_name  # the same pixels
 
     # ... and its COCO converter puts our boxes and joints on the same pixels (it rounds joints to whole pixels and
     # leaves brush masks out: the JSON export above is the one to import)
@@ -176,7 +176,7 @@ def test_datumaro_reads_our_cvat_xml(characters, sample_data_dir, tmp_path):
         assert np.abs(np.asarray(box["xywh"]) - annotation.bbox_xywh).max() <= 1.0
         theirs = np.zeros(image.height * image.width, bool)
         theirs[mask["pixels"]] = True
-        assert iou(annotation.mask(image.height, image.width), theirs.reshape(image.height, image.width)) >= 0.99
+        assert iou(annotation.mask(image.height, image.width), theirs.reshape(image.height, image.width)) == 1.0
         # datumaro has no skeletons: each joint is a Points labelled with its name; hidden = occluded. It keeps no
         # "outside" on an image's shapes, so an unlabelled joint is a point at its recorded place (0, 0).
         joints = {point["label"]: point for point in item["points"]}
@@ -209,4 +209,4 @@ def test_our_reader_reads_the_cvat_xml_datumaro_writes(characters, sample_data_d
     assert main(["annotate", str(written), "--import", "cvat", "--out", str(tmp_path / "back.json")]) == 0
     back = load_coco(tmp_path / "back.json")
     worst = assert_same_figures(source, back, "datumaro's CVAT XML")
-    assert worst["box_px"] <= 0.01  # it writes coordinates with two decimals
+    assert worst["box_px"] <= 0.01 and worst["mask_iou"] == 1.0  # it writes coordinates with two decimals
