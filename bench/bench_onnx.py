@@ -68,7 +68,8 @@ def main() -> None:
     parser.add_argument("--pose-batch", type=int, default=8)
     parser.add_argument("--paper", action="store_true", help="paper sizes: R50 detector at 800 px, R50 pose 192x256")
     parser.add_argument("--sweep-cpu", action="store_true",
-                        help="the CPU sweep's models: configs/models/maskrcnn_r18w16_cpu.yaml, pose_r18w32_cpu.yaml")
+                        help="the CPU sweep's models: configs/_base_/models/maskrcnn_r18w16_cpu.yaml, "
+                        "pose_r18w32_cpu.yaml")
     args = parser.parse_args()
     if args.paper:
         args.detector_backbone, args.min_size = "resnet50", 800
@@ -94,7 +95,7 @@ def main() -> None:
     if args.sweep_cpu:
         from amateur_drawings.config import load_config
 
-        models = Path(__file__).resolve().parents[1] / "configs" / "models"
+        models = Path(__file__).resolve().parents[1] / "configs" / "_base_" / "models"
         detector_config = load_config(models / "maskrcnn_r18w16_cpu.yaml", DetectorConfig).model.model_copy(
             update={"box_score_threshold": 0.0, "box_detections_per_img": args.detections})
         pose_config = load_config(models / "pose_r18w32_cpu.yaml", PoseConfig).model

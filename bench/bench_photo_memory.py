@@ -7,8 +7,8 @@ Each (photo, path) runs in its own subprocess and reports its peak resident memo
 (``resource.getrusage(RUSAGE_SELF).ru_maxrss``), so one run's allocations do not hide another's. Photos are synthetic
 drawings (the generator's, drawn at 1,024 px and scaled up) saved as JPEG at 12 MP (4000x3000), 48 MP (8064x6048,
 a 48 MP phone sensor) and 99 MP (11500x8600, just under the image loader's 100 MP cap). Models: the CPU-scale
-detector and pose architectures (``configs/models/maskrcnn_r18w16_cpu.yaml`` at ``models build``'s 224-288 px,
-``configs/models/pose_r18w32_cpu.yaml``), randomly initialised and exported with their parity checks; the detector
+detector and pose architectures (``configs/_base_/models/maskrcnn_r18w16_cpu.yaml`` at ``models build``'s
+224-288 px, ``configs/_base_/models/pose_r18w32_cpu.yaml``), randomly initialised and exported with their parity checks; the detector
 keeps every box (score threshold 0) up to 20 a photo, so each path pastes 20 masks, as an untrained or an unsure
 model does. The baseline is killed when its resident memory passes ``--baseline-limit-gb`` (default 6), so that a
 photo it cannot handle does not take the machine's memory; such a run prints "over N GB".
@@ -56,7 +56,7 @@ def _make_models(folder: Path) -> tuple[Path, Path]:
     from amateur_drawings.config import load_yaml_tree
 
     torch.manual_seed(0)  # the same random weights every run, so the same boxes and crop
-    root = Path(__file__).resolve().parents[1] / "configs" / "models"
+    root = Path(__file__).resolve().parents[1] / "configs" / "_base_" / "models"
     def config(name: str) -> dict:
         return load_yaml_tree(root / name)  # the one YAML loader, `_base_` merged
 

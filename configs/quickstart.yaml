@@ -1,6 +1,6 @@
 # `amateur-drawings quickstart --config configs/quickstart.yaml` is the same as no --config: these are the
 # defaults of amateur_drawings.dataset_tools.quickstart.QuickstartConfig (a test keeps them equal).
-_base_: [_base_/synthetic_data.yaml, _base_/splits_small.yaml]
+_base_: [_base_/datasets/synthetic_data.yaml, _base_/datasets/splits_small.yaml]
 gallery:
   num: 16
   columns: 4

@@ -110,10 +110,9 @@ class CheckpointConfig(StrictModel):
 
 class DetectorTaskConfig(StrictModel):
     name: Literal["detector"] = "detector"
+    #: The data pipeline resizes each image once to the model's own ``min_size`` / ``max_size`` (saves moving
+    #: full-size masks to Mask R-CNN's resize), so the input size is set in one place, the model.
     model: DetectorConfig
-    #: Resize the shorter side before Mask R-CNN's own resize (saves moving full-size masks); None keeps it.
-    min_size: int | None = Field(None, ge=16)
-    max_size: int | None = Field(None, ge=16)
     flip_prob: float = Field(0.5, ge=0, le=1)
 
 

@@ -5,7 +5,7 @@ torchvision's ``weights=...`` would have fetched; see docs/training.md, "Pretrai
 SHA-256. ``sha256`` may be the full 64 hex digits or a prefix of at least 8: torchvision's file names end in the
 first 8 hex digits of the file's SHA-256 (``resnet50-0676ba61.pth``), which is what ``torch.hub``'s ``check_hash``
 verifies, so the published name alone gives a usable check. A relative ``path`` is relative to the working
-directory the command runs in (the configs in ``configs/models/`` expect a ``weights/`` folder there).
+directory the command runs in (the configs in ``configs/_base_/models/`` expect a ``weights/`` folder there).
 """
 
 from __future__ import annotations

@@ -5,7 +5,9 @@ A config is resolved in four steps, each a plain function:
 1. :func:`load_yaml_tree` reads a YAML file. ``_base_`` (a path or a list of paths, relative to the file) names
    files merged first, in order; the file itself is then deep-merged over them. Mappings merge key by key;
    everything else, lists included, replaces. A mapping with ``_delete_: true`` replaces the inherited mapping
-   instead of merging into it (mmengine semantics).
+   instead of merging into it (mmengine semantics). A ``_base_`` inside a mapping (``task: {model: {_base_:
+   ../_base_/models/x.yaml}}``) does the same at that key: the named files, merged in order, are that mapping's
+   base, under its own keys (so one model fragment serves every config that trains it).
 2. :func:`apply_overrides` merges ``KEY=VALUE`` strings (``train.lr=0.01``, ``data.sizes=[10,100]``) over the
    tree by the same rules; each override acts like one more file on top.
 3. :func:`validate` builds the pydantic model and turns every validation problem into one line of one
@@ -213,7 +215,8 @@ def _layer(data: Mapping, source: str) -> _Layer:
                 if not isinstance(key, str):
                     raise ConfigError(f"{source}: {_dotted(here)}: key {key!r} is not a string; quote it")
                 if key == BASE_KEY:
-                    raise ConfigError(f"{source}: {_dotted(here)}: '_base_' is only allowed at the top of a file")
+                    raise ConfigError(f"{source}: {_dotted(here)}: '_base_' names config files; it is only "
+                                      "allowed in a config file")
                 if key == DELETE_KEY and in_list:
                     raise ConfigError(f"{source}: {_dotted(here)}: '_delete_' has no effect inside a list")
                 if key == DELETE_KEY and not isinstance(item, bool):
@@ -312,24 +315,55 @@ def _load_file(path: Path, chain: tuple[Path, ...] = (), under: _Layer | None = 
     """Resolve one file: its bases (each resolved on its own) merged in order, then the file over them."""
     if path.resolve() in [p.resolve() for p in chain]:
         raise ConfigError("_base_ cycle: " + " -> ".join(str(p) for p in (*chain, path)))
-    data = _read_yaml_mapping(path)
+    layer, sources = _resolve_mapping(_read_yaml_mapping(path), (), path, chain, under)
+    return layer, [*sources, path.resolve()]
+
+
+def _resolve_mapping(data: dict, here: tuple, path: Path, chain: tuple[Path, ...],
+                     under: _Layer | None = None) -> tuple[_Layer, list[Path]]:
+    """A mapping of ``path`` at key path ``here`` with every ``_base_`` in it resolved: its own bases merged in
+    order (``under`` first, for the top of a file), then the mapping over them. Returns the layer (rooted at the
+    mapping) and the files read."""
     bases = data.pop(BASE_KEY, [])
     if isinstance(bases, str):
         bases = [bases]
     if not isinstance(bases, list) or not all(isinstance(base, str) and base for base in bases):
-        raise ConfigError(f"{path}: _base_ must be a path or a list of paths, got {bases!r}")
-
+        where = f"{path}: {_dotted(here)}" if here else str(path)
+        raise ConfigError(f"{where}: _base_ must be a path or a list of paths, got {bases!r}")
+    sources: list[Path] = []  # in merge order: this mapping's bases, then the bases inside it
+    nested_sources: list[Path] = []
+    children: dict[str, _Layer] = {}
+    for key, value in data.items():
+        if isinstance(value, dict) and _holds_base(value):
+            children[key], child_sources = _resolve_mapping(dict(value), (*here, key), path, chain)
+            nested_sources += child_sources
+    own = _layer({key: (children[key].data if key in children else value) for key, value in data.items()},
+                 str(path))
+    for key, child in children.items():  # keys a nested base put there cite the file they came from
+        own.origins.update(((key, *sub), source) for sub, source in child.origins.items())
     merged = under if under is not None else _Layer({}, {})
-    sources: list[Path] = []
     for base in bases:
         base_path = Path(os.path.normpath(path.parent / base))
         if not base_path.is_file():
-            raise ConfigError(f"{path}: _base_ {base!r} not found (looked for {base_path})")
+            where = f"{path}: {_dotted(here)}" if here else str(path)
+            raise ConfigError(f"{where}: _base_ {base!r} not found (looked for {base_path})")
         base_layer, base_sources = _load_file(base_path, (*chain, path))
         _merge(merged, base_layer)
         sources += base_sources
-    _merge(merged, _layer(data, str(path)))
-    return merged, [*sources, path.resolve()]
+    # Inside a file, `_delete_: true` replaces what the file's bases put at this key, not the mapping's own bases:
+    # merge without it, then mark the result again for the merge of the file over its bases.
+    delete = bool(here) and own.data.get(DELETE_KEY) is True
+    if delete:
+        own.data = {key: value for key, value in own.data.items() if key != DELETE_KEY}
+    _merge(merged, own)
+    if delete:
+        merged.data[DELETE_KEY] = True
+    return merged, sources + nested_sources
+
+
+def _holds_base(value: Any) -> bool:
+    """Whether a ``_base_`` key sits anywhere in this mapping (lists aside: a base has no meaning there)."""
+    return isinstance(value, dict) and (BASE_KEY in value or any(_holds_base(item) for item in value.values()))
 
 
 def load_yaml_tree(path: PathLike) -> dict:

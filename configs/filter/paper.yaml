@@ -13,7 +13,7 @@ embed:
   batch_size: 256
 extract: {l2_normalize: true}
 cluster: {num_clusters: 100, max_points_per_centroid: 256, neighbour_clusters: 3}
-# Near-duplicates by the joined signals and the calibrated rule (README, "Curating a new drawing dataset"); the
+# Near-duplicates by the joined signals and the calibrated rule (docs/curation.md); the
 # paper's own rule is `dedup: {method: clusters, threshold: 0.5}` (Euclidean distance on these features).
 dedup: {method: signals, threshold: 0.5}
 cluster_review: {source: file}

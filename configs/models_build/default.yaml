@@ -1,6 +1,6 @@
 # `amateur-drawings models build OUT_DIR`: the default detector and pose models (training/models_build.py).
 # The recipe, chosen for transfer to real drawings and measured with `amateur-drawings eval real` on the shipped
-# characters (README, "Default models"; char3 held out while choosing): 23 min 47 s on the shared 2-core machine at
+# characters (docs/results/models.md; char3 held out while choosing): 23 min 47 s on the shared 2-core machine at
 # a load average of 5-7 (19.7 CPU minutes), well inside 45 minutes on an idle one.
 # - data: the synthetic generator's default, calibrated to real drawings (amateur_drawings/synth/config.py), 1,200
 #   photos at a 384 px long side (the sweeps use 128 px: thin real strokes and a small figure on a whole sheet need
@@ -22,7 +22,7 @@ data:
       image_long_side_px: 384
 detector:
   config: configs/train/maskrcnn_r18w16_sweep_cpu.yaml
-  overrides: ["task.min_size=224", "task.max_size=288", "task.model.min_size=224", "task.model.max_size=288",
+  overrides: ["task.model.min_size=224", "task.model.max_size=288",
               "schedule.max_iterations=1800", "schedule.warmup_iterations=100", "schedule.step_iterations=[1500]",
               "evaluation.interval_iterations=300", "checkpoint.interval_iterations=100", "early_stopping.patience=3",
               "data.val_batch_size=4"]

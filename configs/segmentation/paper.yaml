@@ -1,5 +1,5 @@
 # The paper's text (Section 4.2): resize to width 400, grayscale, Gaussian adaptive threshold over an 8-pixel
-# neighbourhood (OpenCV block size 2*8+1 = 17) with C = 115. See the README on the discrepancy.
+# neighbourhood (OpenCV block size 2*8+1 = 17) with C = 115. See docs/segmentation.md on the discrepancy.
 _base_: reference.yaml
 grayscale: luminance
 threshold_block_size_px: 17

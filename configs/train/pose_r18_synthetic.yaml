@@ -1,24 +1,18 @@
 # CPU scale: the pose pipeline end to end on the synthetic quickstart data in a few minutes on 2 cores.
-# ResNet-18 trunk from scratch, 64x96 crops, batch 4 x 2 accumulation (lr scaled from 512).
-_base_: [_base_/data_synthetic.yaml, _base_/schedule_mmpose_210e.yaml]
+# ResNet-18 trunk from scratch, 64x96 crops, batch 4 x 2 accumulation.
+_base_: [../_base_/datasets/train_synthetic.yaml, ../_base_/schedules/mmpose_210e.yaml]
 task:
   name: pose
   model:
-    backbone: resnet18
+    _base_: ../_base_/models/pose_r18_cpu.yaml
     input_size_wh: [64, 96]
-    heatmap_stride: 4
     deconv_channels: 64
-  sigma: 2.0
 data:
   batch_size: 4
   accumulation_steps: 2
   val_batch_size: 8
 optimizer:
-  name: adam
-  lr: 0.0005
-  lr_reference_batch: 512
   scale_lr: false   # 8 crops at 5e-4 / 64 would barely move; small runs keep the paper's lr
-  weight_decay: 0.0
 schedule:
   epochs: 6
   warmup_iterations: 10

@@ -132,6 +132,42 @@ def test_delete_at_the_top_of_a_file_drops_its_bases(tmp_path):
     assert load_yaml_tree(path) == {"b": 2}
 
 
+def test_a_base_inside_a_mapping_is_that_mappings_base_under_its_own_keys(tmp_path):
+    # mmdetection's model fragments: one file per model, named where a config puts its model
+    write(tmp_path, "_base_/models/small.yaml", "kind: resnet\ndepth: 18\n")
+    write(tmp_path, "_base_/schedule.yaml", "train: {lr: 0.1, epochs: 5}\nbackbone: {kind: resnet, depth: 101}\n")
+    path = write(tmp_path, "configs/exp.yaml", "_base_: ../_base_/schedule.yaml\n"
+                 "backbone: {_base_: ../_base_/models/small.yaml, depth: 34}\ntrain: {lr: 0.5}\n")
+    resolved = load_config(path, Root)
+    assert resolved.model.backbone == ResNet(kind="resnet", depth=34) and resolved.model.train == Train(lr=0.5, epochs=5)
+    assert [p.name for p in resolved.sources] == ["schedule.yaml", "small.yaml", "exp.yaml"]
+    # the fragment's keys cite the fragment in errors; its own _base_ chain resolves relative to it
+    write(tmp_path, "_base_/models/bad.yaml", "_base_: small.yaml\ndepth: deep\n")
+    bad = write(tmp_path, "configs/bad.yaml", "backbone: {_base_: ../_base_/models/bad.yaml}\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: backbone\.depth: "):
+        load_config(bad, Root)
+    assert load_yaml_tree(bad) == {"backbone": {"kind": "resnet", "depth": "deep"}}
+
+
+def test_delete_beside_a_nested_base_drops_the_files_bases_not_the_fragment(tmp_path):
+    write(tmp_path, "fragment.yaml", "lr: 0.3\n")
+    write(tmp_path, "base.yaml", "train: {lr: 0.1, epochs: 5}\n")
+    path = write(tmp_path, "exp.yaml", "_base_: base.yaml\ntrain: {_delete_: true, _base_: fragment.yaml}\n")
+    assert load_yaml_tree(path) == {"train": {"lr": 0.3}}
+    deeper = write(tmp_path, "deeper.yaml",
+                   "_base_: base.yaml\ntrain: {_delete_: true, inner: {_base_: fragment.yaml}}\n")
+    assert load_yaml_tree(deeper) == {"train": {"inner": {"lr": 0.3}}}
+
+
+def test_a_nested_base_that_includes_its_file_is_a_cycle(tmp_path):
+    path = write(tmp_path, "exp.yaml", "train: {_base_: exp.yaml}\n")
+    with pytest.raises(ConfigError, match="_base_ cycle"):
+        load_yaml_tree(path)
+    missing = write(tmp_path, "missing.yaml", "train: {_base_: nowhere.yaml}\n")
+    with pytest.raises(ConfigError, match=r"missing\.yaml: train: _base_ 'nowhere\.yaml' not found"):
+        load_yaml_tree(missing)
+
+
 def test_the_same_base_twice_is_not_a_cycle(tmp_path):
     write(tmp_path, "common.yaml", "a: 1\n")
     write(tmp_path, "left.yaml", "_base_: common.yaml\nb: 1\n")
@@ -193,7 +229,8 @@ def test_empty_file_is_an_empty_config(tmp_path):
     ("text", "message"),
     [
         ("_base_: 3\n", "_base_ must be a path or a list of paths"),
-        ("train:\n  _base_: x.yaml\n", r"train\._base_: '_base_' is only allowed at the top of a file"),
+        ("train:\n  _base_: 3\n", r"train: _base_ must be a path or a list of paths"),
+        ("heads: [{_base_: x.yaml}]\n", r"heads\[0\]\._base_: '_base_' names config files; it is only allowed in a"),
         ("train: {_delete_: yes}\n", r"train\._delete_: '_delete_' must be true or false"),
         ("heads: [{_delete_: true}]\n", r"heads\[0\]\._delete_: '_delete_' has no effect inside a list"),
         ("1: one\n", r"key 1 is not a string"),
@@ -387,7 +424,7 @@ def test_a_key_removed_by_delete_is_blamed_on_the_file_that_removed_it(tmp_path)
 def test_reserved_keys_never_reach_the_model():
     model = validate({"train": {"_delete_": True, "lr": 0.5}}, Root)
     assert model.train == Train(lr=0.5)
-    with pytest.raises(ConfigError, match="only allowed at the top of a file"):
+    with pytest.raises(ConfigError, match="only allowed in a config file"):
         validate({"_base_": "x.yaml"}, Root)
 
 

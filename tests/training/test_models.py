@@ -135,7 +135,7 @@ def test_frozen_trunk_without_weights_is_a_config_error():
     with pytest.raises(pydantic.ValidationError, match="freeze_trunk: false"):
         DetectorConfig(backbone="resnet18")
     with pytest.raises(ConfigError, match="freeze_trunk: false"):
-        validate({"backbone": "resnet18", "freeze_trunk": True}, DetectorConfig, source="configs/models/x.yaml")
+        validate({"backbone": "resnet18", "freeze_trunk": True}, DetectorConfig, source="configs/_base_/models/x.yaml")
     DetectorConfig(backbone="resnet18", freeze_trunk=False)  # from scratch, trunk trained: fine
 
 
@@ -243,12 +243,12 @@ def test_checkpoint_round_trip(tmp_path):
         load_model_from_checkpoint(tmp_path / "bad.pt")
 
 
-@pytest.mark.parametrize("name", ["maskrcnn_r50_fpn_paper", "maskrcnn_r18_cpu", "maskrcnn_r18w16_cpu", "pose_r50_paper",
-                                  "pose_r18_cpu", "pose_r18w32_cpu"])
+@pytest.mark.parametrize("name", ["maskrcnn_r50_fpn_paper", "maskrcnn_r18_cpu", "maskrcnn_r18_narrow_cpu",
+                                  "maskrcnn_r18w16_cpu", "pose_r50_paper", "pose_r18_cpu", "pose_r18w32_cpu"])
 def test_model_configs_validate(name):
     from amateur_drawings.config import load_config
 
-    root = Path(__file__).resolve().parents[2] / "configs" / "models"
+    root = Path(__file__).resolve().parents[2] / "configs" / "_base_" / "models"
     model_cls = DetectorConfig if name.startswith("maskrcnn") else PoseConfig
     config = load_config(root / f"{name}.yaml", model_cls).model
     if name.endswith("_paper"):
@@ -312,3 +312,25 @@ def test_narrow_pose_model_forward_shapes():
                                         deconv_channels=32))
     assert model(torch.zeros(2, 3, 96, 64)).shape == (2, 17, 24, 16)
     assert sum(p.numel() for p in model.parameters()) < 1e6
+
+
+def test_train_configs_take_their_model_from_one_fragment_and_sizes_live_only_there():
+    """mmdetection's way: a model is defined once under configs/_base_/models/ and every train config names it (a
+    `_base_` at task.model), so no config copies another's model settings, and the input size (min_size, max_size)
+    is set in one place."""
+    import yaml
+
+    configs = Path(__file__).resolve().parents[2] / "configs"
+    for path in sorted((configs / "train").glob("*.yaml")):
+        model = yaml.safe_load(path.read_text())["task"]["model"]
+        assert (path.parent / model["_base_"]).resolve().parent == (configs / "_base_" / "models").resolve(), path
+
+    def keys(tree):
+        if isinstance(tree, dict):
+            for key, value in tree.items():
+                yield key
+                yield from keys(value)
+
+    sized = [str(path.relative_to(configs)) for path in sorted(configs.rglob("*.yaml"))
+             if {"min_size", "max_size"} & set(keys(yaml.safe_load(path.read_text())))]
+    assert sized and all(name.startswith("_base_/models/") for name in sized), sized

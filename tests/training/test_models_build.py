@@ -13,7 +13,7 @@ from amateur_drawings.sample_data import sample_character
 from eval.real import evaluate_real  # what the CLI passes: training itself never imports eval
 from training.models_build import DEFAULT_CONFIG, ModelsBuildConfig, build_models_file
 
-TINY_DETECTOR = ["task.min_size=64", "task.max_size=96", "task.model.min_size=64", "task.model.max_size=96",
+TINY_DETECTOR = ["task.model.min_size=64", "task.model.max_size=96",
                  "task.model.trunk_width=8", "task.model.fpn_channels=16", "task.model.box_head_dim=32",
                  "task.model.mask_head_channels=8", "task.model.mask_head_layers=1",
                  "schedule.max_iterations=3", "schedule.warmup_iterations=1", "schedule.step_iterations=[2]",

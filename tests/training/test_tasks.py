@@ -136,8 +136,7 @@ def test_detector_training_through_the_cli(data_overrides, tmp_path):
                   "task.model.rpn_post_nms_top_n_train=64", "task.model.rpn_pre_nms_top_n_test=32",
                   "task.model.rpn_post_nms_top_n_test=32", "task.model.box_detections_per_img=10"]
     args = ["train", str(DETECTOR), "--work-dir", str(work_dir), "--no-progress", "--set", *data_overrides,
-            "schedule.max_iterations=1", "task.min_size=64", "task.max_size=96", "task.model.min_size=64",
-            "task.model.max_size=96", *fewer_rois]
+            "schedule.max_iterations=1", "task.model.min_size=64", "task.model.max_size=96", *fewer_rois]
     assert main(args) == 0
     results = json.loads((work_dir / "results.json").read_text())
     assert results["iteration"] == 1 and {"bbox_mAP", "segm_mAP"} <= results["best_metrics"].keys()

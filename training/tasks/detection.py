@@ -43,7 +43,8 @@ class DetectionTask:
         return build_detector(self.section.model)
 
     def train_dataset(self) -> Dataset:
-        transforms = detection_transforms(True, self.section.min_size, self.section.max_size, self.section.flip_prob)
+        model = self.section.model  # resized once to the model's own scale
+        transforms = detection_transforms(True, model.min_size, model.max_size, self.section.flip_prob)
         return DrawingsDetectionDataset(self.data.train, self.data.images_dir, transforms, self.train_ids)
 
     def collate(self, samples):

@@ -1,4 +1,4 @@
-# The Amateur Drawings dataset on disk (see README, "Training on the real dataset"): the annotation file, the
+# The Amateur Drawings dataset on disk (docs/training.md, "Training on the real dataset"): the annotation file, the
 # folder its image file_names are relative to, and the splits written by `amateur-drawings data split`.
 data:
   annotations: data/amateur_drawings/amateur_drawings_annotations.json

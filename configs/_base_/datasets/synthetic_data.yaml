@@ -6,8 +6,8 @@ workers: 2
 noisy: true            # also write annotations_noisy.json ("user-accepted" labels, paper's modification rates)
 synth:
   figure:
-    # Calibrated to real children's drawings with `amateur-drawings data compare` (README, "Comparing to real
-    # drawings"): tuned on the shipped characters char1 and char2, char3 held out, and on the real-dataset
+    # Calibrated to real children's drawings with `amateur-drawings data compare` (docs/data.md, "Comparing to
+    # real drawings"): tuned on the shipped characters char1 and char2, char3 held out, and on the real-dataset
     # statistics quoted in issue 11. Lengths are in torsos (mid-shoulder to mid-hip); see
     # amateur_drawings/synth/config.py (ProportionConfig) for each number's source. Values equal the defaults.
     schema_weights: {tadpole: 0.07, transitional: 0.05, conventional: 0.88}   # char1-3 are all conventional
