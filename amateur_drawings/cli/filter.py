@@ -32,14 +32,38 @@ Input keys (in the config, or --set KEY=VALUE):
   work_dir           where every stage writes (nothing outside it is written; images are only read)
 
 Shipped configs:
-  configs/filter/stream_cpu.yaml  CPU-sized: a tiny untrained trunk at 64 px and a simulated cluster reviewer, for
-                                  the synthetic stream of `amateur-drawings filter stream runs/stream3k --num 3000`
-  configs/filter/paper.yaml       the paper's: a self-supervised ResNet-50 (20,000 MoCo steps at 224 px: a GPU
-                                  job), clusters reviewed by hand: the run stops after clustering for you to mark
-                                  them in WORK_DIR/cluster/gallery.html, then goes on when run again
+{configs}
 
 Example (your own uploads):
   amateur-drawings filter run configs/filter/paper.yaml --set input.images_dir=UPLOADS work_dir=runs/curate"""
+#: What each shipped filter config is for; a config not named here is listed with the first line of its comment.
+CONFIG_NOTES = {
+    "stream_cpu.yaml": "CPU-sized: a tiny untrained trunk at 64 px and a simulated cluster reviewer, for the "
+                       "synthetic stream of `amateur-drawings filter stream runs/stream3k --num 3000`",
+    "paper.yaml": "the paper's: a self-supervised ResNet-50 (20,000 MoCo steps at 224 px: a GPU job), clusters "
+                  "reviewed by hand: the run stops after clustering for you to mark them in "
+                  "WORK_DIR/cluster/gallery.html, then goes on when run again",
+}
+
+
+def run_description() -> str:
+    """:data:`RUN_DESCRIPTION` with every config in the shipped ``configs/filter/``."""
+    import textwrap
+
+    from amateur_drawings.config.shipped import shipped_config
+
+    lines = []
+    for path in sorted(shipped_config("filter").glob("*.yaml")):
+        note = CONFIG_NOTES.get(path.name)
+        if note is None:
+            first = next((line.lstrip("# ").strip() for line in path.read_text(encoding="utf-8").splitlines()
+                          if line.startswith("#")), "")
+            note = first or "(no description)"
+        name = f"  configs/filter/{path.name}"
+        wrapped = textwrap.wrap(note, 116 - 34)
+        lines.append(f"{name:<34}{wrapped[0]}")
+        lines += [" " * 34 + more for more in wrapped[1:]]
+    return RUN_DESCRIPTION.format(configs="\n".join(lines))
 
 
 def _add_config(parser: argparse.ArgumentParser) -> None:
@@ -52,7 +76,7 @@ def register(subparsers) -> None:
                                    description="The paper's curation funnel. Nothing is deleted or moved: every "
                                    "stage writes manifests under the config's work_dir.")
     commands = parser.add_subparsers(dest="filter_command", metavar="STAGE", required=True)
-    run = commands.add_parser("run", description=RUN_DESCRIPTION,
+    run = commands.add_parser("run", description=run_description(),
                               help="every stage: embed, cluster, apply decisions, dedup, review pages, report",
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_config(run)
