@@ -78,10 +78,10 @@ def embedding_alone(features: dict[str, np.ndarray], is_duplicate: np.ndarray, t
     return report
 
 
-#: The weights :func:`calibrate_copy_weights` tries (:data:`filtering.signals.QUALITY_WEIGHTS` and
-#: :data:`filtering.dedup.COVERAGE_WEIGHT`).
+#: The weights :func:`calibrate_copy_weights` tries (:data:`filtering.signals.QUALITY_WEIGHTS`,
+#: :data:`filtering.dedup.COVERAGE_WEIGHT` and :data:`filtering.dedup.ORIENTATION_WEIGHT`).
 COPY_WEIGHT_GRID = {"detail": (0.0, 0.5, 1.0), "dark_border": (0.0, 2.0, 4.0), "periodicity": (0.0, 0.5, 1.0),
-                    "coverage": (0.0, 0.5, 1.0, 2.0)}
+                    "coverage": (0.0, 0.5, 1.0, 2.0), "orientation": (0.0, 1.0)}
 
 
 def calibrate_copy_weights(config: FilterRunConfig) -> dict:
@@ -110,10 +110,13 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
         terms = []
         for row in rows:
             rgb = load_image(Path(config.input.images_dir) / manifest["entries"][row]["file_name"])
-            scales = [float(np.log(max(abs(np.linalg.det(h[:2, :2])), 1e-6))) for h in
-                      (verified_homography(signals, row, other)[1] for other in rows if other != row) if h is not None]
+            homographies = [h for h in (verified_homography(signals, row, other)[1] for other in rows if other != row)
+                            if h is not None]
+            scales = [float(np.log(max(abs(np.linalg.det(h[:2, :2])), 1e-6))) for h in homographies]
+            facing = sum(abs(float(np.degrees(np.arctan2(h[1, 0], h[0, 0])))) < 45 for h in homographies)
             terms.append({"base": image_statistics(analysis_size(rgb), rgb.shape[1], rgb.shape[0])[1],
                           **copy_terms(rgb), "coverage": float(np.mean(scales)) if scales else 0.0,
+                          "orientation": facing / max(1, len(rows) - 1),
                           "original": labels[row]["kind"] != "near_duplicate" or labels[row]["transform"] == "exact"})
         members_terms.append(terms)
 
@@ -121,7 +124,8 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
         hits = 0
         for terms in members_terms:
             scores = [t["base"] + weights["detail"] * t["detail"] - weights["dark_border"] * t["dark_border"]
-                      - weights["periodicity"] * t["periodicity"] + weights["coverage"] * t["coverage"] for t in terms]
+                      - weights["periodicity"] * t["periodicity"] + weights["coverage"] * t["coverage"]
+                      + weights["orientation"] * t["orientation"] for t in terms]
             hits += terms[int(np.argmax(scores))]["original"]
         return round(hits / max(1, len(members_terms)), 4)
 
@@ -131,7 +135,13 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
         value = share(weights)
         if best is None or value > best[0]:
             best = (value, weights)
+    from filtering.dedup import COVERAGE_WEIGHT, ORIENTATION_WEIGHT
+    from filtering.signals import QUALITY_WEIGHTS
+
+    shipped = {**{k: QUALITY_WEIGHTS[k] for k in ("detail", "dark_border", "periodicity")},
+               "coverage": COVERAGE_WEIGHT, "orientation": ORIENTATION_WEIGHT}
     return {"groups": len(members_terms), "share_resolution_and_sharpness": share(dict.fromkeys(COPY_WEIGHT_GRID, 0.0)),
+            "share_shipped": share(shipped), "share_shipped_without_orientation": share({**shipped, "orientation": 0.0}),
             "share_best": best[0], "weights": best[1]}
 
 

@@ -414,15 +414,23 @@ def calibrate_rule(features: dict[str, np.ndarray], is_duplicate: np.ndarray, ta
 #: copies': the uncropped original shows the most of the sheet), chosen with
 #: :data:`filtering.signals.QUALITY_WEIGHTS`.
 COVERAGE_WEIGHT = 0.5
+#: Weight of the orientation term in :func:`best_copies`: the share of the other members whose key points a copy's
+#: map onto turned by less than 45 degrees (that face its way). Most uploads of a drawing are upright, so the copies
+#: that face the way most of the group faces are the upright ones, and a copy saved sideways or upside down faces
+#: alone; among the upright ones, resolution, sharpness, detail and coverage decide as before.
+ORIENTATION_WEIGHT = 1.0
 
 
 def best_copies(groups: list[tuple[int, np.ndarray]], pairs: np.ndarray, signals: dict[str, np.ndarray],
-                coverage_weight: float = COVERAGE_WEIGHT) -> list[tuple[int, np.ndarray]]:
+                coverage_weight: float = COVERAGE_WEIGHT,
+                orientation_weight: float = ORIENTATION_WEIGHT) -> list[tuple[int, np.ndarray]]:
     """The kept copy of each :func:`leader_groups` group chosen again among the members that are duplicates of
     *every* other member (so a member stays a duplicate of its kept copy): the highest ``signals["quality"]``
     (:func:`filtering.signals.copy_quality`) plus ``coverage_weight`` times its coverage, the mean over the other
     members of the log area scale of the homography from its key points to theirs (a cropped copy maps into the
-    original shrunk, the original into a crop enlarged; pairs without a plausible homography count 0)."""
+    original shrunk, the original into a crop enlarged; pairs without a plausible homography count 0), plus
+    ``orientation_weight`` times the share of the other members those homographies turn by less than 45 degrees
+    (:data:`ORIENTATION_WEIGHT`: the copy facing the way most of its group faces)."""
     from filtering.signals import verified_homography
 
     paired = {(int(i), int(j)) for i, j in np.asarray(pairs, np.int64)[:, :2]}
@@ -433,13 +441,15 @@ def best_copies(groups: list[tuple[int, np.ndarray]], pairs: np.ndarray, signals
         eligible = [m for m in others if all(o == m or (m, o) in paired for o in others)]
         best, best_score = leader, None
         for member in sorted(eligible):
-            scales = []
+            scales, facing = [], 0
             for other in others:
                 if other != member:
                     _, homography = verified_homography(signals, member, other)
                     if homography is not None:
                         scales.append(float(np.log(max(abs(np.linalg.det(homography[:2, :2])), 1e-6))))
-            score = float(signals["quality"][member]) + coverage_weight * (float(np.mean(scales)) if scales else 0.0)
+                        facing += abs(float(np.degrees(np.arctan2(homography[1, 0], homography[0, 0])))) < 45
+            score = float(signals["quality"][member]) + coverage_weight * (float(np.mean(scales)) if scales else 0.0) \
+                + orientation_weight * facing / max(1, len(others) - 1)
             if best_score is None or score > best_score:
                 best, best_score = member, score
         chosen.append((best, members))

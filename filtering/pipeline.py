@@ -232,21 +232,26 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
         sub, representatives = sub_clusters(features, assignments, cluster_kept.get("mixed_clusters", []),
                                             review.sub_cluster_size, review.sub_cluster_shown, review.seed)
         always = np.concatenate(representatives) if representatives else always[:0]
-    rows = disputed_rows(scores, kept & ~mixed, np.flatnonzero(~mixed), review.threshold, max_count, always)
+    candidates = disputed_rows(scores, kept & ~mixed, np.flatnonzero(~mixed), review.threshold, num_rows, always)
+    rows, unshown = candidates[:max_count], candidates[max_count:]
     page_id = hashlib.sha256(json.dumps([record["clustering_id"], cluster_kept["rows"], rows,
                                          review.model_dump(mode="json", exclude={"decisions_file"})])
                              .encode()).hexdigest()[:16]
+    status = {int(r): ("mixed" if mixed[r] else "kept" if kept[r] else "discarded") for r in candidates}
+    sections = (("rescue_candidates", "discarded"), ("mixed", "mixed"), ("stray_candidates", "kept"))
+    not_shown = {name: sum(1 for r in unshown if status[r] == prefix) for name, prefix in sections}
     page = {"page_id": page_id, "clustering_id": record["clustering_id"], "rows": rows,
-            "num_mixed_rows": int(len(mixed_rows)), "max_count": max_count,
-            "sub_clusters": [group.tolist() for group in representatives]}
+            "num_mixed_rows": int(len(mixed_rows)), "max_count": max_count, "num_candidates": len(candidates),
+            "not_shown": not_shown, "sub_clusters": [group.tolist() for group in representatives]}
     atomic_write_json(paths.image_review / "page.json", page, indent=1)
-    status = {int(r): ("mixed" if mixed[r] else "kept" if kept[r] else "discarded") for r in rows}
     status.update({int(r): f"mixed; sub-cluster {int(sub[r])}, {int((sub == sub[r]).sum())} uploads" for r in rows
                    if sub[r] >= 0})
     items = [{"row": r, "caption": f"row {r} · cluster {int(assignments[r])} ({status[r]}) · in-domain score "
                                    f"{scores[r]:.2f} · {manifest['entries'][r]['file_name']}",
               "uri": _tile(config.input.images_dir, manifest["entries"][r], review.thumbnail_px)} for r in rows]
-    write_image_page(paths.image_review / "images.html", page_id, items)
+    write_image_page(paths.image_review / "images.html", page_id, items, budget={
+        "shown": len(rows), "candidates": len(candidates), "max_count": max_count, "max_fraction": review.max_fraction,
+        "num_rows": num_rows, "not_shown": not_shown})
     files = list(decisions_files or [])
     if not files and config.cluster_review.source == "simulated":
         files = [str(simulated_reviewer.simulated_image_decisions(config, page, paths.image_review / "simulated_decisions.json"))]
@@ -271,9 +276,8 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
                                   page_id=page_id, shown=len(rows), decided=len(latest), rescued=rescued,
                                   removed=removed, pending=len(rows) - len(latest), sub_clusters=sub_counts,
                                   shown_by_section={name: sum(1 for r in rows if status[r].startswith(prefix))
-                                                    for name, prefix in (("rescue_candidates", "discarded"),
-                                                                         ("mixed", "mixed"),
-                                                                         ("stray_candidates", "kept"))})
+                                                    for name, prefix in sections},
+                                  budget=max_count, num_candidates=len(candidates), not_shown=not_shown)
     atomic_write_json(paths.image_review / "retained.json", retained)
     return retained
 
@@ -369,7 +373,10 @@ def stage_dedup(config: FilterRunConfig) -> dict:
         histogram_line = threshold
     paths.dedup.mkdir(parents=True, exist_ok=True)
     duplicates.write_pairs(paths.dedup / "pairs.npy", result["pairs"])
-    groups = [{"kept": int(k), "members": g.tolist()} for g, k in zip(result["groups"], result["kept"])]
+    entries = manifest["entries"]
+    groups = [{"kept": int(k), "kept_file": entries[int(k)]["file_name"], "members": g.tolist(),
+               "member_files": [entries[int(r)]["file_name"] for r in g]}
+              for g, k in zip(result["groups"], result["kept"])]
     facts = {"method": config.dedup.method, "l2_normalized": manifest["l2_normalized"]}
     if config.dedup.method == "signals":
         facts.update(rule=config.dedup.rule, candidate_neighbours=config.dedup.candidate_neighbours,
@@ -404,7 +411,7 @@ def _groups_gallery(config: FilterRunConfig, manifest: dict, groups: list[dict],
                 tiles.append(load_image(image_path(config.input.images_dir, entry["file_name"])))
             except ImageLoadError:
                 tiles.append(blank)
-            captions.append(f"group {number} {'KEEP' if row == group['kept'] else 'dup'}\nrow {row}")
+            captions.append(f"group {number} {'KEEP' if row == group['kept'] else 'copy'}\n{entry['file_name']}")
         tiles += [blank] * (per_row - len(members))
         captions += [""] * (per_row - len(members))
     if tiles:

@@ -23,8 +23,11 @@ def funnel(config: FilterRunConfig) -> dict:
                        f"mixed)", cluster_kept["num_rows"]))
     if config.image_review.enabled and (paths.image_review / "retained.json").exists():
         images = read_json(paths.image_review / "retained.json", "image review")
+        unshown = sum(images.get("not_shown", {}).values())
+        never = (f"; {unshown} of {images['num_candidates']} images to decide never shown: the page's budget is "
+                 f"{images['budget']} (image_review.max_fraction)") if unshown else ""
         stages.append((f"after the image page ({images['shown']} shown, {images['rescued']} rescued, "
-                       f"{images['removed']} removed, {images['pending']} pending)", images["num_rows"]))
+                       f"{images['removed']} removed, {images['pending']} pending{never})", images["num_rows"]))
     if (paths.dedup / "retained.json").exists():
         dedup = read_json(paths.dedup / "retained.json", "dedup")
         if dedup.get("method") == "signals":

@@ -81,12 +81,33 @@ def write_cluster_gallery(path: str | os.PathLike, clustering_id: str, clusters:
     return write_review_page(path, f"Clusters of {clustering_id}", _cluster_spec(clustering_id), cards)
 
 
-def write_image_page(path: str | os.PathLike, page_id: str, items: Sequence[dict]) -> Path:
+#: What becomes of the images to decide that the page's budget left out, by section of the page.
+NOT_SHOWN_FATE = {"rescue_candidates": "likely drawings of discarded clusters, which stay discarded",
+                  "mixed": "members of mixed clusters, which stay kept",
+                  "stray_candidates": "likely strays of kept clusters, which stay kept"}
+
+
+def budget_html(budget: dict) -> str:
+    """The page's budget and what it left unshown (``budget``: ``shown``, ``candidates``, ``max_count``,
+    ``max_fraction``, ``num_rows`` and ``not_shown``, a count per section of :data:`NOT_SHOWN_FATE`)."""
+    left = budget["candidates"] - budget["shown"]
+    text = (f"This page shows {budget['shown']} of the {budget['candidates']} images to decide one by one: its "
+            f"budget is {budget['max_count']} images, {budget['max_fraction']:.0%} of the {budget['num_rows']} "
+            f"uploads (image_review.max_fraction).")
+    if left:
+        parts = [f"{count} {NOT_SHOWN_FATE[name]}" for name, count in budget["not_shown"].items() if count]
+        text += (f" Not shown: {left} ({'; '.join(parts)}). Raise image_review.max_fraction and run again to see "
+                 f"them.")
+    return f'<p id="budget" class="{"over" if left else "within"}">{html.escape(text)}</p>'
+
+
+def write_image_page(path: str | os.PathLike, page_id: str, items: Sequence[dict], budget: dict | None = None) -> Path:
     """The per-image keep/discard page. ``items``: dicts with ``row``, ``caption`` (the cluster, its decision and
-    the image's in-domain score) and ``uri``."""
+    the image's in-domain score) and ``uri``; ``budget``: see :func:`budget_html` (shown above the cards)."""
     cards = [Card(int(item["row"]), item["caption"],
                   f'<img src="{item["uri"]}" alt="{html.escape(item["caption"])}">') for item in items]
-    intro = ("<p>Images whose in-domain score disagrees with their cluster's decision, and the members of clusters "
+    intro = (budget_html(budget) if budget else "") + (
+             "<p>Images whose in-domain score disagrees with their cluster's decision, and the members of clusters "
              "marked mixed (or, when mixed clusters are re-clustered, a few members of each of their sub-clusters, "
              "side by side). k keeps an image, d discards it; this overrides its cluster's decision. The members of "
              "a sub-cluster that are not shown follow the decisions on its shown ones when those agree, and their "

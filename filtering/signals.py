@@ -6,9 +6,10 @@ each uploader drew another box):
 - ``sha256``: the file's bytes (exact copies);
 - ``phash`` ``(N, 8)`` uint8: OpenCV's perceptual hash (``cv2.img_hash.PHash``: the sign of the 8 x 8 lowest
   DCT frequencies of a 32 x 32 grey thumbnail) of the central ``centre_crop`` of the image;
-- ``phash_variants`` ``(N, V, 8)``: the same hash of the image turned by each of ``rotations_deg`` and of a
-  tighter centre crop: a rotated or cropped re-upload is within a few bits of one variant of its original
-  (the rotation- and crop-tolerant distance is the minimum over the variants of either image);
+- ``phash_variants`` ``(N, V, 8)``: the same hash of the image turned by each of ``rotations_deg``, of a
+  tighter centre crop and of the image turned by each of ``quarter_turns`` right angles (a photo saved sideways
+  or upside down): a rotated or cropped re-upload is within a few bits of one variant of its original (the
+  rotation- and crop-tolerant distance is the minimum over the variants of either image);
 - ``ink_phash`` ``(N, 8)`` and ``ink_variants`` ``(N, V, 8)``: the same hashes of the image's ink (how much
   darker each pixel is than its lit surroundings), so that the strokes, not the bright page on a table that every
   photo of a drawing shares, decide the hash;
@@ -56,6 +57,10 @@ ARRAYS = ("phash", "phash_variants", "ink_phash", "ink_variants", "block_mean", 
 ORB_FEATURES = 300
 ORB_LONG_SIDE_PX = 256
 ROTATIONS_DEG = (-8.0, -4.0, 4.0, 8.0)
+#: Right-angle turns (counter-clockwise quarter turns, ``np.rot90``) hashed as variants after the small rotations
+#: and the tight crop: a copy turned by 90, 180 or 270 degrees is a candidate like a copy turned by 8 (ORB, which
+#: verifies the pair, is rotation-invariant already).
+QUARTER_TURNS = (1, 2, 3)
 CENTRE_CROP = 0.9
 TIGHT_CROP = 0.75
 ANALYSIS_LONG_SIDE_PX = 128
@@ -102,7 +107,8 @@ def ink(grey: np.ndarray) -> np.ndarray:
 
 def _hash_and_variants(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     variants = [_centre(_rotated(image, angle), CENTRE_CROP) for angle in ROTATIONS_DEG] + \
-        [_centre(image, TIGHT_CROP)]
+        [_centre(image, TIGHT_CROP)] + \
+        [_centre(np.ascontiguousarray(np.rot90(image, turns)), CENTRE_CROP) for turns in QUARTER_TURNS]
     return _phash.compute(_centre(image, CENTRE_CROP))[0], np.stack([_phash.compute(v)[0] for v in variants])
 
 
@@ -221,7 +227,7 @@ def copy_quality(rgb: np.ndarray, sharpness_quality: float) -> float:
 
 
 def _empty_arrays(count: int) -> dict[str, np.ndarray]:
-    variants = len(ROTATIONS_DEG) + 1
+    variants = len(ROTATIONS_DEG) + 1 + len(QUARTER_TURNS)
     return {"phash": np.zeros((count, 8), np.uint8), "phash_variants": np.zeros((count, variants, 8), np.uint8),
             "ink_phash": np.zeros((count, 8), np.uint8), "ink_variants": np.zeros((count, variants, 8), np.uint8),
             "orb_points": np.zeros((count, ORB_FEATURES, 2), np.float32),
@@ -278,7 +284,7 @@ def compute_signals(images_dir: str | os.PathLike, entries: list[dict], out_dir:
     out_dir = Path(out_dir)
     engine = engine or EngineConfig()
     files = [entry["file_name"] for entry in entries]
-    digest = hashlib.sha256(json.dumps([str(images_dir), files, ROTATIONS_DEG, CENTRE_CROP, TIGHT_CROP,
+    digest = hashlib.sha256(json.dumps([str(images_dir), files, ROTATIONS_DEG, QUARTER_TURNS, CENTRE_CROP, TIGHT_CROP,
                                         STATISTIC_NAMES, ORB_FEATURES, chunk_files,
                                         QUALITY_WEIGHTS]).encode()).hexdigest()[:16]
     existing = load_signals(out_dir, required=False)
@@ -345,7 +351,7 @@ def _assemble(out_dir: Path, parts: Path, digest: str, files: list[str], unique:
         del target
         os.replace(tmp, out_dir / f"{key}.npy")
     record = {"signals_id": digest, "num_rows": len(files), "chunk_files": chunk_files,
-              "rotations_deg": list(ROTATIONS_DEG), "centre_crop": CENTRE_CROP, "tight_crop": TIGHT_CROP, "statistic_names": list(STATISTIC_NAMES),
+              "rotations_deg": list(ROTATIONS_DEG), "quarter_turns": list(QUARTER_TURNS), "centre_crop": CENTRE_CROP, "tight_crop": TIGHT_CROP, "statistic_names": list(STATISTIC_NAMES),
               "sha256": [sha_of_file[position[name]] for name in files], "failures": failures}
     atomic_write_json(out_dir / SIGNALS_FILE, record)
     for path in parts.glob(f"{digest}_*"):

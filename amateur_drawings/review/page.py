@@ -4,7 +4,8 @@ Keys on every page: arrows (or ``n``/``p``) move, ``u`` clears the current card,
 note when the page has notes. A :class:`PageSpec` adds the page's own keys:
 
 - ``decisions``: a key sets the card's decision and moves on (``k`` keep / ``d`` discard);
-- ``reasons``: number keys toggle reasons; a card with a reason gets ``reason_decision`` (``exclude``);
+- ``reasons``: a number key toggles its reason and moves on, like a decision key (Shift + the number toggles it
+  and stays, for a second reason); a card with a reason gets ``reason_decision`` (``exclude``);
 - ``stages``: number keys toggle a stage between fail and pass; ``pass_key`` (``a``) marks every unmarked stage
   pass and moves on; the card's decision is ``pass`` when every stage passes, ``fail`` when one fails.
 
@@ -146,11 +147,12 @@ function render(){
 }
 function move(delta){ current = Math.max(0, Math.min(cards.length - 1, current + delta)); render(); cards[current].scrollIntoView({block:'nearest'}); }
 function mark(decision){ const e = entry(cards[current].dataset.key); e.decision = decision; e.reasons = []; save(); move(1); render(); }
-function toggleReason(index){
+function toggleReason(index, advance){
   const reason = data.reasons[index]; if (!reason) return;
   const e = entry(cards[current].dataset.key);
   e.reasons = e.reasons.includes(reason.name) ? e.reasons.filter(r => r !== reason.name) : e.reasons.concat([reason.name]);
-  e.decision = e.reasons.length ? data.reason_decision : null; save(); render();
+  e.decision = e.reasons.length ? data.reason_decision : null; save();
+  if (advance) move(1); render();
 }
 function toggleStage(index){
   const stage = data.stages[index]; if (!stage) return;
@@ -204,14 +206,16 @@ document.addEventListener('keydown', event => {
   if (event.ctrlKey || event.metaKey || event.altKey) return;
   const key = event.key;
   const decision = data.decisions.find(d => d.key === key);
-  const reason = data.reasons.findIndex(r => r.key === key);
+  // Shift + a number key: the reason of that number, staying on the card (event.key is then '!', '@', ...)
+  const shifted = event.shiftKey && /^Digit[0-9]$/.test(event.code) ? event.code.slice(5) : null;
+  const reason = data.reasons.findIndex(r => r.key === (shifted || key));
   const stage = data.stages.findIndex(s => s.key === key);
   if (key === 'ArrowRight' || key === 'ArrowDown' || key === 'n') move(1);
   else if (key === 'ArrowLeft' || key === 'ArrowUp' || key === 'p') move(-1);
   else if (key === 'u') { delete state[cards[current].dataset.key]; save(); render(); }
   else if (key === 'e') exportDecisions();
   else if (decision) mark(decision.name);
-  else if (reason >= 0) toggleReason(reason);
+  else if (reason >= 0) toggleReason(reason, !shifted);
   else if (stage >= 0) toggleStage(stage);
   else if (data.stages.length && key === data.pass_key) passRemaining();
   else if (data.note && key === 't') { const n = cards[current].querySelector('.note'); if (n) n.focus(); }
@@ -230,7 +234,8 @@ def _kbd(key: str) -> str:
 def _help(spec: PageSpec) -> str:
     parts = [f"{_kbd(c.key)} {html.escape(c.label or c.name)}" for c in spec.decisions]
     if spec.reasons:
-        parts.append(f"{_kbd(spec.reasons[0].key)}-{_kbd(spec.reasons[-1].key)} reasons")
+        parts.append(f"{_kbd(spec.reasons[0].key)}-{_kbd(spec.reasons[-1].key)} reason and next "
+                 f"({_kbd('Shift')}+number: another reason, same card)")
     if spec.stages:
         parts.append(" ".join(f"{_kbd(c.key)} {html.escape(c.label or c.name)}" for c in spec.stages)
                      + " toggle fail/pass")

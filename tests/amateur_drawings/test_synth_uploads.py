@@ -4,7 +4,7 @@ import pytest
 
 from amateur_drawings.errors import ImageLoadError
 from amateur_drawings.images.load import load_image
-from amateur_drawings.synth.uploads import (DUPLICATE_TRANSFORMS, OUT_OF_DOMAIN_KINDS, load_truth, plan_stream,
+from amateur_drawings.synth.uploads import (DUPLICATE_TRANSFORMS, OUT_OF_DOMAIN_KINDS, RIGHT_ANGLE_TRANSFORMS, load_truth, plan_stream,
                                             stream_mix)
 from tiny_curation import write_tiny_stream
 
@@ -73,7 +73,9 @@ def test_plan_holds_every_kind_and_transform_and_real_drawings_with_their_reuplo
     records = plan_stream(300, seed=5, mix=mix)
     kinds = {r["kind"] for r in records}
     assert set(OUT_OF_DOMAIN_KINDS) <= kinds and "real_drawing" in kinds
-    assert {r["transform"] for r in records if r["kind"] == "near_duplicate"} == set(DUPLICATE_TRANSFORMS)
+    # every transform but the right-angle turns, which no profile's mix holds (they are the real folder's)
+    assert {r["transform"] for r in records if r["kind"] == "near_duplicate"} == \
+        set(DUPLICATE_TRANSFORMS) - set(RIGHT_ANGLE_TRANSFORMS)
     real = [r for r in records if r["kind"] == "real_drawing"]
     assert sorted(r["character"] for r in real) == ["char1", "char2", "char3"]
     groups = {r["duplicate_group"] for r in records if r["kind"] == "near_duplicate"}
@@ -131,3 +133,33 @@ def test_a_bad_stream_share_is_a_config_error_naming_the_field():
 
     with pytest.raises(ConfigError, match="near_duplicate_fraction"):
         stream_mix("held_out", near_duplicate_fraction=1.5)
+
+
+def test_right_angle_copies_carry_their_box_and_the_real_folder_is_what_its_truth_says(tmp_path):
+    import numpy as np
+
+    from amateur_drawings.synth.uploads import reupload
+    from amateur_drawings.synth.uploads.real_folder import write_real_folder
+    from amateur_drawings.synth.uploads.reupload import box_through
+
+    image = np.full((120, 90, 3), 255, np.uint8)
+    image[10:30, 60:80] = 0  # a dark patch near the top right
+    for transform in RIGHT_ANGLE_TRANSFORMS:
+        turned, homography = reupload(np.random.default_rng(0), image, transform)
+        quarter_turns = int(transform.rpartition("_")[2]) // 90
+        assert turned.shape[:2] == (image.shape[:2] if quarter_turns == 2 else image.shape[1::-1])
+        x, y, w, h = box_through(homography, np.array([60.0, 10.0, 20.0, 20.0]), turned.shape[1], turned.shape[0])
+        assert turned[int(y) + 3:int(y + h) - 3, int(x) + 3:int(x + w) - 3].mean() < 60 < turned.mean()
+    truth_file = write_real_folder(tmp_path, copies=("rotate_90", "crop"), num_synthetic=1, out_of_domain_per_kind=1,
+                                   long_side_px=96)
+    truth = json.loads(truth_file.read_text())
+    records = truth["images"]
+    # 3 real drawings and 1 synthetic, 2 copies of each, char1's 2 edited copies, 11 out-of-domain images
+    assert truth["num_images"] == len(records) == 4 * 3 + 2 + 11
+    assert sum(r["kind"] == "real_drawing" for r in records) == 3 and truth["transforms"]["edited"] == 2
+    assert {r["drawing"] for r in records if r["transform"] == "edited"} == {"real/char1"}
+    coco = json.loads((tmp_path / "annotations.json").read_text())
+    for record, entry in zip(records, coco["images"]):
+        assert entry["file_name"] == record["file_name"]
+        assert load_image(tmp_path / record["file_name"]).shape[1::-1] == (entry["width"], entry["height"])
+    assert load_truth(truth_file)[records[0]["file_name"]] == records[0]

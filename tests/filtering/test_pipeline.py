@@ -86,6 +86,23 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
     assert table["no_full_figure"] == 1 and sum(table.values()) == 1
     final = json.loads((work / "review" / "final.json").read_text())
     assert final["num_rows"] == len(rows) - 1
+    # groups.json names each group's files, and groups.png is captioned with them
+    entries = json.loads((work / "embed" / "features" / "manifest.json").read_text())["entries"]
+    groups = json.loads((work / "dedup" / "groups.json").read_text())["groups"]
+    assert groups and all(g["kept_file"] == entries[g["kept"]]["file_name"] and g["kept_file"] in g["member_files"]
+                          and g["member_files"] == [entries[r]["file_name"] for r in g["members"]] for g in groups)
+    # a page budget smaller than what there is to decide: the page says what it left unshown, and so does the funnel
+    small = load_config(config_path, FilterRunConfig, ["image_review.max_fraction=0.05"]).model
+    images = pipeline.stage_image_review(small)
+    assert images["shown"] == images["budget"] == 2 and images["num_candidates"] > 2
+    assert sum(images["not_shown"].values()) == images["num_candidates"] - 2
+    page = (work / "image_review" / "images.html").read_text()
+    assert f"This page shows 2 of the {images['num_candidates']} images to decide one by one" in page
+    assert f"Not shown: {images['num_candidates'] - 2} (" in page
+    from filtering.report import funnel
+
+    line = next(s["stage"] for s in funnel(small)["stages"] if s["stage"].startswith("after the image page"))
+    assert f"{images['num_candidates'] - 2} of {images['num_candidates']} images to decide never shown" in line
 
 
 def test_run_stops_for_cluster_review_and_refuses_other_decisions(tiny_stream, tmp_path, capsys):

@@ -87,12 +87,14 @@ def test_pages_work_in_headless_chromium(tmp_path, browser_page, download_export
     assert page.locator(".card.discard").count() == 1
 
     page.goto(review.as_uri())
-    page.keyboard.press("1")
-    page.keyboard.press("3")  # first image: two reasons
+    page.keyboard.press("Shift+Digit1")  # first image: a reason, staying on the card for a second one
+    assert page.locator(".card.current").get_attribute("data-key") == "4"
     page.keyboard.press("t")
     page.keyboard.type("name on the back")
     page.keyboard.press("Escape")
-    exported = download_export(page, ["ArrowRight", "a"], tmp_path / "review.json")
+    page.keyboard.press("3")  # its second reason: a reason key moves on, like the gallery's k / d / m
+    assert page.locator(".card.current").get_attribute("data-key") == "5"
+    exported = download_export(page, ["a"], tmp_path / "review.json")
     assert page.locator("#exportbox").input_value().startswith("{")
     review_log = tmp_path / "review_log.jsonl"
     assert import_review_decisions(exported, "r1", {4, 5, 6}, review_log) == 2
@@ -124,3 +126,27 @@ def test_image_page_round_trip_and_mixed_cluster_decisions(tmp_path, browser_pag
     assert {r: d["decision"] for r, d in latest.items()} == {4: "keep", 9: "discard"}
     mixed = cluster_export(tmp_path, CLUSTERING["clustering_id"], [{"cluster": 2, "decision": "mixed"}], "m.json")
     assert import_cluster_decisions(mixed, CLUSTERING, tmp_path / "clusters.jsonl") == 1
+
+
+def test_image_page_shows_its_budget_and_what_it_left_unshown(tmp_path, browser_page):
+    from filtering.review_html import write_image_page
+
+    uri = thumbnail_data_uri(np.full((20, 20, 3), 200, np.uint8), 16)
+    items = [{"row": r, "caption": f"row {r} · cluster 0 (mixed) · in-domain score 0.40", "uri": uri} for r in (3, 8)]
+    budget = {"shown": 2, "candidates": 9, "max_count": 2, "max_fraction": 0.15, "num_rows": 12,
+              "not_shown": {"rescue_candidates": 1, "mixed": 6, "stray_candidates": 0}}
+    page = write_image_page(tmp_path / "images.html", "page0000aaaabbbb", items, budget=budget)
+    browser_page.goto(page.as_uri())
+    text = browser_page.locator("#budget").inner_text()
+    assert text.startswith("This page shows 2 of the 9 images to decide one by one: its budget is 2 images, 15% "
+                           "of the 12 uploads (image_review.max_fraction).")
+    assert ("Not shown: 7 (1 likely drawings of discarded clusters, which stay discarded; 6 members of mixed "
+            "clusters, which stay kept)") in text
+    # the image page's keys move on like the gallery's: k on the first card, then the second is current
+    browser_page.keyboard.press("k")
+    assert browser_page.locator(".card.current").get_attribute("data-key") == "8"
+    within = write_image_page(tmp_path / "all.html", "page0000aaaabbbb", items, budget={**budget, "candidates": 2,
+                                                                                      "not_shown": {}})
+    browser_page.goto(within.as_uri())
+    assert "Not shown" not in browser_page.locator("#budget").inner_text()
+    assert browser_page.errors == []

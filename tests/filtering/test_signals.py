@@ -203,3 +203,52 @@ def test_embedding_alone_is_the_best_recall_of_one_bound_at_the_target_precision
     assert embedding_alone(features, truth, 5, 1.0)["embedding"] == {"recall": 0.4, "bound": pytest.approx(0.2)}
     decided = np.array([True, False, False, True, True])
     assert embedding_alone(features, truth, 5, 0.75, decided)["embedding"]["beyond_rule"] == 1  # pair 1
+
+
+@pytest.fixture(scope="module")
+def turned_folder(tmp_path_factory, sample_data_dir):
+    """The three real drawings, each with copies turned by 90, 180 and 270 degrees and by a few degrees, and
+    cropped."""
+    folder = tmp_path_factory.mktemp("turned")
+    names = []
+    for texture in character_textures(sample_data_dir / "characters"):
+        image, _ = real_drawing(texture, 224)
+        copies = {"": image}
+        for number, transform in enumerate(("rotate_90", "rotate_180", "rotate_270", "rotate", "crop")):
+            copies[f"_{transform}"] = reupload(np.random.default_rng(number), image, transform)[0]
+        for suffix, copy in copies.items():
+            name = f"{texture.parent.name}{suffix}.jpg"
+            (folder / name).write_bytes(encode_jpeg(copy))
+            names.append(name)
+    compute_signals(folder, [{"file_name": name} for name in names], folder / "signals", progress=False)
+    record, signals = load_signals(folder / "signals")
+    return names, record, signals
+
+
+def test_right_angle_copies_are_found_like_other_copies_and_the_upright_original_is_kept(turned_folder):
+    from filtering.config import CALIBRATED_RULE
+    from filtering.dedup import best_copies
+
+    names, record, signals = turned_folder
+    rows = np.arange(len(names))
+    candidates = candidate_pairs(signals, record["sha256"], rows, 2)
+    decided = rule_matches(list(CALIBRATED_RULE), pair_features(signals, record["sha256"], candidates))
+    drawing = [name.split("_")[0].removesuffix(".jpg") for name in names]
+    duplicates = candidates[decided]
+    assert all(drawing[i] == drawing[j] for i, j in duplicates)  # no pair across drawings
+    found = {(int(i), int(j)) for i, j in duplicates}
+    for character in ("char1", "char2", "char3"):
+        original = names.index(f"{character}.jpg")
+        for turn in ("rotate_90", "rotate_180", "rotate_270", "rotate", "crop"):
+            copy = names.index(f"{character}_{turn}.jpg")
+            assert (min(original, copy), max(original, copy)) in found, (character, turn)
+    groups = best_copies(leader_groups(duplicates, signals["quality"]), duplicates, signals)
+    assert sorted(names[kept] for kept, _ in groups) == ["char1.jpg", "char2.jpg", "char3.jpg"]
+    assert all(len(members) == 6 for _, members in groups)
+    # by quality alone a copy turned by a right angle can win (it lost no pixel, and JPEG noise reads as sharpness):
+    # the orientation term keeps the upright original even when the turned copies score higher
+    quality = signals["quality"].copy()
+    for kept, members in groups:
+        quality[[m for m in members if "_rotate_" in names[m]]] = quality[kept] + 0.2
+    again = best_copies(leader_groups(duplicates, quality), duplicates, {**signals, "quality": quality})
+    assert sorted(names[kept] for kept, _ in again) == ["char1.jpg", "char2.jpg", "char3.jpg"]

@@ -1,5 +1,6 @@
 """Re-uploads of a drawing (:data:`DUPLICATE_TRANSFORMS`): JPEG re-compression, a resize, a rotation, other light,
-a crop, a second photo of the sheet and a photo of a screen showing it. Each returns the new image and the
+a crop, a second photo of the sheet, a photo of a screen showing it and the file turned by a right angle (a phone
+saving a sideways photo upright, or not: :data:`RIGHT_ANGLE_TRANSFORMS`, off in the stream's default mix). Each returns the new image and the
 ``(3, 3)`` homography from the old image's pixels to the new one's (so the figure's box can follow)."""
 
 from __future__ import annotations
@@ -7,7 +8,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-DUPLICATE_TRANSFORMS = ("exact", "jpeg", "resize", "rotate", "light", "crop", "rephotograph", "screen_photo")
+RIGHT_ANGLE_TRANSFORMS = ("rotate_90", "rotate_180", "rotate_270")
+DUPLICATE_TRANSFORMS = ("exact", "jpeg", "resize", "rotate", "light", "crop", "rephotograph", "screen_photo",
+                        *RIGHT_ANGLE_TRANSFORMS)
 
 
 def _encode_decode(image: np.ndarray, quality: int) -> np.ndarray:
@@ -59,6 +62,18 @@ def rotate(rng: np.random.Generator, image: np.ndarray, max_deg: float = 10.0) -
     affine = cv2.getRotationMatrix2D((width / 2, height / 2), angle, 1.0)
     out = cv2.warpAffine(image, affine, (width, height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return _encode_decode(out, int(rng.integers(70, 95))), np.vstack([affine, [0, 0, 1]])
+
+
+def rotate_right_angle(rng: np.random.Generator, image: np.ndarray, quarter_turns: int) -> tuple[np.ndarray, np.ndarray]:
+    """Turned by ``quarter_turns`` x 90 degrees counter-clockwise (``np.rot90``: no pixel lost or invented) and
+    saved again as a JPEG by the phone that turned it."""
+    height, width = image.shape[:2]
+    homography = np.eye(3)
+    for turn in range(quarter_turns % 4):  # one quarter turn: (x, y) -> (y, w - x), w the width before it
+        turn_width = width if turn % 2 == 0 else height
+        homography = np.array([[0, 1, 0], [-1, 0, turn_width], [0, 0, 1]], np.float64) @ homography
+    out = np.ascontiguousarray(np.rot90(image, quarter_turns))
+    return _encode_decode(out, int(rng.integers(70, 95))), homography
 
 
 def crop(rng: np.random.Generator, image: np.ndarray, max_fraction: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
@@ -123,6 +138,8 @@ def reupload(rng: np.random.Generator, image: np.ndarray, transform: str) -> tup
         return _encode_decode(_relight(rng, image, 1.5), int(rng.integers(70, 95))), np.eye(3)
     functions = {"resize": resize, "rotate": rotate, "crop": crop, "rephotograph": rephotograph,
                  "screen_photo": photograph_screen}
+    if transform in RIGHT_ANGLE_TRANSFORMS:
+        return rotate_right_angle(rng, image, int(transform.rpartition("_")[2]) // 90)
     if transform not in functions:
         raise ValueError(f"unknown re-upload transform {transform!r}; choose from {DUPLICATE_TRANSFORMS}")
     return functions[transform](rng, image)

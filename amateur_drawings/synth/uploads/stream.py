@@ -18,7 +18,8 @@ from amateur_drawings.images.load import load_image
 from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.synth import SynthConfig, generate_sample
 from amateur_drawings.synth.uploads.out_of_domain import OUT_OF_DOMAIN_KINDS, OUT_OF_DOMAIN_IMAGES, photo_texture
-from amateur_drawings.synth.uploads.reupload import DUPLICATE_TRANSFORMS, box_through, encode_jpeg, reupload
+from amateur_drawings.synth.uploads.reupload import (DUPLICATE_TRANSFORMS, RIGHT_ANGLE_TRANSFORMS, box_through,
+                                                    encode_jpeg, reupload)
 
 TRUTH_FILE = "truth.json"
 ANNOTATIONS_FILE = "annotations.json"  # COCO, one uploader-drawn box per image (the paper embeds box crops)
@@ -34,7 +35,8 @@ class StreamMix(StrictModel):
     near_duplicate_fraction: float = Field(default=0.15, ge=0.0, lt=1.0)
     num_unreadable: int = Field(default=3, ge=0)
     out_of_domain_weights: dict[str, float] = {kind: 1.0 for kind in OUT_OF_DOMAIN_KINDS}
-    duplicate_weights: dict[str, float] = {name: 1.0 for name in DUPLICATE_TRANSFORMS}
+    duplicate_weights: dict[str, float] = {name: 0.0 if name in RIGHT_ANGLE_TRANSFORMS else 1.0
+                                           for name in DUPLICATE_TRANSFORMS}
     #: A folder of character folders (``*/texture.png``): real drawings, each uploaded once as an original.
     characters_dir: str | None = None
     #: How much more often a real drawing is re-uploaded than a synthetic one (a favourite drawing, uploaded

@@ -34,13 +34,13 @@ def test_review_in_headless_chromium_then_split_from_the_clean_pool(synth_dir, t
     assert page.locator(".card").count() == 4
     assert page.locator(".card img").first.get_attribute("src").startswith("data:image/jpeg;base64,")
     # image 1: accept; image 2: fused limbs + joints off, with a note; image 3: accept; image 4 left undecided
+    # (a reason's number moves on like a decision key; Shift + the number adds a reason and stays)
     page.keyboard.press("a")
-    page.keyboard.press("3")
-    page.keyboard.press("4")
+    page.keyboard.press("Shift+Digit3")
     page.keyboard.press("t")
     page.keyboard.type("left arm merged")
     page.keyboard.press("Escape")
-    exported = download_export(page, ["ArrowRight", "a"], tmp_path / "export.json")
+    exported = download_export(page, ["4", "a"], tmp_path / "export.json")
     assert page.errors == []
 
     assert main(["data", "review-import", str(review_dir), str(exported)]) == 0
