@@ -354,6 +354,9 @@ TARGETS: dict[str, Callable[[st.DataObject], None]] = {
 }
 
 
+TRIED = [0]  # inputs of the batch in progress (a failing batch's count)
+
+
 class _InputTimeout(Exception):
     """An input ran past --input-timeout-s (a hang)."""
 
@@ -362,6 +365,7 @@ def run_target(name: str, examples: int, seed: int | None, input_timeout_s: floa
     """One hypothesis run of ``examples`` inputs; returns the counts (raises on the first failing input)."""
     counts = {"inputs": 0, "errors": 0}
     target = TARGETS[name]
+    TRIED[0] = 0
 
     def on_alarm(signum, frame):
         raise _InputTimeout(f"{name}: an input took longer than {input_timeout_s} s")
@@ -373,6 +377,7 @@ def run_target(name: str, examples: int, seed: int | None, input_timeout_s: floa
     @given(st.data())
     def fuzz(data):
         counts["inputs"] += 1
+        TRIED[0] += 1
         signal.setitimer(signal.ITIMER_REAL, input_timeout_s)
         try:
             target(data)
@@ -417,7 +422,10 @@ def main(argv: list[str] | None = None) -> int:
                 try:
                     batch = run_target(name, args.examples, args.seed, args.input_timeout_s)
                 except Exception as error:  # hypothesis re-raises the shrunk failure after printing its input
-                    print(f"{name}: FAILED after {counts['inputs']} inputs: {type(error).__name__}: "
+                    import traceback
+
+                    traceback.print_exc()
+                    print(f"{name}: FAILED after {counts['inputs'] + TRIED[0]} inputs: {type(error).__name__}: "
                           f"{str(error)[:500]}", flush=True)
                     failed = True
                     break

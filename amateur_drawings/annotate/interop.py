@@ -27,6 +27,7 @@ Coordinates come back rounded to 6 decimals (Label Studio's percentages do not i
 from __future__ import annotations
 
 import json
+import math
 import os
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
@@ -99,6 +100,11 @@ def _rebuild(images: list[dict], figures: list[tuple[int, dict, dict | None]], s
     """A checked dataset from image records and ``(image id, figure, annotation side record)`` triples; its
     problems, when it has any, carry ``hint`` (what to correct where) instead of the CLI's `data validate` one."""
     annotations = []
+    for _, _, annotation_side in figures:
+        if annotation_side and "id" in annotation_side and (isinstance(annotation_side["id"], bool)
+                                                            or not isinstance(annotation_side["id"], int)):
+            raise AnnotateError(f"{source}: the coco side record's annotation id {annotation_side['id']!r} is not an "
+                                f"integer")
     used_ids = {int(s["id"]) for _, _, s in figures if s and "id" in s}
     next_id = 1
     sizes = {}
@@ -106,6 +112,8 @@ def _rebuild(images: list[dict], figures: list[tuple[int, dict, dict | None]], s
         if not isinstance(image, dict):
             raise AnnotateError(f"{source}: image {number}: the coco side record is not an object")
         width, height = check_image_size(image.get("width"), image.get("height"), f"{source}: image {number}")
+        if isinstance(image.get("id"), bool) or not isinstance(image.get("id"), int):
+            raise AnnotateError(f"{source}: image {number}: id {str(image.get('id'))[:40]!r} is not an integer")
         sizes[image.get("id")] = (height, width)
     for image_id, figure, annotation_side in figures:
         height, width = sizes[image_id]
@@ -356,9 +364,13 @@ def _sequence(value: object, where: str) -> list:
 
 
 def _finite(value: object, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+    try:
+        number = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+    except OverflowError:  # an integer beyond any double
+        number = math.nan
+    if not math.isfinite(number):
         raise AnnotateError(f"{where}: expected a finite number, got {str(value)[:60]!r}")
-    return float(value)
+    return number
 
 
 def _inside(x: float, y: float, width: int, height: int, where: str, tolerance: float = 1.0) -> None:
@@ -386,7 +398,8 @@ def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoData
             entry = _mapping(entries[-1], f"{where}: annotations[{len(entries) - 1}]")
             results = _sequence(entry.get("result"), f"{where}: annotations[{len(entries) - 1}].result")
         for k, result in enumerate(results):
-            _mapping(result, f"{where}: result {k}")
+            if not isinstance(result, dict):
+                raise AnnotateError(f"{where}: result {k}: expected an object, got {type(result).__name__}")
         sizes = [(r.get("original_width"), r.get("original_height")) for r in results if r.get("original_width")]
         image = dict(_mapping(coco.get("image"), f"{where}: data.coco.image"))
         if not image:

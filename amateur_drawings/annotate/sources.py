@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import shutil
 import threading
@@ -45,7 +46,8 @@ def _number(value: float) -> int | float:
 
 def _finite_list(value: object, length: int, where: str) -> list[float]:
     if not (isinstance(value, list) and len(value) == length
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value)):
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) < 1e300 and math.isfinite(v)
+                    for v in value)):
         raise AnnotateError(f"{where}: expected {length} finite numbers, got {str(value)[:80]}")
     return [float(v) for v in value]
 

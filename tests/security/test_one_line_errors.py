@@ -45,8 +45,14 @@ def _task(*results, **task) -> list:
     (_task({**BOX, "original_width": -4}), "original_width"),
     (_task(BOX, {"id": "k", "parentID": "r", "type": "keypointlabels",
                  "value": {"x": 1e9, "y": 0, "keypointlabels": ["nose"]}}), "outside the 10x10 image"),
+    # found by bench/fuzz_parsers.py and a sweep of one hostile value per field (not in the issue):
+    (_task(BOX, None), "result 1"),
+    (_task({**BOX, "value": {"x": 2 ** 64, "y": 0, "width": 1, "height": 1}}), "bbox"),
+    (_task(BOX, data={"image": "a.png", "coco": {"image": {"id": [], "file_name": "a", "width": 9, "height": 9}}}),
+     "id"),
 ], ids=["value-null", "x-string", "x-missing", "keypoint-no-x", "points-string", "points-number", "rle-string",
-        "annotations-string", "image-number", "width-string", "width-negative", "keypoint-far-outside"])
+        "annotations-string", "image-number", "width-string", "width-negative", "keypoint-far-outside",
+        "result-null", "x-beyond-double", "image-id-list"])
 def test_label_studio_fields(tmp_path, capsys, tasks, fragment):
     (tmp_path / "tasks.json").write_text(json.dumps(tasks))
     code = main(["annotate", str(tmp_path / "tasks.json"), "--import", "labelstudio", "--out",
