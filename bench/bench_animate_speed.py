@@ -18,8 +18,8 @@ Today's code is also timed without its C extension (``amateur_drawings/animate/_
 ffmpeg's GIF encoder it replaces, the fallback where no compiler is found), in the same run: render, GIF encoding,
 drawing a frame, and the whole job with ``AMATEUR_DRAWINGS_NATIVE=0``.
 
-Run: ``python bench/bench_animate_speed.py [--runs 5] [--job-runs 5] [--no-job] [--baseline COMMIT]`` (needs the
-git history; ``--baseline`` times another commit's code the same way, e.g. the one before a change).
+Run: ``python bench/bench_animate_speed.py [--runs 5] [--job-runs 5] [--no-job | --job-only] [--baseline COMMIT]``
+(needs the git history; ``--baseline`` times another commit's code the same way, e.g. the one before a change).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import io
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -268,6 +269,14 @@ def bench_job(runs: int) -> None:
                                  capture_output=True).stdout
         with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
             tar.extractall(folder / "baseline", filter="data")
+        # A baseline with today's C source runs with today's built extension (git archive has no build output).
+        animate_dir = folder / "baseline" / "amateur_drawings" / "animate"
+        built = sorted((REPO_ROOT / "amateur_drawings" / "animate").glob("_native*.so"))
+        source = animate_dir / "_native.c"
+        if built and source.exists() and source.read_bytes() == (REPO_ROOT / "amateur_drawings" / "animate" /
+                                                                  "_native.c").read_bytes():
+            shutil.copy2(built[0], animate_dir / built[0].name)
+            print(f"baseline {BASELINE_COMMIT}: same C source as today's, run with today's built extension")
         # The baseline package shadows the editable install: its folder first on sys.path, the install's finder off.
         launcher = ("import sys, runpy; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in "
                     "repr(f).lower()]; sys.path.insert(0, sys.argv.pop(1)); "
@@ -297,8 +306,9 @@ def bench_job(runs: int) -> None:
               f"{fallback_wall:.2f} s wall (min {fallback_min:.2f}), {fallback_cpu:.2f} s cpu incl. children")
         print(f"char1 dab job to a GIF, whole process, median of {runs}: baseline {old_wall:.2f} s wall (min "
               f"{old_min:.2f}), {old_cpu:.2f} s cpu incl. children | ours {new_wall:.2f} s wall (min {new_min:.2f}), "
-              f"{new_cpu:.2f} s cpu | {old_wall / new_wall:.1f}x wall, {old_cpu / new_cpu:.1f}x cpu; goal < 2.5 s "
-              f"wall: {'met' if new_wall < 2.5 else 'not met'}")
+              f"{new_cpu:.2f} s cpu | {old_wall / new_wall:.2f}x wall, {old_cpu / new_cpu:.2f}x cpu; goals: < 2.5 s "
+              f"wall (issue 14): {'met' if new_wall < 2.5 else 'not met'}, <= 1 s wall on 2 idle cores (issue 24): "
+              f"{'met' if new_wall <= 1.0 else 'not met'} here at load {load()}")
 
 
 def main() -> None:
@@ -307,14 +317,17 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=5, help="timed runs per in-process measurement (default 5)")
     parser.add_argument("--job-runs", type=int, default=5, help="timed runs of each whole job (default 5)")
     parser.add_argument("--no-job", action="store_true", help="skip the whole-job processes")
+    parser.add_argument("--job-only", action="store_true", help="only the whole-job processes (e.g. with --baseline "
+                        "main, to time a change's start-up)")
     parser.add_argument("--baseline", default=BASELINE_COMMIT,
                         help=f"the commit to time against (default {BASELINE_COMMIT}, before issue 14's speed work)")
     args = parser.parse_args()
     BASELINE_COMMIT = args.baseline
     print(f"{os.cpu_count()} CPUs; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, OpenCV threads "
           f"{cv2.getNumThreads()}; baseline {BASELINE_COMMIT}; load average before: {load()}; {machine_speed()}")
-    bench_bvh(max(args.runs, 15))
-    bench_drawing(args.runs)
+    if not args.job_only:
+        bench_bvh(max(args.runs, 15))
+        bench_drawing(args.runs)
     if not args.no_job:
         bench_job(args.job_runs)
     print(f"load average after: {load()}")

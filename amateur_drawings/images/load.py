@@ -203,6 +203,13 @@ def read_image_size(path: str | os.PathLike) -> tuple[int, int]:
         return width, height
 
 
+def _register_supported_formats() -> None:
+    """Import the plugins of :data:`SUPPORTED_FORMATS` only: ``Image.open`` with a format it has not registered yet
+    imports every one of Pillow's ~45 plugins (``Image.init``), which no caller here needs."""
+    from PIL import BmpImagePlugin, GifImagePlugin, JpegImagePlugin, PngImagePlugin, TiffImagePlugin  # noqa: F401
+    from PIL import WebPImagePlugin  # noqa: F401
+
+
 def _open(path: Path) -> Image.Image:
     """Open ``path`` lazily (header only), turning every failure into an :class:`ImageLoadError`."""
     try:
@@ -218,6 +225,7 @@ def _open(path: Path) -> Image.Image:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            _register_supported_formats()
             return Image.open(path, formats=SUPPORTED_FORMATS)
     except Image.DecompressionBombError as error:
         raise ImageLoadError(f"{path}: image too large, refused by PIL before decoding: {error}") from error
