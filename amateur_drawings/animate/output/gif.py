@@ -27,7 +27,7 @@ import numpy as np
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.native import native
 from amateur_drawings.animate.output.ffmpeg import feed_writer, ffmpeg_sink, start_writer
-from amateur_drawings.animate.output.gif_palette import GifPalette, gif_palette
+from amateur_drawings.animate.output.gif_palette import DEFAULT_COLOURS, GifPalette, gif_palette
 from amateur_drawings.animate.output.sink import FrameSink
 from amateur_drawings.util.fileio import atomic_path
 
@@ -124,14 +124,14 @@ def gif_fps(requested_fps: float) -> float:
     return 100.0 / delay_cs
 
 
-def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float, colours: int = 64,
+def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float, colours: int = DEFAULT_COLOURS,
               palette: GifPalette | None = None, parts: int | None = None) -> Path:
     """Write RGBA frames as a looping GIF with a transparent background (alpha < 128 is transparent).
 
     ``fps`` must be one :func:`gif_fps` returns; resample the motion to it first, so the clip plays at its speed.
     ``colours`` (at most 255; one index is transparency) sets the shared palette (:func:`gif_palette`, computed
-    once from a few frames, or ``palette`` when given): 64 keeps a drawing's ink and paper and lets LZW compress
-    paper grain, several times smaller than 255 colours. Each frame is quantised by one table lookup and
+    once from a few frames, or ``palette`` when given): :data:`DEFAULT_COLOURS` keeps a drawing's ink and paper
+    and lets LZW compress paper grain, several times smaller than 255 colours. Each frame is quantised by one table lookup and
     LZW-encoded by the C extension on ``parts`` threads (:func:`write_native_gif`), or,
     without it, by the ffmpeg that ``imageio-ffmpeg`` ships (``pal8`` frames in, GIF out: the indices are kept
     exactly, and ffmpeg crops each frame to its figure), a long clip cut into ``parts`` consecutive runs of frames

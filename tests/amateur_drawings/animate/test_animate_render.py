@@ -212,7 +212,7 @@ def test_gif_frames_decode_to_the_quantised_frames(rigged, tmp_path):
 
     clip = animate(rigged["char3"], "wave_hello", fps=gif_fps(25.0), max_frames=8, max_size_px=150)
     (gif,) = write_clip(clip, [tmp_path / "wave.gif"])
-    palette = gif_palette(clip.frames, 64)
+    palette = gif_palette(clip.frames)  # the palette write_clip picks
     with Image.open(gif) as image:
         assert image.n_frames == 8 and image.info["loop"] == 0 and image.info["transparency"] == 255
         for index, frame in enumerate(clip.frames):
@@ -243,6 +243,24 @@ def test_gif_palette_lookup_is_the_nearest_colour_of_each_cell():
     distances = ((cell_centres[:, None, :] - palette.colours[None].astype(np.int64)) ** 2).sum(axis=2)
     chosen = distances[np.arange(len(distances)), indices[opaque]]
     np.testing.assert_array_equal(chosen, distances.min(axis=1))
+
+
+def test_refined_palette_quantises_a_real_drawing_closer_than_median_cut(rigged):
+    """The k-means steps lower the error of the clip's own pixels against the median cut they start from."""
+    from amateur_drawings.animate.output.gif_palette import gif_palette
+
+    clip = animate(rigged["char3"], "dab", fps=gif_fps(25.0), max_frames=16, max_size_px=200)
+
+    def error(palette) -> float:
+        frames = [f for f in clip.frames]
+        opaque = [f[..., 3] >= 128 for f in frames]
+        shown = [palette.colours[palette.indices(f)[m]].astype(float) for f, m in zip(frames, opaque)]
+        return float(np.mean(np.concatenate([((s - f[m][:, :3]) ** 2).sum(1) for s, f, m in
+                                             zip(shown, frames, opaque)])))
+
+    median_cut, refined = gif_palette(clip.frames, 32, refine_steps=0), gif_palette(clip.frames, 32)
+    assert len(refined.colours) == 32
+    assert error(refined) < 0.8 * error(median_cut)
 
 
 def test_frames_of_another_size_are_refused(tmp_path):
