@@ -356,7 +356,7 @@ def _parse_motion(text: str, motion_line: int, num_channels: int, source: str, n
                        f"{time_match.group(1)!r}")
     if declared < 0:
         raise BvhError(f"{source}:{frames_number + 1}: Frames must not be negative, found {declared}")
-    if declared * num_joints > MAX_BVH_JOINT_FRAMES:  # forward kinematics keeps ~300 bytes per joint and frame
+    if declared * num_joints > MAX_BVH_JOINT_FRAMES:  # forward kinematics peaks at ~400 bytes per joint and frame
         raise LimitError(f"{source}:{frames_number + 1}: {num_joints:,} joints x {declared:,} frames = "
                          f"{num_joints * declared:,} is above the limit of {MAX_BVH_JOINT_FRAMES:,} joint-frames")
     data = text[position:]

@@ -478,6 +478,8 @@ def read_label_studio(path: str | os.PathLike) -> CocoDataset:
     path = Path(path)
     try:
         tasks = json.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise AnnotateError(f"{path}: cannot read Label Studio JSON: values nested too deeply") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise AnnotateError(f"{path}: cannot read Label Studio JSON: {error}") from None
     return from_label_studio(tasks, str(path))

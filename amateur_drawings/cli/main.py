@@ -117,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     except AmateurDrawingsError as error:
         print(format_error(error), file=sys.stderr)
         return 1
+    except RecursionError:  # a reader without its own check met input nested thousands deep (JSON, a tree)
+        print("error: an input is nested too deeply to read (RecursionError)", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

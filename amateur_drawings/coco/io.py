@@ -92,6 +92,8 @@ class _BlockReader:
         while True:
             try:
                 value, end = decoder.raw_decode(self.buffer, self.position)
+            except RecursionError:  # arrays nested thousands deep: no annotation file nests more than a few
+                raise self.error("values nested too deeply") from None
             except json.JSONDecodeError as error:
                 # An error well inside the window is real; one at its end may just be a cut-off value.
                 near_end = error.pos + 1024 >= len(self.buffer) or error.msg.startswith("Unterminated string")

@@ -34,11 +34,12 @@ MAX_FRAME_VERTICES = 2 ** 26
 #: Output frame rates (``--fps``, ``1 / FRAME_TIME``): a GIF delay is at most 655.35 s; above 1,000 fps no player
 #: shows the frames.
 MIN_FPS, MAX_FPS = 0.01, 1000.0
-#: BVH clips: joints, tree depth, and joints x frames (forward kinematics keeps about 300 bytes per joint and frame:
-#: 2^22 of them is 1.2 GB; a 60-joint mocap clip of 10 minutes at 60 fps is 2.2 M).
+#: BVH clips: joints, tree depth, and joints x frames. Forward kinematics peaks at about 400 bytes per joint and
+#: frame (measured: 1,024 joints x 4,000 frames took 1.6 GB over the parsed clip, and 30 s at load 28), so 2^20 of
+#: them is about 420 MB; 100 joints x 10,000 frames (under 3 minutes at 60 fps) fit, zombie.bvh is 23 k.
 MAX_BVH_JOINTS = 4_096
 MAX_BVH_DEPTH = 256
-MAX_BVH_JOINT_FRAMES = 2 ** 22
+MAX_BVH_JOINT_FRAMES = 2 ** 20
 #: YAML: the most nodes aliases may add to a document by repeating what they point at (a "billion laughs" file
 #: of nine lines adds 387 M); configs that use anchors for a few shared blocks add hundreds.
 MAX_YAML_ALIAS_NODES = 100_000

@@ -61,7 +61,7 @@ def test_bvh_of_2000_joints_by_8000_frames_is_refused(tmp_path):
     joints = "".join(f"JOINT j{k}\n{{\nOFFSET 0 1 0\n}}\n" for k in range(2000))
     (tmp_path / "big.bvh").write_text(_bvh(joints, 3, 8000))
     result = run_cli(["animate", "--character", "char1", "--motion", "big.bvh", "--out", "x.gif"], tmp_path)
-    assert_one_line_error(result, "big.bvh", "joint-frames", "4,194,304")
+    assert_one_line_error(result, "big.bvh", "joint-frames", "1,048,576")
 
 
 @pytest.mark.parametrize("name, text, fragment", [

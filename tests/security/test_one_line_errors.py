@@ -183,3 +183,15 @@ def test_a_bad_content_length_is_answered_400(character, length):
         body = json.loads(response.read())
         connection.close()
     assert response.status == 400 and "Content-Length" in body["error"], body
+
+
+@pytest.mark.parametrize("args, text", [
+    (["annotate", "{f}", "--import", "labelstudio", "--out", "{o}"], "[" * 100000 + "]" * 100000),
+    (["data", "validate", "{f}"], '{"images": ' + "[" * 100000 + "]" * 100000 + "}"),
+], ids=["label-studio", "coco"])
+def test_json_nested_thousands_deep(tmp_path, capsys, args, text):
+    """Not in the issue: JSON arrays nested 100,000 deep gave a RecursionError traceback."""
+    (tmp_path / "deep.json").write_text(text)
+    code = main([a.format(f=tmp_path / "deep.json", o=tmp_path / "out.json") for a in args])
+    err = capsys.readouterr().err
+    assert code == 1 and err.startswith("error: ") and "deep.json" in err and "nested too deeply" in err, err
