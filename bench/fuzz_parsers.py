@@ -6,7 +6,7 @@ character folder's save) and ONNX model metadata (the predictors' checks of it).
 valid one (attribute values, JSON values, BVH tokens, YAML anchors and aliases replaced by hostile values: huge,
 negative, NaN, wrong types, missing) or drawn from scratch, and each must give a valid result or an error of the
 toolkit's family (``AmateurDrawingsError``): any other exception, a crash of the process, an input that takes longer
-than ``--input-timeout-s`` or an allocation beyond ``--memory-gib`` (``RLIMIT_AS``: numpy's MemoryError) fails.
+than ``--input-timeout-s`` of CPU time or an allocation beyond ``--memory-gib`` (``RLIMIT_AS``: numpy's MemoryError) fails.
 ``--seed`` derandomises the run (the same inputs every time: what the test suite runs).
 
     python bench/fuzz_parsers.py --target cvat --minutes 10        # the long run
@@ -180,15 +180,18 @@ class Fixtures:
     """Files the targets need (a character folder, a fake ONNX backend), made once per process."""
 
     def __init__(self) -> None:
-        self.folder = Path(tempfile.mkdtemp(prefix="fuzz_parsers_"))
+        import yaml
 
-    def character(self) -> Path:
         from amateur_drawings.sample_data import CHARACTERS_DIR
 
-        folder = self.folder / "char"
-        if not folder.is_dir():
-            shutil.copytree(CHARACTERS_DIR / "char2", folder)
-        return folder
+        self.folder = Path(tempfile.mkdtemp(prefix="fuzz_parsers_"))
+        shutil.copytree(CHARACTERS_DIR / "char2", self.folder / "char")
+        #: The character's config as the targets mutate it (read once: every input starts from the same tree).
+        self.char_cfg = yaml.safe_load((self.folder / "char" / "char_cfg.yaml").read_text())
+        self.char_cfg_text = (self.folder / "char" / "char_cfg.yaml").read_bytes()
+
+    def character(self) -> Path:
+        return self.folder / "char"
 
 
 FIXTURES: Fixtures | None = None
@@ -268,12 +271,7 @@ def target_char_cfg(data: st.DataObject) -> None:
     from amateur_drawings.animate.character import load_character
 
     folder = FIXTURES.character()
-    seed = yaml.safe_load((folder.parent / "char_cfg.seed").read_text()) if (folder.parent / "char_cfg.seed").is_file() \
-        else None
-    if seed is None:
-        seed = yaml.safe_load((folder / "char_cfg.yaml").read_text())
-        (folder.parent / "char_cfg.seed").write_text(yaml.safe_dump(seed))
-    tree = mutate_json(data, seed)
+    tree = mutate_json(data, FIXTURES.char_cfg)
     try:
         text = yaml.safe_dump(tree, allow_unicode=True)
     except (ValueError, yaml.YAMLError):
@@ -310,9 +308,7 @@ def target_save_body(data: st.DataObject) -> None:
     if folder.exists():
         shutil.rmtree(folder)
     shutil.copytree(FIXTURES.character(), folder)
-    (folder / "char_cfg.yaml").write_bytes((FIXTURES.character().parent / "char_cfg.seed").read_bytes()
-                                            if (FIXTURES.character().parent / "char_cfg.seed").is_file()
-                                            else (FIXTURES.character() / "char_cfg.yaml").read_bytes())
+    (folder / "char_cfg.yaml").write_bytes(FIXTURES.char_cfg_text)
     source = CharacterSource(folder)
     item = source.item("character")
     figures = mutate_json(data, [{k: item["figures"][0][k] for k in ("id", "bbox", "mask", "keypoints")}])
@@ -368,9 +364,10 @@ def run_target(name: str, examples: int, seed: int | None, input_timeout_s: floa
     TRIED[0] = 0
 
     def on_alarm(signum, frame):
-        raise _InputTimeout(f"{name}: an input took longer than {input_timeout_s} s")
+        raise _InputTimeout(f"{name}: an input took more than {input_timeout_s} s of CPU time")
 
-    signal.signal(signal.SIGALRM, on_alarm)
+    # CPU time, not wall time: on a shared machine at load 30 a quick input can wait seconds for a core.
+    signal.signal(signal.SIGPROF, on_alarm)
 
     @settings(max_examples=examples, deadline=None, database=None, derandomize=seed is not None,
               suppress_health_check=list(HealthCheck), print_blob=True)
@@ -378,13 +375,13 @@ def run_target(name: str, examples: int, seed: int | None, input_timeout_s: floa
     def fuzz(data):
         counts["inputs"] += 1
         TRIED[0] += 1
-        signal.setitimer(signal.ITIMER_REAL, input_timeout_s)
+        signal.setitimer(signal.ITIMER_PROF, input_timeout_s)
         try:
             target(data)
         except AmateurDrawingsError:
             counts["errors"] += 1
         finally:
-            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.setitimer(signal.ITIMER_PROF, 0)
 
     fuzz()
     return counts
@@ -397,7 +394,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--examples", type=int, default=200, help="inputs per batch (default 200)")
     parser.add_argument("--seed", type=int, help="derandomise (the suite's small budget uses this)")
     parser.add_argument("--memory-gib", type=float, default=2.0, help="RLIMIT_AS of this process (default 2 GiB)")
-    parser.add_argument("--input-timeout-s", type=float, default=20.0, help="one input longer than this fails")
+    parser.add_argument("--input-timeout-s", type=float, default=20.0,
+                        help="one input taking more CPU time than this fails (default 20 s)")
     args = parser.parse_args(argv)
     global FIXTURES
     FIXTURES = Fixtures()
