@@ -94,6 +94,9 @@ class EmbedTrainConfig(StrictModel):
     eval_images: int = Field(default=256, ge=2)
     #: "auto": cuda when available, else cpu (the trainer's rule).
     device: str = "auto"
+    #: On a CPU, training is refused before it starts when a measured step times ``steps`` comes to more than this
+    #: many hours (:func:`filtering.embed_train.check_cpu_time`; the paper's 20,000 ResNet-50 steps are a GPU job).
+    max_cpu_hours: float = Field(default=2.0, gt=0.0)
     #: DataLoader worker processes making the augmented views (0: in the training process). On 2 cores one
     #: worker overlaps augmentation with the step; the views do not depend on it (seeded per sample).
     num_workers: int = Field(default=0, ge=0)

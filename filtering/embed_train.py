@@ -33,6 +33,7 @@ import hashlib
 import logging
 import math
 import os
+import time
 from pathlib import Path
 from typing import Literal
 
@@ -218,6 +219,8 @@ def train_embedding(config: EmbedTrainConfig, images_dir: str | os.PathLike, ite
     work_dir.mkdir(parents=True, exist_ok=True)
     if config.threads:
         torch.set_num_threads(config.threads)
+    if config.steps and not (work_dir / CHECKPOINT_FILE).exists():  # a run already started goes on
+        check_cpu_time(config)
     if config.max_train_images is not None and len(items) > config.max_train_images:
         chosen = np.sort(np.random.default_rng([config.seed, 1]).choice(len(items), config.max_train_images, False))
         items = [items[i] for i in chosen]
@@ -253,6 +256,52 @@ def train_embedding(config: EmbedTrainConfig, images_dir: str | os.PathLike, ite
     except _Pause:
         return None
     return save_embedding_model(task.model, config, work_dir / MODEL_FILE)
+
+
+def measured_step_seconds(config: EmbedTrainConfig, device: torch.device, probe_images: int = 2) -> float:
+    """Seconds one training step of ``config`` takes on ``device``, measured: the loss, forward and backward, of
+    the model on two views of ``probe_images`` random images at the training resolution (timed after one untimed
+    pass), scaled linearly to ``batch_size``."""
+    torch.manual_seed(config.seed)
+    model = ContrastiveModel(config.model, config.moco).to(device).train()
+    probe = min(probe_images, config.batch_size)
+    side = config.augment.resolution_px
+    views = [torch.randn(probe, 3, side, side, device=device) for _ in range(2)]
+
+    def step() -> None:
+        model.zero_grad(set_to_none=True)
+        model(*views, config.temperature).backward()
+
+    step()
+    start = time.perf_counter()
+    step()
+    return (time.perf_counter() - start) * config.batch_size / probe
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds / 3600:,.1f} hours" if seconds >= 5400 else f"{seconds / 60:,.1f} minutes"
+
+
+def check_cpu_time(config: EmbedTrainConfig, probe_images: int = 2) -> float | None:
+    """On a CPU (``config.device`` resolved as the trainer does), the time ``config.steps`` steps would take from a
+    measured step (:func:`measured_step_seconds`), logged before training starts; a :class:`ConfigError` naming
+    the CPU config to use instead when it exceeds ``config.max_cpu_hours``. None on a GPU."""
+    from training.distributed import resolve_device
+
+    if resolve_device(config.device).type != "cpu":
+        return None
+    step_s = measured_step_seconds(config, torch.device("cpu"), probe_images)
+    total_s = step_s * config.steps
+    what = (f"embed: {config.steps:,} steps of {config.batch_size} images ({config.model.trunk} at "
+            f"{config.augment.resolution_px} px{', MoCo' if config.moco.enabled else ''}) on this CPU: about "
+            f"{step_s:.2f} s a step (measured on {min(probe_images, config.batch_size)} images, scaled to the "
+            f"batch), {_duration(total_s)} in all")
+    if total_s > config.max_cpu_hours * 3600:
+        raise ConfigError(f"{what}, over embed.max_cpu_hours ({config.max_cpu_hours:g}): this config is a GPU job. On "
+                          f"a CPU use configs/filter/uploads_cpu.yaml (an untrained tiny trunk, no training step), "
+                          f"or fewer steps (--set embed.steps=N), or --set embed.max_cpu_hours=H to run it anyway")
+    logger.warning("%s", what)
+    return total_s
 
 
 def save_embedding_model(model: ContrastiveModel, config: EmbedTrainConfig, path: str | os.PathLike) -> Path:

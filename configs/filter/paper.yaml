@@ -1,5 +1,7 @@
 # The paper's funnel (Amateur Drawing Dataset): self-supervised ResNet-50 (2048-d), k = 100, clusters reviewed by hand
 # in cluster/gallery.html (k keep, d discard, m mixed), then the image page (image_review/images.html).
+# A GPU job (20,000 steps of 256 at 224 px): on a CPU the training is refused before it starts, with the time a
+# measured step says it would take (embed.max_cpu_hours); on a CPU use configs/filter/uploads_cpu.yaml.
 # Point input.images_dir (and input.coco_file for bbox crops) at your uploads:
 #   amateur-drawings filter run configs/filter/paper.yaml --set input.images_dir=UPLOADS work_dir=runs/curate
 input:

@@ -145,3 +145,30 @@ def test_reupload_augmentations_turn_and_photograph_a_screen_deterministically()
     torch.manual_seed(0)
     screen = ScreenPhoto()(torch.from_numpy(image).permute(2, 0, 1).contiguous())
     assert screen.dtype == torch.uint8 and (screen.float() - torch.from_numpy(image).permute(2, 0, 1)).abs().mean() > 2
+
+
+def test_a_gpu_config_is_refused_on_a_cpu_before_anything_is_loaded_with_the_time_it_would_take(tmp_path, caplog):
+    from pathlib import Path
+
+    from amateur_drawings.config import load_config
+    from amateur_drawings.errors import ConfigError
+    from filtering.config import FilterRunConfig
+    from filtering.embed_train import check_cpu_time
+
+    paper = Path(__file__).resolve().parents[2] / "configs" / "filter" / "paper.yaml"
+    # the paper's ResNet-50, MoCo, 20,000 steps of 256 (at 32 px, so that the measured step is quick here)
+    config = load_config(paper, FilterRunConfig, ["embed.device=cpu", "embed.augment.resolution_px=32"]).model.embed
+    assert config.model.trunk == "resnet50" and config.steps == 20000 and config.batch_size == 256
+    # refused before the images are read (no items: loading them would fail otherwise) and before any step
+    with pytest.raises(ConfigError, match=r"20,000 steps of 256 images \(resnet50 at 32 px, MoCo\) on this CPU: "
+                                          r"about [0-9.]+ s a step \(measured on 2 images, scaled to the batch\), "
+                                          r".* this config is a GPU job\. On a CPU use configs/filter/uploads_cpu\.yaml"):
+        train_embedding(config, tmp_path, [], tmp_path / "train", progress=False)
+    assert not (tmp_path / "train" / CHECKPOINT_FILE).exists()
+    # allowed, it says the same before it starts
+    tiny = tiny_train_config(device="cpu")
+    with caplog.at_level("WARNING", logger="filtering.embed_train"):
+        total_s = check_cpu_time(tiny)
+    assert total_s > 0 and "4 steps of 4 images (tiny at 32 px) on this CPU: about" in caplog.text
+    with pytest.raises(ConfigError, match="over embed.max_cpu_hours"):
+        check_cpu_time(tiny.model_copy(update={"max_cpu_hours": total_s / 3600 / 1000}))

@@ -185,3 +185,25 @@ def test_mixed_clusters_are_re_clustered_and_shown_by_sub_cluster(tiny_stream, t
     assert report["scores"]["image_review"]["sub_clusters"] == counts
     assert sum(retained["shown_by_section"].values()) == len(page["rows"])
     assert retained["shown_by_section"]["mixed"] >= len(shown)
+
+
+def test_own_uploads_on_a_cpu_with_the_documented_command_as_written(tiny_stream, tmp_path, capsys):
+    """docs/curation.md's own-uploads commands: a folder of images, no COCO file, no truth, clusters decided by
+    hand; the run stops for the gallery, the decisions are applied, and the run goes on to the review pages."""
+    work = tmp_path / "curate"
+    config = "configs/filter/uploads_cpu.yaml"
+    overrides = ["--set", f"input.images_dir={tiny_stream / 'images'}", f"work_dir={work}"]
+    assert main(["filter", "run", config, *overrides]) == 2  # stopped: the clusters are yours to decide
+    out = capsys.readouterr().out
+    assert f"open {work / 'cluster' / 'gallery.html'}" in out and (work / "cluster" / "gallery.html").exists()
+    clustering = json.loads((work / "cluster" / "clustering.json").read_text())
+    export = tmp_path / "cluster_decisions.json"
+    export.write_text(json.dumps({"kind": "cluster_decisions", "run_id": clustering["clustering_id"], "batch": 0,
+                                  "decisions": [{"cluster": c, "decision": "keep"}
+                                                for c in range(clustering["num_clusters"])]}))
+    assert main(["filter", "apply", config, "--decisions", str(export), *overrides]) == 0
+    assert main(["filter", "run", config, *overrides]) == 0
+    out = capsys.readouterr().out
+    assert "after near-duplicate removal" in out and "review pages:" in out
+    assert (work / "review" / "batch_000.html").exists() and (work / "image_review" / "images.html").exists()
+    assert not (work / "embed" / "train" / "latest.pth").exists()  # no training step: the trunk is untrained
