@@ -1,7 +1,7 @@
 """``eval success`` over a 500-image synthetic validation set: workers=1 (baseline) against workers=2 (one spawned
 process per core).
 
-Each run is the whole :func:`eval.success.evaluate_run`: per figure the detection judgement, the image-processing
+Each run is the whole :func:`eval.success.run.evaluate_run`: per figure the detection judgement, the image-processing
 segmentation of the crop, the three segmentation choices (Mask R-CNN mask, image-processing mask, selector)
 judged, the pose judged, plus the pool start-up, the dataset load in every worker and the output files. Predictions
 are ground truth (``--detector gt-mask28 --pose gt``: GT boxes and joints, GT masks through a 28x28 grid as a Mask
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import cv2
 
-from eval.success import evaluate_run
+from eval.success.run import evaluate_run
 
 
 def ensure_data(folder: Path, num: int, size: int) -> Path:

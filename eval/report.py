@@ -109,7 +109,7 @@ def _attribute_tables(folder: Path) -> list[str]:
 
 def _failure_gallery(folder: Path, files_dir: Path, per_stage: int, tile_px: int) -> list[str]:
     from eval.review import record_overlay
-    from eval.success import load_records
+    from eval.success.run import load_records
 
     evaluation, records = load_records(folder)
     images_dir = evaluation["images_dir"]

@@ -34,7 +34,8 @@ from amateur_drawings.review import (Card, Choice, PageSpec, choice_checker, imp
                                      thumbnail_data_uri, write_review_page as write_page)
 from amateur_drawings.viz.overlays import draw_figures
 from amateur_drawings.coco.evaluation import EvaluationError
-from eval.success import CHOICE_LABELS, CHOICES, SELECTOR, load_records
+from eval.success.names import CHOICE_LABELS, CHOICES, SELECTOR
+from eval.success.run import load_records
 
 __all__ = ["STAGES", "agreement", "cohen_kappa", "import_review", "record_overlay", "review_spec",
            "write_review_page"]

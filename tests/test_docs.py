@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from amateur_drawings.cli.main import build_parser
+from shell_blocks import shell_commands
 
 REPO = Path(__file__).resolve().parents[1]
 PAGES = [REPO / "README.md"] + sorted(path for path in (REPO / "docs").rglob("*.md")
@@ -46,25 +47,8 @@ def anchors(path: Path) -> set[str]:
             if line.startswith("#")}
 
 
-def shell_commands(block: str) -> list[str]:
-    """A bash block's commands: continuation lines joined, comments and heredoc bodies dropped."""
-    commands, lines = [], iter(block.splitlines())
-    for line in lines:
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        while line.endswith("\\"):
-            line = line[:-1] + " " + next(lines).strip()
-        heredoc = re.search(r"<<'?(\w+)'?", line)
-        if heredoc:
-            for body_line in lines:
-                if body_line == heredoc.group(1):
-                    break
-        commands.append(line)
-    return commands
-
-
 def simple_commands(line: str) -> list[list[str]]:
-    """One shell line split at ``&&``, ``;`` and ``|`` into argument lists (comments dropped)."""
+    """One shell line split at ``&&``, ``;`` and ``|`` into argument lists (comments and heredoc bodies dropped)."""
     parts = re.split(r"\s(?:&&|;|\|)\s", line.split("<<")[0])
     return [argv for argv in (shlex.split(part, comments=True) for part in parts) if argv]
 

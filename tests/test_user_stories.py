@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from shell_blocks import shell_commands
+
 REPO = Path(__file__).resolve().parents[1]
 STORIES_PAGE = "docs/getting_started.md"
 TINY_TRAINING = "['schedule.max_iterations=2', 'evaluation.interval_iterations=2', 'checkpoint.interval_iterations=2']"
@@ -46,23 +48,7 @@ def story_commands(name: str) -> list[str]:
     text = (REPO / STORIES_PAGE).read_text(encoding="utf-8")
     match = re.search(rf"<!-- story: {re.escape(name)} -->\s*```bash\n(.*?)```", text, re.S)
     assert match, f"{STORIES_PAGE} has no story block {name!r}"
-    commands: list[str] = []
-    lines = iter(match.group(1).splitlines())
-    for line in lines:
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        while line.endswith("\\"):
-            line = line[:-1] + " " + next(lines).strip()
-        heredoc = re.search(r"<<'(\w+)'", line)
-        if heredoc:
-            body = []
-            for next_line in lines:
-                body.append(next_line)
-                if next_line == heredoc.group(1):
-                    break
-            line = line + "\n" + "\n".join(body)
-        commands.append(line)
-    return commands
+    return shell_commands(match.group(1))
 
 
 def shrink(name: str, command: str) -> str:

@@ -134,7 +134,7 @@ def _add_success(eval_subparsers) -> None:
 
 def _run_success(args: argparse.Namespace) -> int:
     from amateur_drawings.config import dump_resolved
-    from eval.success import evaluate_run
+    from eval.success.run import evaluate_run
 
     resolved = load_criteria(args)
     evaluation = evaluate_run(args.out, args.annotations, args.images, detector=args.detector, pose=args.pose,
@@ -165,7 +165,7 @@ def _add_success_sweep(eval_subparsers) -> None:
 
 
 def _run_success_sweep(args: argparse.Namespace) -> int:
-    from eval.success import evaluate_sweep
+    from eval.success.sweep import evaluate_sweep
 
     report = evaluate_sweep(args.sweep_dir, args.annotations, args.images, args.split, load_criteria(args).model,
                             workers=args.workers, force=args.force)

@@ -41,7 +41,7 @@ def _stamp(path: Path) -> dict:
 
 def run_chain(data: QuickstartResult, chain: ChainConfig, workers: int, progress: bool = True) -> ChainResult:
     from eval.report import build_report
-    from eval.success import evaluate_sweep
+    from eval.success.sweep import evaluate_sweep
     from eval.tables import write_tables
     from training.sweep import resolve_config_path, run_sweep_file
 

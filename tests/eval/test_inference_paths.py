@@ -44,7 +44,7 @@ def test_eval_success_and_animate_see_the_same_box_mask_and_joints(models_and_da
     from amateur_drawings.animate.pipeline import _detector_mask, character_from_photo, load_detector, load_pose
     from amateur_drawings.coco import load_coco
     from amateur_drawings.datasets import load_dataset_image
-    from eval.success import evaluate_run
+    from eval.success.run import evaluate_run
 
     data = models_and_data
     run = evaluate_run(data["root"] / "success", data["annotations"], data["images"], detector=data["detector"],

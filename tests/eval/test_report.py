@@ -7,7 +7,7 @@ import pytest
 from amateur_drawings.cli.main import main
 from amateur_drawings.coco.evaluation import EvaluationError
 from eval.report import build_report
-from eval.success import evaluate_run
+from eval.success.run import evaluate_run
 from training.sweep_layout import RunLayout
 from training.train_log import plot_loss_curves
 

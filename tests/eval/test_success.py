@@ -14,7 +14,8 @@ from amateur_drawings.coco import load_coco
 from amateur_drawings.coco.masks import mask_to_rle
 from amateur_drawings.coco.evaluation import EvaluationError
 from amateur_drawings.segment.selector import IMAGE_PROCESSING, MASKRCNN, select_mask
-from eval.success import evaluate_run, evaluate_sweep, load_records
+from eval.success.run import evaluate_run, load_records
+from eval.success.sweep import evaluate_sweep
 from eval.tables import SUCCESS_KEYS, read_success
 
 

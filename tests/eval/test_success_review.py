@@ -11,7 +11,7 @@ import pytest
 from amateur_drawings.cli.main import main
 from amateur_drawings.review import DecisionError
 from eval.review import agreement, cohen_kappa, import_review, write_review_page
-from eval.success import evaluate_run
+from eval.success.run import evaluate_run
 
 
 @pytest.fixture(scope="module")

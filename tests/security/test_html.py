@@ -35,7 +35,7 @@ def payload_data(tmp_path_factory) -> dict:
     """4 synthetic drawings whose file names, category name and attributes (keys and values) carry payloads, and an
     animation-success evaluation of them."""
     from amateur_drawings.synth import SynthConfig, write_dataset
-    from eval.success import evaluate_run
+    from eval.success.run import evaluate_run
 
     root = tmp_path_factory.mktemp("payloads")
     annotations = write_dataset(root / "data", 4, seed=2, config=SynthConfig.model_validate(

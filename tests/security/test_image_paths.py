@@ -143,7 +143,7 @@ def test_eval_review_of_a_crafted_evaluation_folder_opens_nothing_outside(tmp_pa
     """A shared evaluation folder whose records name files outside the images folder: grey tiles, no reads."""
     from amateur_drawings.synth import SynthConfig, write_dataset
     from eval.review import write_review_page
-    from eval.success import evaluate_run
+    from eval.success.run import evaluate_run
 
     annotations = write_dataset(tmp_path / "data", 2, seed=4, config=SynthConfig.model_validate(
         {"photo": {"image_long_side_px": 64}}), noisy=False, progress=False)
