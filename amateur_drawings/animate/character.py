@@ -26,7 +26,7 @@ from amateur_drawings.config.loader import read_yaml_file
 from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.util.fileio import atomic_write_bytes, finish_pending_writes, write_files_together
 from amateur_drawings.images.load import load_image
-from amateur_drawings.safety.limits import check_image_size
+from amateur_drawings.safety.limits import MAX_CHARACTER_JOINTS, LimitError, check_image_size
 
 TEXTURE_FILE = "texture.png"
 MASK_FILE = "mask.png"
@@ -135,6 +135,8 @@ def skeleton_from_config(entries: object, source: str | os.PathLike) -> Skeleton
     ``root``); :class:`CharacterError` naming ``source`` and the row otherwise."""
     if not isinstance(entries, list) or not entries:
         raise CharacterError(f"{source}: skeleton must be a non-empty list of {{name, parent, loc}}")
+    if len(entries) > MAX_CHARACTER_JOINTS:
+        raise LimitError(f"{source}: skeleton has {len(entries):,} joints, above the limit of {MAX_CHARACTER_JOINTS:,}")
     rows = []
     for index, entry in enumerate(entries):
         if not isinstance(entry, dict) or not {"name", "parent", "loc"} <= set(entry):

@@ -73,10 +73,17 @@ def configure_output(args: argparse.Namespace) -> None:
     set_progress_mode("quiet" if args.quiet else "auto")
 
 
+#: The longest line an error prints (the rest is counted, not shown).
+MAX_LINE = 2_000
+
+
 def format_error(error: AmateurDrawingsError) -> str:
     """Every line of the error (all problems of a config, every bad ``--set`` value), and a hint only where it
     applies: ``data validate`` checks annotation files, nothing else."""
     lines = printable_lines(str(error).strip("\n")).split("\n") if str(error).strip("\n") else [type(error).__name__]
+    # A line naming every joint of a 3,000-joint file helps no one: each line stops after MAX_LINE characters.
+    lines = [line if len(line) <= MAX_LINE else f"{line[:MAX_LINE]} ... ({len(line) - MAX_LINE:,} more characters)"
+             for line in lines]
     if isinstance(error, AnnotationError) and error.problems:
         lines.append("hint: " + (error.hint if error.hint is not None else
                                  "`amateur-drawings data validate ANNOTATIONS.json` writes every problem to a JSON "

@@ -38,6 +38,9 @@ MIN_FPS, MAX_FPS = 0.01, 1000.0
 #: frame (measured: 1,024 joints x 4,000 frames took 1.6 GB over the parsed clip, and 30 s at load 28), so 2^20 of
 #: them is about 420 MB; 100 joints x 10,000 frames (under 3 minutes at 60 fps) fit, zombie.bvh is 23 k.
 MAX_BVH_JOINTS = 4_096
+#: A character's joints (``char_cfg.yaml``): the reference's six-armed figure has 27; ordering parents first is
+#: quadratic in the worst case (3,000 joints listed children first took 23 s).
+MAX_CHARACTER_JOINTS = 1_024
 MAX_BVH_DEPTH = 256
 MAX_BVH_JOINT_FRAMES = 2 ** 20
 #: YAML: the most nodes aliases may add to a document by repeating what they point at (a "billion laughs" file

@@ -89,3 +89,28 @@ def test_animate_options_give_one_line_errors(tmp_path, capsys, option, value, f
     err = capsys.readouterr().err
     assert code == 1 and err.startswith("error: ") and fragment in err, err
     assert not (tmp_path / "x.gif").exists()
+
+
+def test_a_character_of_3000_joints_is_refused_at_once(tmp_path, capsys):
+    """Not in the issue: a char_cfg.yaml listing 3,000 joints children first took 23 s to order (quadratic), then
+    printed every joint name in one 30 kB error line."""
+    import shutil
+
+    import yaml
+
+    from amateur_drawings.cli.main import format_error
+    from amateur_drawings.errors import AmateurDrawingsError
+    from amateur_drawings.sample_data import CHARACTERS_DIR
+
+    folder = tmp_path / "char"
+    shutil.copytree(CHARACTERS_DIR / "char2", folder)
+    tree = yaml.safe_load((folder / "char_cfg.yaml").read_text())
+    chain = [{"name": "root", "parent": None, "loc": [10, 10]}] + [
+        {"name": f"j{k}", "parent": "root" if k == 0 else f"j{k - 1}", "loc": [10, 10]} for k in range(3000)]
+    tree["skeleton"] = chain[::-1]
+    (folder / "char_cfg.yaml").write_text(yaml.safe_dump(tree))
+    code = main(["animate", "--character", str(folder), "--out", str(tmp_path / "x.gif"), "--max-frames", "2"])
+    err = capsys.readouterr().err
+    assert code == 1 and "char_cfg.yaml" in err and "3,001 joints" in err and "1,024" in err, err[:500]
+    long = format_error(AmateurDrawingsError("x.bvh: joints " + ", ".join(f"j{k}" for k in range(5000))))
+    assert len(long) < 2100 and "more characters" in long
