@@ -69,7 +69,7 @@ class PosePredictor:
         if metadata.get("input_format") != POSE_INPUT_FORMAT:
             raise ModelError(f"{source}: pose input_format {metadata.get('input_format')!r}, this toolkit feeds "
                              f"{POSE_INPUT_FORMAT!r}")
-        if list(metadata.get("keypoint_names", [])) != list(KEYPOINT_NAMES):
+        if metadata.get("keypoint_names") != list(KEYPOINT_NAMES):
             raise ModelError(f"{source}: keypoint_names {metadata.get('keypoint_names')} are not the 17 COCO "
                              "keypoints in COCO order")
         size = _vector(metadata, "input_size_wh", 2, source, positive=True)

@@ -97,8 +97,9 @@ def _pose_model(path, **changes) -> str:
                                                                 "normalization_std"),
     ({"heatmap_stride": "0"}, "heatmap_stride"), ({"heatmap_stride": "nan"}, "heatmap_stride"),
     ({"aspect_ratio_wh": "abc"}, "aspect_ratio_wh"), ({"normalization_mean": '["x", 0, 0]'}, "normalization_mean"),
+    ({"keypoint_names": "0"}, "keypoint_names"),  # found by bench/fuzz_parsers.py (TypeError before)
 ], ids=["flip-letters", "input-zero", "input-huge", "std-zero", "stride-zero", "stride-nan", "aspect-text",
-        "mean-text"])
+        "mean-text", "names-number"])
 def test_pose_metadata_values(tmp_path, changes, fragment):
     from amateur_drawings.inference.pose import PosePredictor
 
