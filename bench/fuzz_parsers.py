@@ -351,6 +351,7 @@ TARGETS: dict[str, Callable[[st.DataObject], None]] = {
 
 
 TRIED = [0]  # inputs of the batch in progress (a failing batch's count)
+STOP_AT = [math.inf]  # when a --minutes run ends (checked before each input)
 
 
 class _InputTimeout(Exception):
@@ -373,6 +374,8 @@ def run_target(name: str, examples: int, seed: int | None, input_timeout_s: floa
               suppress_health_check=list(HealthCheck), print_blob=True)
     @given(st.data())
     def fuzz(data):
+        if time.monotonic() > STOP_AT[0]:  # the run's time is up: the rest of the batch passes at once
+            return
         counts["inputs"] += 1
         TRIED[0] += 1
         signal.setitimer(signal.ITIMER_PROF, input_timeout_s)
@@ -416,6 +419,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in names:
             print(f"fuzzing {name}", flush=True)
             start, counts = time.monotonic(), {"inputs": 0, "errors": 0}
+            STOP_AT[0] = start + 60 * args.minutes if args.minutes is not None else math.inf
             while True:
                 try:
                     batch = run_target(name, args.examples, args.seed, args.input_timeout_s)
@@ -429,6 +433,8 @@ def main(argv: list[str] | None = None) -> int:
                     break
                 counts = {key: counts[key] + batch[key] for key in counts}
                 elapsed = time.monotonic() - start
+                if args.minutes is not None:
+                    print(f"  {name}: {counts['inputs']} inputs after {elapsed:.0f} s", flush=True)
                 if args.minutes is None or elapsed >= 60 * args.minutes:
                     break
             elapsed = time.monotonic() - start
