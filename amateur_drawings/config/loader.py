@@ -283,27 +283,21 @@ def merge_trees(base: Mapping, update: Mapping) -> dict:
 # --- Files ---------------------------------------------------------------------------------------------------
 
 
-def read_yaml_file(path: PathLike, loader: type = _YamlLoader) -> Any:
+def read_yaml_file(path: PathLike, loader: type = _YamlLoader, what: str = "file") -> Any:
     """The one way a YAML file is read: the data in ``path`` (the dialect and the alias limits above), or one
-    :class:`ConfigError` line naming the file."""
+    :class:`ConfigError` line naming the file (``what`` it is, in the messages)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
+        raise ConfigError(f"{path}: {what} not found") from None
     except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"{path}: cannot read the file: {error}") from None
+        raise ConfigError(f"{path}: cannot read {what}: {error}") from None
     return _parse_yaml(text, str(path), loader)
 
 
 def _read_yaml_mapping(path: Path, loader: type = _YamlLoader) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: config file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"{path}: cannot read config file: {error}") from None
-    data = _parse_yaml(text, str(path), loader)
+    data = read_yaml_file(path, loader, "config file")
     if data is None:  # an empty file is an empty config
         return {}
     if not isinstance(data, dict):
