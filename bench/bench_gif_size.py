@@ -1,4 +1,4 @@
-"""GIF size against quality: our encoder, the one before issue 24 (median-cut 64-colour palette), the reference's
+"""GIF size against quality: our encoder, the one before (median-cut 64-colour palette), the reference's
 writer and gifsicle, on the same rendered frames.
 
     python bench/bench_gif_size.py [--max-frames N]
@@ -7,7 +7,7 @@ Clips (the shipped real drawings): ``animate --character char1 --motion dab`` (i
 frames/s) and the reference's example scene ``--scene .../mvc/export_gif_example.yaml`` (char3, dab, 500 x 500 at the
 scene's 33.3 frames/s). Encoders, one run each, this process's CPU time for each:
 
-- ``before``: the palette before issue 24 (median cut, 64 colours, ``refine_steps=0``) through today's writer;
+- ``before``: the palette before issue 24's change (median cut, 64 colours, ``refine_steps=0``) through today's writer;
 - ``ours``: today's ``write_gif`` defaults (:data:`DEFAULT_COLOURS` colours, median cut refined by k-means);
 - ``reference writer``: AnimatedDrawings' ``GIFWriter`` (``controller/video_render_controller.py``): Pillow's
   ``save(save_all=True, disposal=2, loop=0)`` of the RGBA frames (one adaptive palette per frame);

@@ -133,6 +133,22 @@ class Clip:
     size_wh: tuple[int, int] = (0, 0)
 
 
+def pose(rigged: RiggedCharacter, motion: BvhMotion | Motion | str | os.PathLike, fps: float = DEFAULT_FPS,
+         projection: Projection | str = "twisted", facing: Facing = "auto",
+         retarget_config: str | os.PathLike | RetargetConfig | RetargetPlan | None = None,
+         max_frames: int | None = None, rig_rules: str | None = None) -> list[Retargeted]:
+    """The clip's poses, not drawn: ``motion`` retargeted onto ``rigged`` at ``fps``, one :class:`Retargeted` per
+    projection (two for "compare"). Options as :func:`animate`."""
+    loaded = load_motion(motion)
+    plan = plan_for_character(loaded.bvh, rigged.character.skeleton, retarget_config, loaded.settings)
+    prepared = prepare_motion(loaded.bvh, plan, loaded.settings)
+    indices = resample_indices(len(prepared.positions), prepared.frame_time_s, fps, max_frames)
+    modes = ["twisted", "single"] if projection == "compare" else [projection]
+    check_deformation(len(indices) * len(modes), rigged.mesh.num_vertices, "animate: the clip")
+    return [retarget(prepared, rigged.character.skeleton, mode, facing, indices, rig_rules)  # type: ignore[arg-type]
+            for mode in modes]
+
+
 def animate(
     rigged: RiggedCharacter,
     motion: BvhMotion | Motion | str | os.PathLike,
@@ -163,15 +179,9 @@ def animate(
     if not keep_frames and sinks is None:
         raise AnimationError("animate: keep_frames=False needs sinks (the frames would be lost)")
     check_options(fps, max_frames, max_size_px)
-    loaded = load_motion(motion)
-    plan = plan_for_character(loaded.bvh, rigged.character.skeleton, retarget_config, loaded.settings)
-    prepared = prepare_motion(loaded.bvh, plan, loaded.settings)
-    indices = resample_indices(len(prepared.positions), prepared.frame_time_s, fps, max_frames)
-    modes = ["twisted", "single"] if projection == "compare" else [projection]
-    check_deformation(len(indices) * len(modes), rigged.mesh.num_vertices, "animate: the clip")
+    results = pose(rigged, motion, fps, projection, facing, retarget_config, max_frames, rig_rules)
+    indices = np.arange(len(results[0].joint_positions))
     skeleton = rigged.character.skeleton
-    results = [retarget(prepared, skeleton, mode, facing, indices, rig_rules)  # type: ignore[arg-type]
-               for mode in modes]
     vertex_sets = [rigged.deform(result.joint_positions) for result in results]
     if camera not in ("auto", "fixed", "follow"):
         raise AnimationError(f"camera must be 'auto', 'fixed' or 'follow', got {camera!r}")
@@ -184,12 +194,12 @@ def animate(
         vertex_sets = [vertices - np.stack([result.joint_positions[:, root, 0] - result.joint_positions[0, root, 0],
                                             np.zeros(len(indices))], axis=1)[:, None, :]
                        for vertices, result in zip(vertex_sets, results)]
-    canvas = fit_canvas(vertex_sets, max_size_px=max_size_px // len(modes))
-    check_frame_size(canvas.width * len(modes), canvas.height, "animate: the output frame")
+    canvas = fit_canvas(vertex_sets, max_size_px=max_size_px // len(results))
+    check_frame_size(canvas.width * len(results), canvas.height, "animate: the output frame")
     if keep_frames:
-        check_frame_count(len(indices), canvas.width * len(modes), canvas.height, "animate: the kept clip")
+        check_frame_count(len(indices), canvas.width * len(results), canvas.height, "animate: the kept clip")
 
-    single = len(modes) == 1
+    single = len(results) == 1
     # Kept frames of one view share one block (one allocation: mapped in huge pages, instead of each fresh frame
     # faulted in 4 KB at a time while it is drawn); frames that are not kept are drawn into reused buffers.
     block = np.zeros((len(indices), canvas.height, canvas.width, 4), np.uint8) if single and keep_frames else None

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from amateur_drawings.animate.animation import DEFAULT_FPS, animate_to, rig_character
+from amateur_drawings.animate.animation import DEFAULT_FPS, animate_to, output_fps, pose, rig_character
 from amateur_drawings.animate.bvh import BvhMotion
 from amateur_drawings.animate.character import Character, load_character, save_character
 from amateur_drawings.animate.errors import AnimationError
@@ -75,28 +75,47 @@ def animate_character(
     rig_rules: str | None = None,
 ) -> AnimationResult:
     """Rig ``character``, animate it with ``motion`` (a built-in name, a BVH path or a parsed motion) and write
-    each of ``outputs`` (``.gif`` transparent, ``.mp4`` over ``background`` or white). Options as
+    each of ``outputs`` (``.gif`` transparent, ``.mp4`` over ``background`` or white, ``.glb`` the rigged model with
+    the motion: :mod:`amateur_drawings.animate.output.gltf`). Options as
     :func:`amateur_drawings.animate.animation.animate`; ``fps`` is lowered to a GIF's playable rate when any output
     is a GIF."""
     outputs = [Path(p) for p in outputs]
     if not outputs:
-        raise AnimationError("animate: give at least one output (.gif or .mp4)")
+        raise AnimationError("animate: give at least one output (.gif, .mp4 or .glb)")
     for out in outputs:
-        if out.suffix.lower() not in (".gif", ".mp4"):
-            raise AnimationError(f"{out}: output must end in .gif or .mp4")
+        if out.suffix.lower() not in (".gif", ".mp4", ".glb"):
+            raise AnimationError(f"{out}: output must end in .gif, .mp4 or .glb")
+    models = [out for out in outputs if out.suffix.lower() == ".glb"]
+    videos = [out for out in outputs if out not in models]
     timings = dict(timings_s or {})
     start = time.perf_counter()
     rigged = rig_character(character)
     timings["rig (mesh, ARAP set-up)"] = time.perf_counter() - start
-    clip, written = animate_to(rigged, motion, outputs, background, timings_s=timings, fps=fps,
-                               projection=projection, facing=facing, retarget_config=retarget_config,
-                               max_frames=max_frames, max_size_px=max_size_px, camera=camera, keep_frames=False,
-                               rig_rules=rig_rules)
-    first = clip.retargeted[0]
+    options = dict(projection=projection, facing=facing, retarget_config=retarget_config, max_frames=max_frames,
+                   rig_rules=rig_rules)
+    if videos:
+        clip, written = animate_to(rigged, motion, videos, background, timings_s=timings, fps=fps,
+                                   max_size_px=max_size_px, camera=camera, keep_frames=False, **options)
+        poses, fps_out, num_frames, size_wh, camera_used = (clip.retargeted, clip.fps, clip.num_frames,
+                                                            clip.size_wh, clip.camera)
+    else:  # a model only: the poses, not drawn
+        start = time.perf_counter()
+        fps = output_fps(models, fps)
+        poses, written = pose(rigged, motion, fps, **options), []
+        timings["retarget"] = time.perf_counter() - start
+        fps_out, num_frames, size_wh, camera_used = fps, len(poses[0].joint_positions), (0, 0), "none"
+    first = poses[0]
+    for out in models:
+        from amateur_drawings.animate.output.gltf import write_gltf  # pygltflib, only for a model
+
+        start = time.perf_counter()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        written.append(write_gltf(out, rigged, first.joint_positions, fps_out, first.draw_order[0]))
+        timings["write glb"] = timings.get("write glb", 0.0) + time.perf_counter() - start
     return AnimationResult(
-        outputs=written, timings_s=timings, frames=clip.num_frames, fps=clip.fps,
-        size_wh=(int(clip.size_wh[0]), int(clip.size_wh[1])), vertices=rigged.mesh.num_vertices,
-        planes=dict(first.planes), facing=str(first.facing), camera=clip.camera, character=character,
+        outputs=written, timings_s=timings, frames=num_frames, fps=fps_out,
+        size_wh=(int(size_wh[0]), int(size_wh[1])), vertices=rigged.mesh.num_vertices,
+        planes=dict(first.planes), facing=str(first.facing), camera=camera_used, character=character,
         extra={"rig_rules": first.rig_rules, "retarget": first.retarget},
     )
 

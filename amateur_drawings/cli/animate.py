@@ -47,7 +47,8 @@ def register(subparsers) -> None:
     parser.add_argument("--retarget", metavar="YAML",
                         help="retarget config, ours or AnimatedDrawings' (default: shipped or derived from names)")
     parser.add_argument("--out", action="append", metavar="FILE",
-                        help="output .gif or .mp4; repeat for both (default: MOTION.gif)")
+                        help="output .gif, .mp4 or .glb (the rigged, textured model with the motion, glTF 2.0); repeat "
+                             "for several (default: MOTION.gif)")
     parser.add_argument("--projection", choices=["twisted", "single", "compare"], default="twisted",
                         help="twisted perspective (default), one PCA plane, or both side by side")
     parser.add_argument("--facing", choices=["auto", "left", "right"], default="auto",
