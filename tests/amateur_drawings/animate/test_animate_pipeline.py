@@ -187,5 +187,5 @@ def test_animate_photo_and_character_folder_in_one_call(photo, tmp_path, sample_
     again = animate_character_folder(sample_data_dir / "characters" / "char3", "zombie", [tmp_path / "b.gif"],
                                      max_frames=2, max_size_px=120)
     assert again.outputs == [tmp_path / "b.gif"] and again.planes["legs"] == "sagittal"
-    with pytest.raises(AnimationError, match="must end in .gif or .mp4"):
+    with pytest.raises(AnimationError, match="must end in .gif, .mp4 or .glb"):
         animate_character_folder(sample_data_dir / "characters" / "char3", "zombie", [tmp_path / "b.avi"])
