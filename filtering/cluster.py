@@ -35,13 +35,14 @@ def train_kmeans(embeddings: np.ndarray, num_clusters: int, iterations: int = 20
 
     Trains on ``min(N, num_clusters * max_points_per_centroid)`` points drawn with ``seed``.
     """
-    embeddings = np.ascontiguousarray(embeddings, dtype=np.float32)
     count, dim = embeddings.shape
     if count < num_clusters:
         raise ValueError(f"k-means: {count} points cannot make {num_clusters} clusters")
     sample_size = min(count, num_clusters * max_points_per_centroid)
     rng = np.random.default_rng(seed)
+    # Only the sample is read (``embeddings`` may be memory-mapped).
     sample = embeddings if sample_size == count else embeddings[np.sort(rng.choice(count, sample_size, False))]
+    sample = np.ascontiguousarray(sample, dtype=np.float32)
     kmeans = faiss.Kmeans(dim, num_clusters, niter=iterations, nredo=redo, seed=seed, verbose=False,
                           # We already subsampled: stop faiss from doing it again (and from warning about it).
                           max_points_per_centroid=-(-sample_size // num_clusters) + 1, min_points_per_centroid=1)

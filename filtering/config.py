@@ -175,6 +175,23 @@ CALIBRATED_RULE: tuple[dict[str, float], ...] = (
     {"same_file_min": 1.0}, {"matches_min": 15.0}, {"matches_min": 8.0, "phash_max": 8.0})
 
 
+class CandidateSearchConfig(StrictModel):
+    """How ``dedup.method: signals`` finds each row's nearest rows by hash and by embedding
+    (:func:`filtering.dedup.candidate_search_plan`; the parameters used are recorded in ``dedup/groups.json``)."""
+
+    #: ``exact``: flat indexes, every row against every row (quadratic). ``ivf``: faiss IVF indexes (``lists``
+    #: inverted lists, ``probes`` of them searched). ``auto``: ``ivf`` from ``ivf_from_rows`` rows on, else exact.
+    method: Literal["auto", "exact", "ivf"] = "auto"
+    #: The switch of ``auto`` (:data:`filtering.dedup.ANN_FROM_ROWS`, where IVF becomes cheaper than flat).
+    ivf_from_rows: int = Field(default=20_000, ge=1)
+    #: None: ``4 * sqrt(rows)``.
+    lists: int | None = Field(default=None, ge=1)
+    #: Chosen on the recall-against-exact curve of ``bench/bench_curation_scale.py`` (>= 0.99 of the exact
+    #: search's true pairs).
+    probes: int = Field(default=16, ge=1)
+    seed: int = 0
+
+
 class DedupConfig(StrictModel):
     #: ``signals`` (default): candidate pairs from file hashes, tolerant perceptual hashes and the embedding, each
     #: decided by ``rule`` over the joined pair features (:data:`filtering.dedup.PAIR_FEATURES`: identical bytes,
@@ -184,6 +201,7 @@ class DedupConfig(StrictModel):
     method: Literal["signals", "clusters", "ivf", "exact"] = "signals"
     #: ``signals``: each row's nearest rows per hash and per query variant (and by embedding) that are verified.
     candidate_neighbours: int = Field(default=2, ge=1)
+    candidate_search: CandidateSearchConfig = CandidateSearchConfig()
     rule: list[dict[str, float]] = Field(default_factory=lambda: [dict(c) for c in CALIBRATED_RULE])
 
     @field_validator("rule")

@@ -66,17 +66,51 @@ def pairs_ivf(embeddings: np.ndarray, rows: np.ndarray, threshold: float, lists:
               batch_size: int = 16384, seed: int = 0, with_nearest: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Approximate pairs with an IVF index (trained on at most ``256 * lists`` points, drawn with ``seed``)."""
     points = np.ascontiguousarray(embeddings[rows], dtype=np.float32)
-    lists = max(1, min(lists, len(points) // 4))
-    quantizer = faiss.IndexFlatL2(points.shape[1])
-    index = faiss.IndexIVFFlat(quantizer, points.shape[1], lists, faiss.METRIC_L2)
-    sample_size = min(len(points), 256 * lists)
-    sample = points if sample_size == len(points) else points[
-        np.sort(np.random.default_rng(seed).choice(len(points), sample_size, False))]
-    index.cp.max_points_per_centroid = -(-sample_size // lists) + 1  # we subsampled; faiss must not again
-    index.train(sample)
+    index = ivf_index(points, lists, probes, seed)
     index.add(points)
-    index.nprobe = min(probes, lists)
     return _search_all(index, points, rows, threshold, batch_size, with_nearest)
+
+
+def _ivf_sample(count: int, lists: int, seed: int, per_list: int = 256) -> np.ndarray:
+    """The rows an IVF quantizer trains on: at most ``per_list * lists``, drawn with ``seed`` (faiss would otherwise
+    subsample by itself, silently)."""
+    size = min(count, per_list * lists)
+    return np.arange(count) if size == count else np.sort(np.random.default_rng(seed).choice(count, size, False))
+
+
+def ivf_index(points: np.ndarray, lists: int, probes: int, seed: int = 0, pca_dims: int | None = None,
+              train_per_list: int = 256, iterations: int = 10) -> faiss.Index:
+    """An empty, trained L2 ``IndexIVFFlat`` of ``min(lists, N // 4)`` lists searching ``probes`` of them, trained
+    on at most ``train_per_list`` points a list (``iterations`` of k-means); with ``pca_dims`` (below the points'
+    dimension) the vectors are first projected on their first principal components (a PCA trained on the same
+    points), which the lists then hold instead of the full vectors."""
+    lists = max(1, min(lists, len(points) // 4))
+    dim = points.shape[1]
+    reduced = pca_dims if pca_dims and pca_dims < dim else None
+    ivf = faiss.IndexIVFFlat(faiss.IndexFlatL2(reduced or dim), reduced or dim, lists, faiss.METRIC_L2)
+    sample = _ivf_sample(len(points), lists, seed, train_per_list)
+    ivf.cp.max_points_per_centroid = -(-len(sample) // lists) + 1  # we subsampled; faiss must not again
+    ivf.cp.niter = iterations
+    ivf.cp.seed = seed
+    ivf.nprobe = min(probes, lists)
+    index = faiss.IndexPreTransform(faiss.PCAMatrix(dim, reduced), ivf) if reduced else ivf
+    index.train(np.ascontiguousarray(points[sample], dtype=np.float32))
+    return index
+
+
+def binary_ivf_index(codes: np.ndarray, lists: int, probes: int, seed: int = 0, train_per_list: int = 256,
+                     iterations: int = 10) -> faiss.IndexBinaryIVF:
+    """The same for ``(N, bytes)`` uint8 binary codes (Hamming distance): an empty, trained ``IndexBinaryIVF``."""
+    lists = max(1, min(lists, len(codes) // 4))
+    bits = codes.shape[1] * 8
+    index = faiss.IndexBinaryIVF(faiss.IndexBinaryFlat(bits), bits, lists)
+    sample = _ivf_sample(len(codes), lists, seed, train_per_list)
+    index.cp.max_points_per_centroid = -(-len(sample) // lists) + 1
+    index.cp.niter = iterations
+    index.cp.seed = seed
+    index.train(np.ascontiguousarray(codes[sample]))
+    index.nprobe = min(probes, lists)
+    return index
 
 
 def _search_all(index: faiss.Index, points: np.ndarray, rows: np.ndarray, threshold: float,
@@ -277,13 +311,71 @@ def write_pairs(path: str | os.PathLike, pairs: np.ndarray) -> Path:
 PAIR_FEATURES = ("same_file", "phash", "ink_phash", "matches", "embedding", "whole_embedding")
 
 
+#: ``candidate_search.method: auto`` (:class:`filtering.config.CandidateSearchConfig`) switches from flat (exact)
+#: indexes to IVF ones at this many rows: where the flat search's quadratic cost passes the IVF's training and
+#: the recall of IVF at the default probes is measured >= 0.99 of exact (``bench/bench_curation_scale.py``).
+ANN_FROM_ROWS = 20_000
+
+
+def candidate_search_plan(num_rows: int, method: str = "auto", from_rows: int = ANN_FROM_ROWS,
+                          lists: int | None = None, probes: int = 16, seed: int = 0, pca_dims: int = 128,
+                          train_per_list: int = 64, iterations: int = 10) -> dict:
+    """The index parameters :func:`candidate_pairs` uses for ``num_rows`` rows (recorded in the run):
+    ``{"method": "exact"}``, or ``ivf`` with its ``lists`` (default ``4 * sqrt(N)``, at most ``N / 39``), ``probes``, ``seed``, the PCA
+    the embeddings are searched in (``pca_dims``; hashes are searched as they are) and the quantizer's training
+    (``train_per_list`` points a list, ``iterations`` of k-means): see :func:`ivf_index`."""
+    if method == "exact" or (method == "auto" and num_rows < from_rows):
+        return {"method": "exact", "rows": int(num_rows), "ivf_from_rows": int(from_rows)}
+    if method not in ("auto", "ivf"):
+        raise ValueError(f"unknown candidate search {method!r}")
+    # 4 sqrt(N) lists, at least 39 points each (fewer and faiss's k-means warns)
+    lists = lists or max(1, min(int(round(4 * np.sqrt(num_rows))), num_rows // 39))
+    return {"method": "ivf", "rows": int(num_rows), "ivf_from_rows": int(from_rows), "lists": int(lists),
+            "probes": int(min(probes, lists)), "seed": int(seed), "pca_dims": int(pca_dims),
+            "train_per_list": int(train_per_list), "train_points_max": int(train_per_list * lists),
+            "kmeans_iterations": int(iterations)}
+
+
+def nearest(base: np.ndarray, queries: np.ndarray, k: int, plan: dict, binary: bool,
+            batch_size: int = 16384) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q, k)`` distances (Hamming, or squared L2 as faiss gives them) and int64 positions in ``base`` of each
+    query's ``k`` nearest (-1 where fewer), by Hamming distance (``binary``: uint8 codes) or L2; flat or IVF by
+    ``plan``. Base and queries are read ``batch_size`` rows at a time (they may be memory-mapped)."""
+    if plan["method"] == "ivf":
+        if binary:
+            index = binary_ivf_index(base, plan["lists"], plan["probes"], plan["seed"], plan["train_per_list"],
+                                     plan["kmeans_iterations"])
+        else:
+            index = ivf_index(base, plan["lists"], plan["probes"], plan["seed"], plan["pca_dims"],
+                              plan["train_per_list"], plan["kmeans_iterations"])
+    else:
+        index = faiss.IndexBinaryFlat(base.shape[1] * 8) if binary else faiss.IndexFlatL2(base.shape[1])
+    cast = (lambda a: np.ascontiguousarray(a)) if binary else (lambda a: np.ascontiguousarray(a, dtype=np.float32))
+    for start in range(0, len(base), batch_size):
+        index.add(cast(base[start:start + batch_size]))
+    found = [index.search(cast(queries[start:start + batch_size]), k) for start in range(0, len(queries), batch_size)]
+    if not found:
+        return np.zeros((0, k), np.float32), np.zeros((0, k), np.int64)
+    return (np.concatenate([d for d, _ in found]).astype(np.float32),
+            np.concatenate([i for _, i in found]).astype(np.int64))
+
+
+def rows_of(array: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``array[rows]``, without a copy when ``rows`` is every row in order (a memory-mapped array stays on disk)."""
+    if len(rows) == len(array) and np.array_equal(rows, np.arange(len(array))):
+        return array
+    return array[rows]
+
+
 def candidate_pairs(signals: dict[str, np.ndarray], sha256: list[str | None], rows: np.ndarray, neighbours: int,
-                    embeddings: np.ndarray | None = None, whole_embeddings: np.ndarray | None = None) -> np.ndarray:
+                    embeddings: np.ndarray | None = None, whole_embeddings: np.ndarray | None = None,
+                    plan: dict | None = None) -> np.ndarray:
     """``(P, 2)`` int64 row pairs (``i < j``) worth verifying among ``rows``: identical files, and each row's
     ``neighbours`` nearest by tolerant pHash, by tolerant ink pHash (faiss binary indexes, queried with each
     image's hash and its rotated/cropped variants) and, when given, by box-crop and by whole-image embedding
-    (flat L2 indexes)."""
+    (L2 indexes); the indexes flat (exact) or IVF by ``plan`` (:func:`candidate_search_plan`; default exact)."""
     rows = np.sort(np.asarray(rows, np.int64))
+    plan = plan or {"method": "exact"}
     found = []
     by_hash: dict[str, list[int]] = {}
     for row in rows:
@@ -296,18 +388,15 @@ def candidate_pairs(signals: dict[str, np.ndarray], sha256: list[str | None], ro
             found.append(np.stack([members[i], members[j]], 1))
     k = min(neighbours + 1, len(rows))
     for base, variants in (("phash", "phash_variants"), ("ink_phash", "ink_variants")):
-        index = faiss.IndexBinaryFlat(64)
-        index.add(np.ascontiguousarray(signals[base][rows]))
-        queries = np.concatenate([signals[base][rows][:, None], signals[variants][rows]], axis=1)
+        codes = np.asarray(signals[base][rows])
+        queries = np.concatenate([codes[:, None], np.asarray(signals[variants][rows])], axis=1)
         per_query = queries.shape[1]
-        _, ids = index.search(np.ascontiguousarray(queries.reshape(-1, 8)), k)
+        _, ids = nearest(codes, queries.reshape(-1, codes.shape[1]), k, plan, binary=True)
         owner = np.repeat(rows, per_query * k)
         found.append(np.stack([owner, rows[np.maximum(ids.reshape(-1), 0)]], 1)[ids.reshape(-1) >= 0])
     for space in (e for e in (embeddings, whole_embeddings) if e is not None):
-        index = faiss.IndexFlatL2(space.shape[1])
-        points = np.ascontiguousarray(space[rows], dtype=np.float32)
-        index.add(points)
-        _, ids = index.search(points, k)
+        points = rows_of(space, rows)
+        _, ids = nearest(points, points, k, plan, binary=False)
         owner = np.repeat(rows, k)
         found.append(np.stack([owner, rows[np.maximum(ids.reshape(-1), 0)]], 1)[ids.reshape(-1) >= 0])
     pairs = np.concatenate(found) if found else np.zeros((0, 2), np.int64)

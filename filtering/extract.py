@@ -6,6 +6,9 @@ Layout of ``out_dir``:
   second run with anything different is refused rather than mixing shards;
 - ``shard_NNNNN.npy`` ``(n, D)`` float32 and ``shard_NNNNN.json`` (the rows in it, image sizes, failures): shard
   ``k`` covers items ``k * shard_size ..``; shards on disk are skipped, so a killed run resumes;
+- ``embeddings.npy`` ``(N, D)`` float32: every shard's rows in order, joined once all shards exist (a shard at a
+  time, then the shards' arrays are deleted; their records stay); :func:`load_embeddings` memory-maps it, so the
+  stages after read the rows they index, not the whole array;
 - ``manifest.json``: one entry per embedded item in array order (``index``, the item, ``width``, ``height``),
   the failures (unreadable images, reported and skipped), and the facts above. :func:`load_embeddings` reads it.
 
@@ -38,6 +41,7 @@ logger = logging.getLogger(__name__)
 
 META_FILE = "extract.json"
 MANIFEST_FILE = "manifest.json"
+ARRAY_FILE = "embeddings.npy"
 
 
 def load_embedding_model(path: str | os.PathLike) -> tuple[torch.nn.Module, dict]:
@@ -144,6 +148,8 @@ def extract_embeddings(model_path: str | os.PathLike, images_dir: str | os.PathL
             "bbox_margin": config.bbox_margin, "shard_size": config.shard_size, "num_items": len(items),
             "items_digest": items_digest, "images_dir": str(images_dir)}
     _check_meta(out_dir, meta)
+    if (out_dir / MANIFEST_FILE).exists() and (out_dir / ARRAY_FILE).exists():
+        return out_dir / MANIFEST_FILE  # done before with these settings (checked above)
     rank, world = int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))
     num_shards = max(1, -(-len(items) // config.shard_size))
     mine = [k for k in range(num_shards) if k % world == rank]
@@ -172,6 +178,8 @@ def extract_embeddings(model_path: str | os.PathLike, images_dir: str | os.PathL
 
 
 def write_manifest(out_dir: Path, items: list[Item], meta: dict, num_shards: int) -> Path:
+    """The shards' rows as one memory-mappable ``embeddings.npy`` (copied a shard at a time, then the shards' arrays
+    deleted; their records stay) and ``manifest.json``, written last."""
     entries, failures, index = [], [], 0
     for shard in range(num_shards):
         with open(_shard_paths(out_dir, shard)[1], encoding="utf-8") as handle:
@@ -181,25 +189,45 @@ def write_manifest(out_dir: Path, items: list[Item], meta: dict, num_shards: int
             entries.append({"index": index, "shard": shard, "offset": offset, **items[row].to_dict(),
                             "width": width, "height": height})
             index += 1
+    with atomic_path(out_dir / ARRAY_FILE) as tmp:
+        target = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.float32, shape=(len(entries), meta["feature_dim"]))
+        start = 0
+        for shard in range(num_shards):
+            array = np.load(_shard_paths(out_dir, shard)[0], mmap_mode="r")
+            if array.size:
+                if array.shape[1] != meta["feature_dim"]:
+                    raise ConfigError(f"{_shard_paths(out_dir, shard)[0]}: {array.shape[1]} features, the model "
+                                      f"gives {meta['feature_dim']}; delete {out_dir} and extract again")
+                target[start:start + len(array)] = array
+                start += len(array)
+        target.flush()
+        del target
     manifest = {**meta, "num_shards": num_shards, "num_embedded": len(entries), "num_failed": len(failures),
                 "entries": entries, "failures": failures}
     digest = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16]
     manifest["embedding_id"] = digest
-    return atomic_write_json(out_dir / MANIFEST_FILE, manifest)
+    path = atomic_write_json(out_dir / MANIFEST_FILE, manifest)
+    for shard in range(num_shards):
+        _shard_paths(out_dir, shard)[0].unlink(missing_ok=True)  # embeddings.npy holds them now
+    return path
 
 
 def load_embeddings(out_dir: str | os.PathLike) -> tuple[np.ndarray, dict]:
-    """``(N, D)`` float32 embeddings in manifest order and the manifest (``entries[i]`` describes row ``i``)."""
+    """``(N, D)`` float32 embeddings in manifest order, memory-mapped read-only (rows are read from disk as they are
+    indexed), and the manifest (``entries[i]`` describes row ``i``)."""
     out_dir = Path(out_dir)
     path = out_dir / MANIFEST_FILE
     if not path.exists():
         raise ConfigError(f"{path}: no embedding manifest; run `amateur-drawings filter embed` first")
     with open(path, encoding="utf-8") as handle:
         manifest = json.load(handle)
-    arrays = [np.load(_shard_paths(out_dir, k)[0]) for k in range(manifest["num_shards"])]
-    arrays = [a for a in arrays if a.size]
-    array = np.concatenate(arrays) if arrays else np.zeros((0, manifest["feature_dim"]), np.float32)
+    if (out_dir / ARRAY_FILE).exists():
+        array = np.load(out_dir / ARRAY_FILE, mmap_mode="r")
+    else:  # a folder written before the shards were joined into one file
+        arrays = [np.load(_shard_paths(out_dir, k)[0]) for k in range(manifest["num_shards"])]
+        arrays = [a for a in arrays if a.size]
+        array = np.concatenate(arrays) if arrays else np.zeros((0, manifest["feature_dim"]), np.float32)
     if array.shape[0] != manifest["num_embedded"]:
-        raise ConfigError(f"{out_dir}: shards hold {array.shape[0]} rows but the manifest lists "
+        raise ConfigError(f"{out_dir}: the embeddings hold {array.shape[0]} rows but the manifest lists "
                           f"{manifest['num_embedded']}")
-    return np.ascontiguousarray(array, dtype=np.float32), manifest
+    return array, manifest

@@ -89,14 +89,13 @@ def whole_image_embeddings(config: FilterRunConfig, embeddings: np.ndarray, mani
     return whole
 
 
-def relative_scale(embeddings: np.ndarray | None, rows: np.ndarray) -> float | None:
-    """Otsu's split of the nearest-neighbour distances among ``rows``: the unit of an embedding pair feature."""
+def relative_scale(embeddings: np.ndarray | None, rows: np.ndarray, plan: dict | None = None) -> float | None:
+    """Otsu's split of the nearest-neighbour distances among ``rows``: the unit of an embedding pair feature (the
+    neighbours found as the candidate search finds them, ``plan``)."""
     if embeddings is None or len(rows) <= 2:
         return None
-    index = faiss.IndexFlatL2(embeddings.shape[1])
-    points = np.ascontiguousarray(embeddings[rows], dtype=np.float32)
-    index.add(points)
-    squared, _ = index.search(points, 2)
+    points = duplicates.rows_of(embeddings, np.asarray(rows, np.int64))
+    squared, _ = duplicates.nearest(points, points, 2, plan or {"method": "exact"}, binary=False)
     nearest = np.sqrt(np.maximum(squared[:, 1], 0))
     nearest = nearest[np.isfinite(nearest) & (nearest > 0)]
     return duplicates.otsu_threshold(nearest) if len(nearest) >= 2 else None
@@ -104,11 +103,15 @@ def relative_scale(embeddings: np.ndarray | None, rows: np.ndarray) -> float | N
 
 def dedup_pair_features(config: FilterRunConfig, embeddings: np.ndarray, manifest: dict, rows: np.ndarray,
                         record: dict, signals: dict[str, np.ndarray]) -> tuple[np.ndarray, dict, dict]:
-    """Candidate pairs among ``rows``, their joined features and the embedding scales used."""
+    """Candidate pairs among ``rows``, their joined features and the embedding scales and candidate search used."""
     whole = whole_image_embeddings(config, embeddings, manifest)
-    scales = {"embedding": relative_scale(embeddings, rows), "whole_embedding": relative_scale(whole, rows)}
+    search = config.dedup.candidate_search
+    plan = duplicates.candidate_search_plan(len(rows), search.method, search.ivf_from_rows, search.lists,
+                                            search.probes, search.seed)
+    scales = {"embedding": relative_scale(embeddings, rows, plan), "whole_embedding": relative_scale(whole, rows, plan),
+              "candidate_search": plan}
     candidates = duplicates.candidate_pairs(signals, record["sha256"], rows, config.dedup.candidate_neighbours,
-                                            embeddings, whole)
+                                            embeddings, whole, plan)
     features = duplicates.pair_features(signals, record["sha256"], candidates, embeddings, scales["embedding"],
                                         whole, scales["whole_embedding"])
     return candidates, features, scales
@@ -321,7 +324,7 @@ def _dedup_by_signals(config: FilterRunConfig, embeddings: np.ndarray, manifest:
             nearest_hash[position[int(r)]] = min(nearest_hash[position[int(r)]], distance)
     return {"pairs": pairs, "groups": [m for _, m in groups], "kept": kept, "removed": removed,
             "retained": np.setdiff1d(rows, removed), "nearest": nearest_hash, "embedding_scale": scale,
-            "whole_embedding_scale": scales["whole_embedding"],
+            "whole_embedding_scale": scales["whole_embedding"], "candidate_search": scales["candidate_search"],
             "num_candidates": int(len(candidates)), "candidates": candidates, "features": features}
 
 
@@ -382,6 +385,7 @@ def stage_dedup(config: FilterRunConfig) -> dict:
         facts.update(rule=config.dedup.rule, candidate_neighbours=config.dedup.candidate_neighbours,
                      num_candidates=result["num_candidates"], embedding_scale=result["embedding_scale"],
                      whole_embedding_scale=result["whole_embedding_scale"],
+                     candidate_search=result["candidate_search"],
                      grouping="leader: every member a duplicate of the kept, best copy")
     else:
         facts.update(threshold=threshold, threshold_rule=config.dedup.threshold_rule, calibration=calibration,
