@@ -182,7 +182,8 @@ class CandidateSearchConfig(StrictModel):
     #: ``exact``: flat indexes, every row against every row (quadratic). ``ivf``: faiss IVF indexes (``lists``
     #: inverted lists, ``probes`` of them searched). ``auto``: ``ivf`` from ``ivf_from_rows`` rows on, else exact.
     method: Literal["auto", "exact", "ivf"] = "auto"
-    #: The switch of ``auto`` (:data:`filtering.dedup.ANN_FROM_ROWS`, where IVF becomes cheaper than flat).
+    #: The switch of ``auto``: from here on the flat search's quadratic cost passes IVF's training and IVF at the
+    #: default probes finds >= 0.99 of the exact search's true pairs (``bench/bench_curation_scale.py``).
     ivf_from_rows: int = Field(default=20_000, ge=1)
     #: None: ``4 * sqrt(rows)``.
     lists: int | None = Field(default=None, ge=1)

@@ -311,17 +311,12 @@ def write_pairs(path: str | os.PathLike, pairs: np.ndarray) -> Path:
 PAIR_FEATURES = ("same_file", "phash", "ink_phash", "matches", "embedding", "whole_embedding")
 
 
-#: ``candidate_search.method: auto`` (:class:`filtering.config.CandidateSearchConfig`) switches from flat (exact)
-#: indexes to IVF ones at this many rows: where the flat search's quadratic cost passes the IVF's training and
-#: the recall of IVF at the default probes is measured >= 0.99 of exact (``bench/bench_curation_scale.py``).
-ANN_FROM_ROWS = 20_000
-
-
-def candidate_search_plan(num_rows: int, method: str = "auto", from_rows: int = ANN_FROM_ROWS,
+def candidate_search_plan(num_rows: int, method: str, from_rows: int,
                           lists: int | None = None, probes: int = 16, seed: int = 0, pca_dims: int = 128,
                           train_per_list: int = 64, iterations: int = 10) -> dict:
-    """The index parameters :func:`candidate_pairs` uses for ``num_rows`` rows (recorded in the run):
-    ``{"method": "exact"}``, or ``ivf`` with its ``lists`` (default ``4 * sqrt(N)``, at most ``N / 39``), ``probes``, ``seed``, the PCA
+    """The index parameters :func:`candidate_pairs` uses for ``num_rows`` rows (recorded in the run), by
+    :class:`filtering.config.CandidateSearchConfig`: ``{"method": "exact"}`` (``method`` exact, or auto below
+    ``from_rows``), or ``ivf`` with its ``lists`` (default ``4 * sqrt(N)``, at most ``N / 39``), ``probes``, ``seed``, the PCA
     the embeddings are searched in (``pca_dims``; hashes are searched as they are) and the quantizer's training
     (``train_per_list`` points a list, ``iterations`` of k-means): see :func:`ivf_index`."""
     if method == "exact" or (method == "auto" and num_rows < from_rows):

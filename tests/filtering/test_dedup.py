@@ -91,3 +91,30 @@ def test_calibrated_threshold_separates_planted_duplicates_when_everything_is_cl
     assert percentile["threshold"] == pytest.approx(np.percentile(everything["nearest"], 5.0))
     with pytest.raises(ValueError, match="unknown threshold rule"):
         calibrate_threshold(everything["nearest"], "median")
+
+
+def test_ivf_candidate_search_finds_the_exact_search_pairs_and_says_how():
+    """Planted near-copies among 4,000 uploads (embeddings a little apart, hashes a few bits apart): the IVF search
+    (PCA, inverted lists) finds the pairs the exact one finds, with the parameters it was given."""
+    from filtering.dedup import candidate_pairs, candidate_search_plan
+
+    rng = np.random.default_rng(4)
+    count, copies = 4000, 200
+    embeddings = rng.normal(size=(count, 256)).astype(np.float32)
+    embeddings[count - copies:] = embeddings[:copies] + rng.normal(0, 0.05, (copies, 256)).astype(np.float32)
+    embeddings /= np.linalg.norm(embeddings, axis=1, keepdims=True)
+    codes = rng.integers(0, 256, (count, 8), dtype=np.uint8)
+    flips = np.packbits(rng.random((copies, 64)) < 0.04, axis=1)
+    codes[count - copies:] = codes[:copies] ^ flips
+    signals = {"phash": codes, "ink_phash": codes[:, ::-1].copy(),
+               "phash_variants": codes[:, None].repeat(2, 1), "ink_variants": codes[:, None, ::-1].repeat(2, 1)}
+    rows = np.arange(count)
+    planted = {(i, count - copies + i) for i in range(copies)}
+    exact = candidate_search_plan(count, "auto", 20_000)
+    plan = candidate_search_plan(count, "auto", 1_000, probes=8)
+    assert exact["method"] == "exact" and plan["method"] == "ivf" and plan["lists"] == min(253, count // 39)
+    assert plan["probes"] == 8 and plan["pca_dims"] == 128
+    found = {name: {tuple(p) for p in candidate_pairs(signals, [None] * count, rows, 2, embeddings, None, p).tolist()}
+             for name, p in (("exact", exact), ("ivf", plan))}
+    assert planted <= found["exact"]
+    assert len(planted & found["ivf"]) >= 0.99 * len(planted)

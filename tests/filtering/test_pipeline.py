@@ -34,7 +34,11 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
     boxes, manifest = load_embeddings(work / "embed" / "features")
     whole = pipeline.whole_image_embeddings(config, boxes, manifest)
     assert whole is not None and whole.shape == boxes.shape and not np.allclose(whole, boxes)
-    assert json.loads((work / "dedup" / "groups.json").read_text())["whole_embedding_scale"] > 0
+    groups = json.loads((work / "dedup" / "groups.json").read_text())
+    assert groups["whole_embedding_scale"] > 0
+    assert groups["candidate_search"] == {"method": "exact", "rows": groups["candidate_search"]["rows"],
+                                          "ivf_from_rows": 20_000}  # recorded; 22 rows are far below the switch
+    assert isinstance(boxes, np.memmap)  # embed/features/embeddings.npy, read as it is indexed
     from filtering.calibrate import COPY_WEIGHT_GRID, calibrate_copy_weights
 
     copies = calibrate_copy_weights(config)  # the kept-copy weights' grid search on this stream's true groups

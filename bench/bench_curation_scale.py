@@ -1,0 +1,424 @@
+"""How curation's cost grows with the number of uploads: per stage wall time, CPU time, images/s and peak memory
+on synthetic upload streams, the candidate search's recall against exact at larger N, and a projection to the
+paper's 1.7M uploads.
+
+Part 1, end to end (``--sizes``, default 1000,3000): the README's curation (``configs/filter/stream_cpu.yaml``) on a
+synthetic upload stream of each size (written once and cached under ``bench/_data/``), each stage in a fresh
+process so that its peak resident memory is its own (``os.wait4``'s ``ru_maxrss``):
+
+- embedding extraction (box crops and whole images; the shipped config trains 0 steps), decode + signals (hashes,
+  ORB, statistics), clustering (k-means), cluster gallery (a review page), cluster decisions + out-of-domain scores
+  + image page, candidate search (:func:`filtering.dedup.candidate_pairs`, alone), pair verification + grouping
+  (``stage_dedup`` minus the candidate search it repeats), review pages, report.
+
+Part 2, candidate search only (``--search-sizes``, default 10000,30000,100000): the largest part-1 run's stored
+embeddings (box crop and whole image, 2048-d each) and hashes, with distractor rows added up to N (each a random
+stored row moved far from it: Gaussian noise of twice the rows' median nearest-neighbour distance on the
+embeddings, 20 of 64 bits flipped in every hash), so that the true pairs are the stream's. For each N: the exact
+(flat) search and IVF at several ``probes``; recall = the share of the exact search's true candidate pairs (pairs
+of one drawing's uploads) that IVF also finds. Exact's time at large N is measured on a sample of queries and
+scaled by the number of queries (a flat search costs the same per query).
+
+Part 3: a fit of ``time = a * N^b`` per stage and the projection to 1.7M uploads on these 2 cores and on 64 (the
+per-shard stages divided by the cores, 32 times these; the pages and report not), memory per stage likewise.
+
+    python bench/bench_curation_scale.py [--sizes 1000,3000] [--search-sizes 10000,30000,100000] [--seed 11]
+
+Writes ``bench/_data/scale/results.json`` and ``scale.png`` (log-log time against N).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "bench" / "_data"
+CONFIG = ROOT / "configs" / "filter" / "stream_cpu.yaml"
+PAPER_UPLOADS = 1_700_000
+STAGES = ("embedding extraction", "decode + signals", "clustering", "cluster gallery",
+          "cluster decisions + image page", "candidate search", "pair verification", "review pages", "report")
+PER_SHARD = ("embedding extraction", "decode + signals", "pair verification")  # spread over workers
+PARALLEL = ("clustering", "candidate search", "cluster decisions + image page")  # faiss / BLAS threads
+
+
+def _config(stream: Path, work: Path, extra: list[str]):
+    from amateur_drawings.config import load_config
+    from filtering.config import FilterRunConfig
+
+    overrides = [f"input.images_dir={stream}", f"input.coco_file={stream / 'annotations.json'}",
+                 f"input.truth_file={stream / 'truth.json'}", f"work_dir={work}", *extra]
+    return load_config(CONFIG, FilterRunConfig, overrides).model
+
+
+def run_stage(name: str, config) -> dict:
+    """One stage, in this (fresh) process; returns facts worth printing."""
+    from filtering import cluster as clustering
+    from filtering import dedup as duplicates
+    from filtering import pipeline
+    from filtering.extract import load_embeddings
+    from filtering.report import write_report
+
+    paths = pipeline.Paths(config.work_dir)
+    if name == "embedding extraction":
+        pipeline.stage_embed(config, progress=False)
+    elif name == "decode + signals":
+        pipeline.stage_signals(config, progress=False)
+    elif name == "clustering":
+        embeddings, manifest = load_embeddings(paths.features)
+        record = clustering.cluster_embeddings(pipeline._cluster_features(config, embeddings), manifest,
+                                               paths.cluster, config.cluster)
+        return {"clusters": record["num_clusters"]}
+    elif name == "cluster gallery":
+        pipeline.stage_cluster(config, progress=False)  # reuses the clustering: writes the gallery page
+    elif name == "cluster decisions + image page":
+        pipeline.stage_apply_clusters(config)
+        return {"shown": pipeline._domain_retained(config).get("shown")}
+    elif name == "candidate search":
+        embeddings, manifest = load_embeddings(paths.features)
+        rows = np.array(json.loads((paths.image_review / "retained.json").read_text())["rows"], np.int64)
+        record, signals = pipeline.image_signals(config)
+        whole = pipeline.whole_image_embeddings(config, embeddings, manifest)
+        search = config.dedup.candidate_search
+        plan = duplicates.candidate_search_plan(len(rows), search.method, search.ivf_from_rows, search.lists,
+                                                search.probes, search.seed)
+        pipeline.relative_scale(embeddings, rows, plan)
+        pipeline.relative_scale(whole, rows, plan)
+        pairs = duplicates.candidate_pairs(signals, record["sha256"], rows, config.dedup.candidate_neighbours,
+                                           embeddings, whole, plan)
+        return {"candidates": int(len(pairs)), "search": plan["method"]}
+    elif name == "pair verification":
+        retained = pipeline.stage_dedup(config)
+        return {"candidates": retained["num_candidates"], "groups": retained["num_groups"]}
+    elif name == "review pages":
+        pipeline.stage_review_export(config)
+    elif name == "imports only":
+        pass  # the floor every stage's process stands on: the interpreter, torch, faiss, OpenCV, scikit-learn
+    elif name == "report":
+        scores = write_report(config).get("scores", {})
+        return {key: scores.get(key) for key in ("distinct_drawings", "out_of_domain", "near_duplicates")}
+    return {}
+
+
+def _child(name: str, stream: Path, work: Path, extra: list[str]) -> dict:
+    command = [sys.executable, __file__, "--stage", name, "--stream", str(stream), "--work", str(work),
+               "--set", *extra]
+    start = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONPATH": str(ROOT)})
+    out = process.stdout.read()
+    _, status, usage = os.wait4(process.pid, 0)
+    wall = time.perf_counter() - start
+    if status != 0:
+        raise SystemExit(f"stage {name!r} failed (status {status}); run it alone: {' '.join(command)}")
+    result = json.loads(out.strip().splitlines()[-1])
+    # The stage's own wall and CPU time (imports excluded: every stage pays them once per process); the process's
+    # CPU and peak resident memory (imports included: a worker pays them too).
+    return {"stage": name, "wall_s": result["wall_s"], "cpu_s": result["cpu_s"], "process_wall_s": wall,
+            "process_cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024,
+            "facts": result["facts"]}
+
+
+def stream_of(size: int, seed: int) -> tuple[Path, float | None]:
+    """The cached stream of ``size`` uploads (written when missing: seconds it took, else None)."""
+    from amateur_drawings.synth import SynthConfig
+    from amateur_drawings.synth.uploads import write_upload_stream
+
+    stream = DATA / f"stream_seed{seed}_n{size}"
+    if (stream / "truth.json").exists():
+        return stream, None
+    start = time.perf_counter()
+    write_upload_stream(stream, size, seed, SynthConfig.model_validate({"photo": {"image_long_side_px": 192}}),
+                        progress=False)
+    return stream, time.perf_counter() - start
+
+
+def end_to_end(sizes: list[int], seed: int, extra: list[str]) -> list[dict]:
+    runs = []
+    for size in sizes:
+        stream, generated_s = stream_of(size, seed)
+        work = DATA / "scale" / f"work_n{size}"
+        shutil.rmtree(work, ignore_errors=True)
+        stages = []
+        floor = _child("imports only", stream, work, extra)
+        print(f"  a stage's process with its imports alone: {floor['process_cpu_s']:.1f} s CPU, "
+              f"{floor['peak_rss_mb']:.0f} MB", flush=True)
+        for name in STAGES:
+            stages.append(_child(name, stream, work, extra))
+            print(f"  n={size} {name}: {stages[-1]['wall_s']:.1f} s wall, {stages[-1]['cpu_s']:.1f} s CPU, "
+                  f"{stages[-1]['peak_rss_mb']:.0f} MB; load {os.getloadavg()[0]:.1f}", flush=True)
+        search = next(s for s in stages if s["stage"] == "candidate search")
+        verify = next(s for s in stages if s["stage"] == "pair verification")
+        verify["wall_s"] = max(0.0, verify["wall_s"] - search["wall_s"])  # stage_dedup repeats the search
+        verify["cpu_s"] = max(0.0, verify["cpu_s"] - search["cpu_s"])
+        runs.append({"size": size, "stream": str(stream), "generated_s": generated_s, "work": str(work),
+                     "stages": stages, "imports_only": floor, "load_average": os.getloadavg()[0]})
+    return runs
+
+
+# --- part 2: candidate search on stored arrays with distractors ----------------------------------------------
+def _stored(work: Path, stream: Path) -> dict:
+    from amateur_drawings.synth.uploads import load_truth
+    from filtering.extract import load_embeddings
+    from filtering.signals import load_signals
+
+    boxes, manifest = load_embeddings(work / "embed" / "features")
+    whole, _ = load_embeddings(work / "embed" / "features_whole")
+    _, signals = load_signals(work / "signals")
+    truth = load_truth(stream / "truth.json")
+    labels = [truth[e["file_name"]] for e in manifest["entries"]]
+    rows = np.array([r for r, t in enumerate(labels) if t["in_domain"]], np.int64)
+    return {"embeddings": np.asarray(boxes[rows]), "whole": np.asarray(whole[rows]),
+            **{key: np.asarray(signals[key][rows]) for key in ("phash", "phash_variants", "ink_phash", "ink_variants")},
+            "groups": [labels[r]["duplicate_group"] for r in rows]}
+
+
+def _with_distractors(stored: dict, size: int, seed: int) -> dict:
+    """``stored`` followed by ``size - len(stored)`` distractor rows (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    count = len(stored["groups"])
+    extra = max(0, size - count)
+    source = rng.integers(0, count, extra)
+    out = {"groups": stored["groups"] + [None] * extra}
+    for key in ("embeddings", "whole"):
+        from filtering import dedup as duplicates
+
+        base = stored[key]
+        squared, _ = duplicates.nearest(base, base[rng.choice(count, min(count, 1000), False)], 2, {"method": "exact"},
+                                        binary=False)
+        scale = 2.0 * float(np.median(np.sqrt(np.maximum(squared[:, 1], 0)))) / np.sqrt(base.shape[1])
+        moved = base[source] + rng.normal(0, scale, (extra, base.shape[1])).astype(np.float32)
+        moved /= np.linalg.norm(moved, axis=1, keepdims=True)
+        out[key] = np.concatenate([base, moved.astype(np.float32)])
+    for key, variants in (("phash", "phash_variants"), ("ink_phash", "ink_variants")):
+        flips = np.zeros((extra, 64), np.uint8)
+        np.put_along_axis(flips, np.argsort(rng.random((extra, 64)), axis=1)[:, :20], 1, axis=1)
+        mask = np.packbits(flips, axis=1)
+        out[key] = np.concatenate([stored[key], stored[key][source] ^ mask])
+        out[variants] = np.concatenate([stored[variants], stored[variants][source] ^ mask[:, None]])
+    return out
+
+
+def _true_pairs(pairs: np.ndarray, groups: list) -> set[tuple[int, int]]:
+    return {(int(i), int(j)) for i, j in pairs if groups[i] is not None and groups[i] == groups[j]}
+
+
+def _search(data: dict, plan: dict, query_rows: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
+    """Candidate pairs of the query rows (all when None), the wall and CPU seconds."""
+    from filtering import dedup as duplicates
+
+    rows = np.arange(len(data["groups"]))
+    start, cpu = time.perf_counter(), time.process_time()
+    found = []
+    queries = rows if query_rows is None else query_rows
+    for base, variants in (("phash", "phash_variants"), ("ink_phash", "ink_variants")):
+        q = np.concatenate([data[base][queries][:, None], data[variants][queries]], axis=1)
+        _, ids = duplicates.nearest(data[base], q.reshape(-1, 8), 3, plan, binary=True)
+        owner = np.repeat(queries, q.shape[1] * 3)
+        found.append(np.stack([owner, ids.reshape(-1)], 1)[ids.reshape(-1) >= 0])
+    for key in ("embeddings", "whole"):
+        _, ids = duplicates.nearest(data[key], data[key][queries], 3, plan, binary=False)
+        owner = np.repeat(queries, 3)
+        found.append(np.stack([owner, ids.reshape(-1)], 1)[ids.reshape(-1) >= 0])
+    pairs = np.sort(np.concatenate(found), axis=1)
+    pairs = np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
+    return pairs, time.perf_counter() - start, time.process_time() - cpu
+
+
+def search_curve(stored: dict, sizes: list[int], probes: list[int], seed: int, exact_queries: int) -> list[dict]:
+    from filtering import dedup as duplicates
+
+    rows_real = np.arange(len(stored["groups"]))
+    out = []
+    for size in sizes:
+        data = _with_distractors(stored, size, seed)
+        # Exact: the true pairs need only the real rows' queries (every true pair has two real rows); its cost is
+        # measured on `exact_queries` queries and scaled to all of them.
+        exact_pairs, _, _ = _search(data, {"method": "exact"}, rows_real)
+        truth = _true_pairs(exact_pairs, data["groups"])
+        timed = np.sort(np.random.default_rng(seed).choice(size, min(size, exact_queries), False))
+        _, wall, cpu = _search(data, {"method": "exact"}, timed)
+        row = {"size": size, "true_pairs_exact": len(truth),
+               "exact": {"wall_s": wall * size / len(timed), "cpu_s": cpu * size / len(timed),
+                         "timed_queries": int(len(timed))}, "ivf": []}
+        for probe in probes:
+            plan = duplicates.candidate_search_plan(size, "ivf", 1, None, probe, seed)
+            pairs, wall, cpu = _search(data, plan)
+            hit = len(truth & _true_pairs(pairs, data["groups"]))
+            row["ivf"].append({**plan, "wall_s": wall, "cpu_s": cpu, "recall_of_exact": hit / max(1, len(truth))})
+            print(f"  search n={size} probes={probe} lists={plan['lists']}: recall {row['ivf'][-1]['recall_of_exact']:.4f}"
+                  f" in {wall:.1f} s; exact {row['exact']['wall_s']:.1f} s (from {len(timed)} queries); "
+                  f"load {os.getloadavg()[0]:.1f}", flush=True)
+        out.append(row)
+    return out
+
+
+# --- part 3: fit, projection, plot ----------------------------------------------------------------------------
+def fit_power(sizes: list[float], values: list[float]) -> tuple[float, float]:
+    """``(a, b)`` of ``value = a * size^b`` by least squares on logs (b = 1 from a single point)."""
+    sizes, values = np.asarray(sizes, float), np.maximum(np.asarray(values, float), 1e-6)
+    if len(sizes) < 2:
+        return float(values[0] / sizes[0]), 1.0
+    b, log_a = np.polyfit(np.log(sizes), np.log(values), 1)
+    return float(np.exp(log_a)), float(b)
+
+
+def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS, cores: int = 64) -> list[dict]:
+    """Per stage: ``cpu = a N^b`` fitted over the runs (the candidate search over the IVF curve at recall >= 0.99),
+    then hours at ``target`` uploads on 2 and on ``cores`` cores, the CPU time divided by the cores for the stages
+    that spread over workers or threads, not for the single-threaded pages and report (CPU time, not wall: on this
+    shared machine a stage's wall time is mostly waiting for a core)."""
+    sizes = [r["size"] for r in runs]
+    rows = []
+    for name in STAGES:
+        cpus = [next(s for s in r["stages"] if s["stage"] == name)["cpu_s"] for r in runs]
+        peaks = [next(s for s in r["stages"] if s["stage"] == name)["peak_rss_mb"] for r in runs]
+        a, b = fit_power(sizes, cpus)
+        if name == "candidate search" and curve:  # the measured IVF curve at larger N
+            best = [min((i for i in c["ivf"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"],
+                        default=None) for c in curve]
+            points = [(c["size"], i["cpu_s"]) for c, i in zip(curve, best) if i is not None]
+            if points:
+                a, b = fit_power([p[0] for p in points], [p[1] for p in points])
+        cpu = a * target ** b
+        spread = name in PER_SHARD + PARALLEL
+        memory_a, memory_b = fit_power(sizes, peaks)
+        rows.append({"stage": name, "exponent": round(b, 3), "cpu_hours": cpu / 3600,
+                     "hours_2_cores": cpu / (2 if spread else 1) / 3600,
+                     "hours_64_cores": cpu / (cores if spread else 1) / 3600,
+                     "peak_gb_projected": memory_a * target ** memory_b / 1024, "memory_exponent": round(memory_b, 3)})
+    return rows
+
+
+def plot(runs: list[dict], curve: list[dict], path: Path) -> None:
+    import cv2
+
+    from amateur_drawings.viz.plots import BLACK, FONT, draw_log_size_axes
+    from amateur_drawings.viz.overlays import save_png
+
+    width, height, left, top, right, bottom = 900, 560, 70, 40, 250, 50
+    image = np.full((height, width, 3), 255, np.uint8)
+    sizes = [r["size"] for r in runs] + [c["size"] for c in curve]
+    values = [s["cpu_s"] for r in runs for s in r["stages"]] + \
+        [c["exact"]["cpu_s"] for c in curve] + [i["cpu_s"] for c in curve for i in c["ivf"]]
+    to_px = draw_log_size_axes(image, (left, top, width - right, height - bottom), sizes, max(values),
+                               y_log_min=max(min(values), 1e-2))
+    colours = [tuple(int(c) for c in cv2.applyColorMap(np.uint8([[i * 255 // max(1, len(STAGES) + 1)]]),
+                                                       cv2.COLORMAP_TURBO)[0, 0][::-1]) for i in range(len(STAGES) + 2)]
+    series = [(name, [(r["size"], next(s for s in r["stages"] if s["stage"] == name)["cpu_s"]) for r in runs])
+              for name in STAGES]
+    series.append(("search, exact (stored)", [(c["size"], c["exact"]["cpu_s"]) for c in curve]))
+    series.append(("search, IVF >= 0.99", [(c["size"], min((i["cpu_s"] for i in c["ivf"]
+                                                             if i["recall_of_exact"] >= 0.99), default=np.nan))
+                                           for c in curve]))
+    for number, (name, points) in enumerate(series):
+        points = [p for p in points if np.isfinite(p[1])]
+        pixels = [to_px(size, value) for size, value in points]
+        for a, b in zip(pixels, pixels[1:]):
+            cv2.line(image, a, b, colours[number], 2, cv2.LINE_AA)
+        for p in pixels:
+            cv2.circle(image, p, 4, colours[number], -1, cv2.LINE_AA)
+        cv2.putText(image, name, (width - right + 10, top + 18 * number + 10), FONT, 0.42, colours[number], 1,
+                    cv2.LINE_AA)
+    cv2.putText(image, "CPU seconds against uploads N (log-log), synthetic upload streams, 2 shared cores", (left, 24), FONT, 0.5, BLACK, 1,
+                cv2.LINE_AA)
+    save_png(path, image)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="1000,3000")
+    parser.add_argument("--search-sizes", default="10000,30000,100000")
+    parser.add_argument("--probes", default="4,8,16,32")
+    parser.add_argument("--exact-queries", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--search-only", action="store_true",
+                        help="reuse the end-to-end runs of the last call (bench/_data/scale/end_to_end.json)")
+    parser.add_argument("--stored-from", help="the work folder whose stored arrays part 2 uses (default: the last run)")
+    parser.add_argument("--stored-stream", help="its stream folder")
+    parser.add_argument("--stage", help=argparse.SUPPRESS)
+    parser.add_argument("--stream", help=argparse.SUPPRESS)
+    parser.add_argument("--work", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # more threads only spin on these shared cores
+    if args.stage:  # a child: the imports first, so that the stage's time is its own
+        import filtering.pipeline  # noqa: F401
+        import filtering.report  # noqa: F401
+
+        config = _config(Path(args.stream), Path(args.work), args.set)
+        wall, cpu = time.perf_counter(), time.process_time()
+        facts = run_stage(args.stage, config)
+        print(json.dumps({"facts": facts, "wall_s": time.perf_counter() - wall, "cpu_s": time.process_time() - cpu},
+                         default=str))
+        return
+    print(f"load average {os.getloadavg()[0]:.1f} at the start, {os.cpu_count()} cores, OMP_NUM_THREADS "
+          f"{os.environ['OMP_NUM_THREADS']}; config {CONFIG.relative_to(ROOT)} {' '.join(args.set)}", flush=True)
+    out = DATA / "scale"
+    out.mkdir(parents=True, exist_ok=True)
+    if args.search_only:
+        runs = json.loads((out / "end_to_end.json").read_text())
+    elif not args.sizes:
+        runs = []
+    else:
+        runs = end_to_end([int(s) for s in args.sizes.split(",") if s], args.seed, args.set)
+        (out / "end_to_end.json").write_text(json.dumps(runs, indent=1))
+    search_sizes = [int(s) for s in args.search_sizes.split(",") if s]
+    if search_sizes:
+        work, stream = (args.stored_from, args.stored_stream) if args.stored_from else (runs[-1]["work"],
+                                                                                      runs[-1]["stream"])
+        stored = _stored(Path(work), Path(stream))
+        print(f"candidate search on {len(stored['groups'])} stored in-domain rows of {work} plus distractors",
+              flush=True)
+        curve = search_curve(stored, search_sizes, [int(p) for p in args.probes.split(",")], args.seed,
+                             args.exact_queries)
+        (out / "search.json").write_text(json.dumps(curve, indent=1))
+    else:
+        curve = json.loads((out / "search.json").read_text()) if (out / "search.json").exists() else []
+    if not runs:
+        return
+    projected = projection(runs, curve)
+    (out / "results.json").write_text(json.dumps({"runs": runs, "search": curve, "projection": projected}, indent=1))
+    plot(runs, curve, out / "scale.png")
+    sizes = [r["size"] for r in runs]
+    print("\n| stage | " + " | ".join(f"N={n:,}: CPU s / wall s / images per CPU s / peak MB" for n in sizes)
+          + " | CPU per image, last / first |\n|---|" + "---|" * (len(sizes) + 1))
+    for name in STAGES:
+        cells = [next(s for s in r["stages"] if s["stage"] == name) for r in runs]
+        ratio = (cells[-1]["cpu_s"] / sizes[-1]) / max(cells[0]["cpu_s"] / sizes[0], 1e-9)
+        print(f"| {name} | " + " | ".join(f"{c['cpu_s']:.1f} / {c['wall_s']:.0f} / {n / max(c['cpu_s'], 1e-9):.0f} / "
+                                         f"{c['peak_rss_mb']:.0f}" for c, n in zip(cells, sizes)) + f" | {ratio:.2f} |")
+    totals = [sum(s["cpu_s"] for s in r["stages"]) for r in runs]
+    walls = [sum(s["wall_s"] for s in r["stages"]) for r in runs]
+    peaks = [max(s["peak_rss_mb"] for s in r["stages"]) for r in runs]
+    print("| total | " + " | ".join(f"{t:.0f} CPU s ({t / n * 1e3:.0f} ms an image), {w:.0f} s wall, peak {p:.0f} MB"
+                                    for t, w, p, n in zip(totals, walls, peaks, sizes))
+          + f" | {(totals[-1] / sizes[-1]) / (totals[0] / sizes[0]):.2f} |")
+    print("\ncandidate search on stored arrays (the last run's in-domain rows plus distractors):")
+    for c in curve:
+        best = min((i for i in c["ivf"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["wall_s"], default=None)
+        line = ", ".join(f"probes {i['probes']}: recall {i['recall_of_exact']:.4f} {i['wall_s']:.1f} s" for i in c["ivf"])
+        print(f"  N={c['size']:,}: exact {c['exact']['wall_s']:.1f} s ({c['true_pairs_exact']} true pairs); IVF "
+              f"{line}" + (f"; ratio exact / IVF at recall >= 0.99: {c['exact']['wall_s'] / best['wall_s']:.1f}x"
+                           if best else "; no probes reached 0.99"))
+    print(f"\nprojection to {PAPER_UPLOADS:,} uploads (CPU time = a N^b per stage over the sizes run, the candidate "
+          "search over the IVF curve; hours = CPU time / cores for the per-shard and threaded stages, not the pages):")
+    for row in projected:
+        print(f"  {row['stage']}: CPU ~ N^{row['exponent']}, {row['cpu_hours']:.1f} CPU h: {row['hours_2_cores']:.1f} h "
+              f"on 2 cores, {row['hours_64_cores']:.2f} h on 64; peak memory {row['peak_gb_projected']:.1f} GB "
+              f"(~ N^{row['memory_exponent']})")
+    print(f"  total: {sum(r['hours_2_cores'] for r in projected):.1f} h on 2 cores, "
+          f"{sum(r['hours_64_cores'] for r in projected):.1f} h on 64")
+    print(f"wrote {out / 'results.json'} and {out / 'scale.png'}; load average {os.getloadavg()[0]:.1f} at the end")
+
+
+if __name__ == "__main__":
+    main()
