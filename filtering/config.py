@@ -187,9 +187,9 @@ class CandidateSearchConfig(StrictModel):
     ivf_from_rows: int = Field(default=20_000, ge=1)
     #: None: ``4 * sqrt(rows)``.
     lists: int | None = Field(default=None, ge=1)
-    #: Chosen on the recall-against-exact curve of ``bench/bench_curation_scale.py`` (>= 0.99 of the exact
-    #: search's true pairs).
-    probes: int = Field(default=16, ge=1)
+    #: Chosen on the recall-against-exact curve of ``bench/bench_curation_scale.py``: the fewest probes finding >= 0.99
+    #: of the exact search's true pairs (10,000 rows, 256 lists: 8 probes 0.966, 16 0.983, 32 0.994).
+    probes: int = Field(default=32, ge=1)
     seed: int = 0
 
 
