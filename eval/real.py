@@ -51,6 +51,9 @@ DRAWING, SYNTHETIC_PHOTO, PHOTO = "drawing", "synthetic photo", "photo"
 VIEWS = (DRAWING, SYNTHETIC_PHOTO, PHOTO)
 PCK_FRACTIONS = (0.05, 0.1)
 METRICS = ("box_iou", "mask_iou", "pck_0.05", "pck_0.1", "joint_error_px", "joint_error_fraction")
+#: Measured beside them in the same run: the chosen detection's own box, and the enclosing box of every detection
+#: (the pipeline's box before issue 20) with the pose model run on it.
+BASELINE_METRICS = ("detected_box_iou", "enclosing_box_iou", "enclosing_pck_0.05", "enclosing_pck_0.1")
 LEGEND = ("Overlays (`overlays/<character>.png`): the true figure box in purple, the predicted box and mask in teal, "
           "the predicted skeleton in colour, the true joints as white dots with a yellow line to each predicted one.")
 #: The synthetic photo's long side: about a phone photo resized to the reference's 1,000 px.
@@ -66,6 +69,7 @@ class View:
     image: np.ndarray  # (H, W, 3) uint8 RGB
     mask: np.ndarray  # (H, W) bool
     keypoints: np.ndarray  # (17, 3) x, y, visibility (2 where a rig joint names the keypoint)
+    source: str = ""  # the image it is (a file, or how it was made)
 
     @property
     def box_xyxy(self) -> np.ndarray:
@@ -138,24 +142,24 @@ def synthetic_photo(texture_rgb: np.ndarray, mask: np.ndarray, keypoints: np.nda
     return np.round(image * 255).astype(np.uint8), warped, moved
 
 
-def _photo_view(folder: Path, texture_shape: tuple[int, int], mask: np.ndarray, keypoints: np.ndarray) -> View | None:
+def _photo_view(folder: Path, texture: np.ndarray, mask: np.ndarray, keypoints: np.ndarray) -> View | None:
     try:
-        found = load_character_photo(folder, texture_shape)
+        photo = load_character_photo(folder, texture)
     except CharacterError as error:
         raise EvaluationError(str(error)) from None
-    if found is None:
+    if photo is None:
         return None
-    image, (left, top) = found
-    height, width = texture_shape
-    full = np.zeros(image.shape[:2], bool)
-    full[top:top + height, left:left + width] = mask
-    moved = keypoints.copy()
-    moved[:, :2] += np.where(keypoints[:, 2:] > 0, [left, top], 0.0)
-    return View(folder.name, PHOTO, image, full, moved)
+    full, moved = photo.place_mask(mask), photo.place_keypoints(keypoints)
+    logger.info("%s: texture at (%.0f, %.0f) x%.3f in %s (%s, match %.2f)", folder.name, photo.x, photo.y,
+                photo.scale, photo.path.name, photo.frame, photo.match)
+    return View(folder.name, PHOTO, photo.image, full, moved, source=f"{photo.path.name} ({photo.frame})")
 
 
-def character_views(folder: str | os.PathLike, views: Sequence[str] = VIEWS, seed: int = 0) -> list[View]:
-    """The views of one character folder (``photo`` only when the folder has ``image.png``)."""
+def character_views(folder: str | os.PathLike, views: Sequence[str] = VIEWS, seed: int = 0,
+                    failures: list[dict] | None = None) -> list[View]:
+    """The views of one character folder (``photo`` only when the folder has ``image.png`` or
+    ``original_img.png``). A photo whose texture cannot be placed raises :class:`EvaluationError`, or, with
+    ``failures`` given, is appended there (``character``, ``view``, ``error``) so the other views still count."""
     folder = Path(folder)
     unknown = sorted(set(views) - set(VIEWS))
     if unknown:
@@ -167,13 +171,20 @@ def character_views(folder: str | os.PathLike, views: Sequence[str] = VIEWS, see
     keypoints = keypoints_from_skeleton(character.skeleton)
     out = []
     if DRAWING in views:
-        out.append(View(folder.name, DRAWING, texture, character.mask, keypoints))
+        out.append(View(folder.name, DRAWING, texture, character.mask, keypoints, source="texture.png"))
     if SYNTHETIC_PHOTO in views:
         image, mask, moved = synthetic_photo(texture, character.mask, keypoints,
                                              seed=zlib.crc32(f"{seed}:{folder.name}".encode()))
-        out.append(View(folder.name, SYNTHETIC_PHOTO, image, mask, moved))
+        out.append(View(folder.name, SYNTHETIC_PHOTO, image, mask, moved,
+                        source=f"texture.png on a synthetic sheet and camera (seed {seed})"))
     if PHOTO in views:
-        photo = _photo_view(folder, character.mask.shape, character.mask, keypoints)
+        try:
+            photo = _photo_view(folder, texture, character.mask, keypoints)
+        except EvaluationError as error:
+            if failures is None:
+                raise
+            failures.append({"character": folder.name, "view": PHOTO, "error": str(error)})
+            photo = None
         if photo is not None:
             out.append(photo)
     return out
@@ -215,8 +226,17 @@ class ViewScore:
     keypoints: np.ndarray | None = None
 
 
+def _box_xyxy(box_xywh) -> np.ndarray:
+    x, y, w, h = (float(v) for v in box_xywh)
+    return np.array([x, y, x + w, y + h])
+
+
 def score_view(view: View, models, segmentation: str = "image") -> ViewScore:
-    record = {"character": view.character, "view": view.name, "size_wh": [view.image.shape[1], view.image.shape[0]]}
+    """The animation path on one view. ``box_iou`` and the joints are those of the box the pipeline uses (the figure
+    mask's, issue 20); ``detected_box_iou`` is the chosen detection's box, and ``enclosing_*`` the one box round every
+    detection that the pipeline used before (its pose run again on that box), measured in the same run."""
+    record = {"character": view.character, "view": view.name, "source": view.source,
+              "size_wh": [view.image.shape[1], view.image.shape[0]]}
     truth_box = view.box_xyxy
     try:
         result = predict_character(view.image, models, segmentation)
@@ -224,12 +244,19 @@ def score_view(view: View, models, segmentation: str = "image") -> ViewScore:
         record.update({name: 0.0 for name in METRICS if not name.startswith("joint_error")},
                       joint_error_px=None, joint_error_fraction=None, error=str(error))
         return ViewScore(view, record)
-    x, y, w, h = (float(v) for v in result.bbox_xywh)
-    box = np.array([x, y, x + w, y + h])
+    box = _box_xyxy(result.bbox_xywh)
     mask = _mask_in_image(result, view.mask.shape)
     record.update(box_iou=box_iou(box, truth_box), mask_iou=mask_iou(mask, view.mask),
-                  detections=int(result.num_detections), box_xywh=[round(v, 1) for v in (x, y, w, h)])
+                  detections=int(result.num_detections), box_source=result.box_source,
+                  box_xywh=[round(float(v), 1) for v in result.bbox_xywh])
     record.update(keypoint_scores(result.keypoints[:, :2], view.keypoints, truth_box))
+    if result.detected_box_xywh is not None:
+        record["detected_box_iou"] = box_iou(_box_xyxy(result.detected_box_xywh), truth_box)
+    if result.enclosing_box_xywh is not None:
+        _, pose = models
+        enclosing = keypoint_scores(pose(view.image, result.enclosing_box_xywh)[:, :2], view.keypoints, truth_box)
+        record.update(enclosing_box_iou=box_iou(_box_xyxy(result.enclosing_box_xywh), truth_box),
+                      **{f"enclosing_{name}": enclosing[name] for name in ("pck_0.05", "pck_0.1")})
     return ViewScore(view, record, box, mask, result.keypoints)
 
 
@@ -270,7 +297,7 @@ def _means(records: list[dict]) -> dict[str, dict]:
         if not rows:
             continue
         means = {}
-        for name in METRICS:
+        for name in METRICS + BASELINE_METRICS:
             values = [r[name] for r in rows if r.get(name) is not None]
             means[name] = float(np.mean(values)) if values else None
         out[view] = {"characters": len(rows), "failed": sum("error" in r for r in rows), **means}
@@ -282,7 +309,8 @@ def _cell(value) -> str:
 
 
 def summary_markdown(summary: dict) -> str:
-    """The per-character table and the per-view means."""
+    """The per-character table and the per-view means; then, measured in the same run, the boxes before the
+    mask refined them (the chosen detection's, and the enclosing box of every detection with its PCK)."""
     header = "| character | input | box IoU | mask IoU | PCK@0.05 | PCK@0.1 | joint error (px) | joint error / size |"
     lines = [header, "|" + "---|" * 8]
     for record in summary["records"]:
@@ -292,6 +320,20 @@ def summary_markdown(summary: dict) -> str:
     for view, means in summary["means"].items():
         lines.append(f"| **mean** ({means['characters']}) | {view} | "
                      + " | ".join(_cell(means.get(name)) for name in METRICS) + " |")
+    lines += ["", "Boxes (same run): the pipeline's (the figure mask's), the chosen detection's, and the enclosing "
+              "box of every detection (the pipeline's box before issue 20) with the pose model run on it; and the "
+              "image each row was measured on.", "",
+              "| character | input | box IoU (used) | detected box IoU | enclosing box IoU | enclosing PCK@0.1 | "
+              "PCK@0.1 (used) | image |", "|" + "---|" * 8]
+    for record in summary["records"]:
+        lines.append(f"| {record['character']} | {record['view']} | {_cell(record.get('box_iou'))} | "
+                     f"{_cell(record.get('detected_box_iou'))} | {_cell(record.get('enclosing_box_iou'))} | "
+                     f"{_cell(record.get('enclosing_pck_0.1'))} | {_cell(record.get('pck_0.1'))} | "
+                     f"{record.get('source') or record.get('error', '')} |")
+    for view, means in summary["means"].items():
+        lines.append(f"| **mean** ({means['characters']}) | {view} | {_cell(means.get('box_iou'))} | "
+                     f"{_cell(means.get('detected_box_iou'))} | {_cell(means.get('enclosing_box_iou'))} | "
+                     f"{_cell(means.get('enclosing_pck_0.1'))} | {_cell(means.get('pck_0.1'))} | |")
     return "\n".join(lines) + "\n"
 
 
@@ -312,13 +354,18 @@ def evaluate_real(
     models = load_models(detector, pose)
     records, overlays = [], []
     for folder in character_dirs:
-        tiles, captions = [], []
-        for view in character_views(folder, views, seed):
+        tiles, captions, failures = [], [], []
+        for view in character_views(folder, views, seed, failures):
             score = score_view(view, models, segmentation)
             records.append(score.metrics)
             tiles.append(overlay(score))
             captions.append(_caption(score.metrics))
-        overlays.append((Path(folder).name, tiles, captions))
+        for failure in failures:  # a view that could not be built counts as failed, the run goes on
+            logger.warning("eval real: %s", failure["error"])
+            records.append({**failure, **{name: 0.0 for name in METRICS if not name.startswith("joint_error")},
+                            "joint_error_px": None, "joint_error_fraction": None})
+        if tiles:
+            overlays.append((Path(folder).name, tiles, captions))
     summary = {"detector": str(detector), "pose": str(pose), "segmentation": segmentation, "seed": seed,
                "views": list(views), "joints": "the 13 COCO keypoints a reference rig names "
                "(nose = neck, wrists = hands, ankles = feet)", "records": records, "means": _means(records)}

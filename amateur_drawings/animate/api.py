@@ -133,6 +133,36 @@ def animate_character_folder(
                              timings_s={"load character": time.perf_counter() - start}, **options)
 
 
+#: Beside a character saved from a photo: every detection of the photo, as a COCO file of that photo.
+CANDIDATES_FILE = "candidates.json"
+
+
+def write_candidates(path: Path, result, photo: str, photo_hw: tuple[int, int]) -> Path:
+    """``candidates.json``: the photo as one COCO image (``file_name`` its name; open it with
+    ``amateur-drawings annotate candidates.json --images PHOTO_DIR --out corrected.json``) and one annotation per
+    detection, in figure-score order, with ``score``, ``figure_score``, ``rank`` and ``chosen`` (the one animated;
+    it carries the predicted joints). ``animate PHOTO --figure RANK`` animates another one."""
+    from amateur_drawings.coco.schema import CATEGORY_ID, NUM_KEYPOINTS, category_dict
+    from amateur_drawings.util.fileio import atomic_write_json
+
+    height, width = photo_hw
+    annotations = []
+    for number, candidate in enumerate(result.candidates, start=1):
+        x, y, w, h = candidate["box_xywh"]
+        x0, y0 = max(0.0, x), max(0.0, y)
+        box = [x0, y0, min(float(width), x + w) - x0, min(float(height), y + h) - y0]
+        keypoints = [0.0] * (3 * NUM_KEYPOINTS)
+        if candidate["chosen"]:
+            keypoints = [round(float(v), 2) for point in result.keypoints[:, :2] for v in (*point, 2)]
+        annotations.append({"id": number, "image_id": 1, "category_id": CATEGORY_ID, "bbox": box,
+                            "area": box[2] * box[3], "iscrowd": 0, "keypoints": keypoints,
+                            "num_keypoints": NUM_KEYPOINTS if candidate["chosen"] else 0, **candidate})
+    coco = {"images": [{"id": 1, "file_name": Path(photo).name, "width": int(width), "height": int(height)}],
+            "annotations": annotations, "categories": [category_dict()]}
+    atomic_write_json(path, coco, indent=1)
+    return path
+
+
 def animate_photo(
     photo: str | os.PathLike | np.ndarray,
     detector_onnx,
@@ -143,6 +173,7 @@ def animate_photo(
     segmentation: str = "image",
     save_character_dir: str | os.PathLike | None = None,
     detection_long_side_px: int | None = 1000,
+    figure: int | None = None,
     **options,
 ) -> AnimationResult:
     """Photo of a drawing -> character (detector, crop, segmentation, pose, rig) -> animation, in one call.
@@ -151,8 +182,10 @@ def animate_photo(
     model paths, or already loaded :class:`~amateur_drawings.inference.DetectorPredictor` /
     :class:`~amateur_drawings.inference.PosePredictor` (to reuse them across photos; their loading is
     then not timed). Detection runs on a copy of the photo resized to ``detection_long_side_px`` (None: the photo
-    as it is), segmentation and pose on the full-resolution crop. ``save_character_dir`` also writes the character
-    folder. Other options as
+    as it is), segmentation and pose on the full-resolution crop. ``figure``: animate the candidate of that rank
+    instead of the one the figure rule chose (:mod:`amateur_drawings.inference.figure`; the summary lists the
+    candidates). ``save_character_dir`` also writes the character folder, with ``candidates.json`` (every
+    detection as a COCO file of the photo, which ``amateur-drawings annotate`` opens). Other options as
     :func:`animate_character`.
     """
     from amateur_drawings.animate.pipeline import character_from_photo, load_detector, load_pose
@@ -172,15 +205,19 @@ def animate_photo(
     pose = pose_onnx if isinstance(pose_onnx, PosePredictor) else load_pose(pose_onnx)
     timings["load models"] = time.perf_counter() - start
     result = character_from_photo(image, detector, pose, segmentation, name=name, timings_s=timings,  # type: ignore[arg-type]
-                                  source=source)
+                                  source=source, figure=figure)
     extra = {}
     if save_character_dir is not None:
         start = time.perf_counter()
         save_character(result.character, save_character_dir)
+        write_candidates(Path(save_character_dir) / CANDIDATES_FILE, result, source, image.shape[:2])
         timings["save character"] = time.perf_counter() - start
         extra["character"] = str(save_character_dir)
     animation = animate_character(result.character, motion, outputs, timings_s=timings, **options)
     animation.detections = result.num_detections
     animation.bbox_xywh = [round(float(v), 1) for v in result.bbox_xywh]
+    extra.update(box_source=result.box_source, candidates=list(result.candidates),
+                 detected_box_xywh=None if result.detected_box_xywh is None else
+                 [round(float(v), 1) for v in result.detected_box_xywh])
     animation.extra.update(extra)
     return animation

@@ -101,33 +101,163 @@ def load_character(folder: str | os.PathLike) -> Character:
     return Character(texture=texture, mask=figure, skeleton=skeleton, name=folder.name)
 
 
-def load_character_photo(folder: str | os.PathLike, texture_shape: tuple[int, int]
-                         ) -> tuple[np.ndarray, tuple[int, int]] | None:
-    """A character folder's photo (``image.png``, RGB) and the ``(left, top)`` where its texture of
-    ``texture_shape`` (height, width) lies in it, from ``bounding_box.yaml`` (``left``, ``top``, ``right``,
-    ``bottom``); None when the folder has no photo. :class:`CharacterError` names a missing or inconsistent box."""
-    folder = Path(folder)
-    photo, box_file = folder / PHOTO_FILE, folder / BOX_FILE
-    if not photo.is_file():
-        return None
-    if not box_file.is_file():
-        raise CharacterError(f"{photo}: a photo needs {BOX_FILE} beside it (left, top, right, bottom of the texture "
-                             "in the photo) to place the ground truth")
+#: The reference writes ``bounding_box.yaml`` in the photo's frame resized to this long side
+#: (AnimatedDrawings ``image_to_annotations.py`` resizes every photo to a 1,000 px long side before detecting).
+REFERENCE_FRAME_LONG_SIDE_PX = 1000
+#: The photo's names in a reference character folder (``original_img.png``: the reference's char4).
+PHOTO_FILES = (PHOTO_FILE, "original_img.png")
+#: A texture counts as found in the photo when its gray pixels correlate at least this much with the photo's there.
+MIN_TEXTURE_MATCH = 0.5
+
+
+@dataclass(frozen=True)
+class TexturePlace:
+    """Where the texture lies in the photo: texture pixel ``(u, v)`` is at ``(x + u * scale, y + v * scale)``;
+    ``frame``: how it was found (``"bounding_box.yaml in the photo's frame"``, ``"... in a 1000 px frame"`` or
+    ``"template search"``); ``match``: the normalised correlation of the texture with the photo there."""
+
+    x: float
+    y: float
+    scale: float
+    frame: str
+    match: float
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY).astype(np.float32)
+
+
+def _match_at(photo_gray: np.ndarray, texture_gray: np.ndarray, x: float, y: float, scale: float) -> float:
+    """Normalised correlation of the texture with the photo's pixels where ``(x, y, scale)`` puts it (-1 outside)."""
+    height, width = texture_gray.shape
+    x1, y1 = x + width * scale, y + height * scale
+    if x < -1 or y < -1 or x1 > photo_gray.shape[1] + 1 or y1 > photo_gray.shape[0] + 1 or scale <= 0:
+        return -1.0
+    affine = np.array([[scale, 0.0, x + 0.5 * scale - 0.5], [0.0, scale, y + 0.5 * scale - 0.5]])
+    patch = cv2.warpAffine(photo_gray, affine, (width, height), flags=cv2.INTER_AREA | cv2.WARP_INVERSE_MAP,
+                           borderMode=cv2.BORDER_REPLICATE)
+    a, b = patch - patch.mean(), texture_gray - texture_gray.mean()
+    denominator = float(np.sqrt((a * a).sum() * (b * b).sum()))
+    return float((a * b).sum() / denominator) if denominator > 0 else -1.0
+
+
+def _template_search(photo_gray: np.ndarray, texture_gray: np.ndarray) -> tuple[float, float, float, float]:
+    """``(x, y, scale, match)`` of the texture in the photo by multi-scale template matching: coarse on a copy of
+    at most 640 px, then the scale refined in 2% steps at that place."""
+    factor = min(1.0, 640 / max(photo_gray.shape))
+    small = cv2.resize(photo_gray, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA) if factor < 1 \
+        else photo_gray
+    height, width = texture_gray.shape
+    best = (-2.0, 0.0, 0.0, 1.0)
+    fit = min(small.shape[0] / height, small.shape[1] / width)
+    for fraction in np.geomspace(0.08, 1.0, 40):  # the texture's size over the largest that fits
+        size = fit * fraction
+        tw, th = int(round(width * size)), int(round(height * size))
+        if tw < 8 or th < 8 or tw > small.shape[1] or th > small.shape[0]:
+            continue
+        template = cv2.resize(texture_gray, (tw, th), interpolation=cv2.INTER_AREA)
+        scores = cv2.matchTemplate(small, template, cv2.TM_CCOEFF_NORMED)
+        _, value, _, (px, py) = cv2.minMaxLoc(scores)
+        if value > best[0]:
+            best = (value, px / factor, py / factor, tw / width / factor)
+    _, x, y, scale = best
+    # Refine the scale about the centre found, in the full photo.
+    cx, cy = x + width * scale / 2, y + height * scale / 2
+    refined = max(((_match_at(photo_gray, texture_gray, cx - width * s / 2, cy - height * s / 2, s), s)
+                   for s in scale * np.linspace(0.9, 1.1, 11)), key=lambda pair: pair[0])
+    scale = refined[1]
+    return cx - width * scale / 2, cy - height * scale / 2, scale, refined[0]
+
+
+def locate_texture(photo: np.ndarray, texture: np.ndarray, box_ltrb: tuple[int, int, int, int] | None,
+                   source: str) -> TexturePlace:
+    """Where ``texture`` lies in ``photo``. ``bounding_box.yaml`` (``box_ltrb``) may be in the photo's own frame
+    or, as the reference writes it, in the photo resized to a 1,000 px long side while ``image.png`` is kept at
+    another size: each frame the box fits is tried and the one where the texture matches the photo best is kept.
+    Without a box (or when it matches in no frame), the texture is searched for at every scale. Raises
+    :class:`CharacterError` naming ``source`` when the texture matches nowhere (below :data:`MIN_TEXTURE_MATCH`)."""
+    photo_gray, texture_gray = _gray(photo), _gray(texture)
+    height, width = texture_gray.shape
+    long_side = max(photo.shape[:2])
+    tried = []
+    if box_ltrb is not None:
+        left, top, right, bottom = box_ltrb
+        frames = {"bounding_box.yaml in the photo's frame": 1.0}
+        if long_side != REFERENCE_FRAME_LONG_SIDE_PX:
+            frames[f"bounding_box.yaml in a {REFERENCE_FRAME_LONG_SIDE_PX} px frame"] = \
+                long_side / REFERENCE_FRAME_LONG_SIDE_PX
+        for frame, factor in frames.items():
+            if right <= left or bottom <= top:
+                break
+            # The box holds the texture: its size gives the texture's scale in that frame (both axes agree).
+            scale_x, scale_y = (right - left) * factor / width, (bottom - top) * factor / height
+            if abs(scale_x / scale_y - 1) > 0.05:
+                continue
+            place = (left * factor, top * factor, (scale_x + scale_y) / 2)
+            tried.append((_match_at(photo_gray, texture_gray, *place), frame, place))
+    if not tried or max(tried)[0] < MIN_TEXTURE_MATCH:
+        x, y, scale, match = _template_search(photo_gray, texture_gray)
+        tried.append((match, "template search", (x, y, scale)))
+    match, frame, (x, y, scale) = max(tried, key=lambda item: item[0])
+    if match < MIN_TEXTURE_MATCH:
+        boxes = f"box {box_ltrb} in any frame, nor" if box_ltrb is not None else "no bounding_box.yaml, and"
+        raise CharacterError(f"{source}: the {width}x{height} texture is not in the {photo.shape[1]}x"
+                              f"{photo.shape[0]} photo ({boxes} a search at every scale found it: best match "
+                              f"{match:.2f} < {MIN_TEXTURE_MATCH})")
+    return TexturePlace(float(x), float(y), float(scale), frame, float(match))
+
+
+def _read_box(box_file: Path) -> tuple[int, int, int, int]:
     try:
         box = read_yaml_file(box_file)
-        left, top, right, bottom = (int(box[key]) for key in ("left", "top", "right", "bottom"))
+        return tuple(int(box[key]) for key in ("left", "top", "right", "bottom"))  # type: ignore[return-value]
     except (ConfigError, TypeError, KeyError, ValueError, OverflowError) as error:
         raise CharacterError(f"{box_file}: needs integer left, top, right, bottom ({error})") from None
+
+
+@dataclass(frozen=True, eq=False)
+class CharacterPhoto:
+    """A character folder's photo and where its texture lies in it (:class:`TexturePlace`)."""
+
+    path: Path
+    image: np.ndarray  # (H, W, 3) uint8 RGB, the photo as its file holds it (EXIF orientation applied)
+    x: float
+    y: float
+    scale: float
+    frame: str
+    match: float
+
+    def place_mask(self, mask: np.ndarray) -> np.ndarray:
+        """The texture's bool mask in the photo's pixels."""
+        to_photo = np.array([[self.scale, 0.0, self.x + 0.5 * self.scale - 0.5],
+                             [0.0, self.scale, self.y + 0.5 * self.scale - 0.5]])
+        return cv2.warpAffine(np.asarray(mask, np.uint8) * 255, to_photo, (self.image.shape[1], self.image.shape[0]),
+                              flags=cv2.INTER_LINEAR) >= 128
+
+    def place_keypoints(self, keypoints: np.ndarray) -> np.ndarray:
+        """``(K, 3)`` texture keypoints moved into the photo (unlabelled rows stay zero)."""
+        moved = np.array(keypoints, np.float64, copy=True)
+        moved[:, :2] = np.where(moved[:, 2:] > 0, moved[:, :2] * self.scale + [self.x, self.y], 0.0)
+        return moved
+
+
+def load_character_photo(folder: str | os.PathLike, texture: np.ndarray) -> CharacterPhoto | None:
+    """A character folder's photo (``image.png``, or the reference's ``original_img.png``) and where its
+    ``texture`` lies in it (:func:`locate_texture`: ``bounding_box.yaml`` in whichever frame it was written in, or a
+    search); None when the folder has no photo. :class:`CharacterError` names the file when the texture is not in it."""
+    folder = Path(folder)
+    photo = next((folder / name for name in PHOTO_FILES if (folder / name).is_file()), None)
+    if photo is None:
+        return None
+    box_file = folder / BOX_FILE
+    box = _read_box(box_file) if box_file.is_file() else None
     try:
         image = load_image(photo, mode="RGB")
     except ImageLoadError as error:
         raise CharacterError(str(error)) from None
-    height, width = texture_shape
-    if (right - left, bottom - top) != (width, height) or left < 0 or top < 0 or \
-            right > image.shape[1] or bottom > image.shape[0]:
-        raise CharacterError(f"{box_file}: box {left},{top},{right},{bottom} does not hold the {width}x{height} "
-                             f"texture inside the {image.shape[1]}x{image.shape[0]} {PHOTO_FILE}")
-    return image, (left, top)
+    place = locate_texture(image, np.asarray(texture)[..., :3], box, str(photo))
+    return CharacterPhoto(photo, image, place.x, place.y, place.scale, place.frame, place.match)
+
 
 
 def skeleton_from_config(entries: object, source: str | os.PathLike) -> Skeleton:

@@ -48,8 +48,9 @@ def load_pose(path: str | os.PathLike) -> PosePredictor:
 
 
 def enclosing_box_xywh(detections: Detections, width: int, height: int) -> np.ndarray:
-    """One box around every kept detection (the paper: several figures' parts become one), the whole image when
-    nothing was detected; clipped to the image, ``[x, y, w, h]``."""
+    """One box around every kept detection, the whole image when nothing was detected; clipped to the image,
+    ``[x, y, w, h]``. What the pipeline used before issue 20 (a box round the figure and every other drawn object
+    detected beside it); ``eval real`` still scores it as the baseline."""
     if len(detections.boxes_xyxy) == 0:
         return np.array([0.0, 0.0, float(width), float(height)])
     x0, y0 = detections.boxes_xyxy[:, :2].min(axis=0)
@@ -64,9 +65,13 @@ def enclosing_box_xywh(detections: Detections, width: int, height: int) -> np.nd
 @dataclass(frozen=True, eq=False)
 class PhotoResult:
     character: Character
-    bbox_xywh: np.ndarray  # the crop in the photo
+    bbox_xywh: np.ndarray  # the box the pose model and the crop use: the figure mask's (see box_source)
     keypoints: np.ndarray  # (17, 3) in photo pixels
     num_detections: int
+    detected_box_xywh: np.ndarray | None = None  # the chosen figure's detected box (before the mask refined it)
+    box_source: str = "detector"  # "mask" or "detector" (amateur_drawings.inference.figure.refine_box)
+    candidates: tuple[dict, ...] = ()  # every detection, best figure score first (FigureChoice.candidates)
+    enclosing_box_xywh: np.ndarray | None = None  # one box round every detection: the box before issue 20
 
 
 def character_from_photo(
@@ -77,12 +82,17 @@ def character_from_photo(
     name: str = "character",
     timings_s: dict[str, float] | None = None,
     source: str | None = None,
+    figure: int | None = None,
 ) -> PhotoResult:
-    """Detect, crop, segment (the image-processing method; the detector's mask with ``"maskrcnn"``; the per-image
-    selector :func:`select_mask` with ``"auto"``), estimate the pose, rig. Raises :class:`ImageLoadError` for a tiny
-    or blank photo, :class:`SegmentationError` / :class:`AnimationError` with the reason when a step fails; each
-    message starts with ``source`` (the photo's path; ``name`` when not given). ``timings_s``, when given, receives
-    each step's wall seconds ("detect", "segment", "pose", "character")."""
+    """Detect, choose the figure among the detections and refine its box from its mask
+    (:mod:`amateur_drawings.inference.figure`), segment (the image-processing method; the detector's mask with
+    ``"maskrcnn"``; the per-image selector :func:`select_mask` with ``"auto"``), estimate the pose on the refined
+    box, rig. ``figure``: take the candidate of that rank instead of the rule's choice (0 = the rule's).
+    Raises :class:`ImageLoadError` for a tiny or blank photo, :class:`SegmentationError` / :class:`AnimationError`
+    with the reason when a step fails; each message starts with ``source`` (the photo's path; ``name`` when not
+    given). ``timings_s``, when given, receives each step's wall seconds ("detect", "segment", "pose",
+    "character")."""
+    from amateur_drawings.inference.figure import choose_figure, figure_detector_mask, refine_box
     from amateur_drawings.segment.image_processing import segment
 
     source = name if source is None else source
@@ -94,70 +104,109 @@ def character_from_photo(
     height, width = image_rgb.shape[:2]
     start = time.perf_counter()
     detections = detector(image_rgb)
-    box = enclosing_box_xywh(detections, width, height)
+    try:
+        choice = choose_figure(detections, figure)
+    except IndexError as error:
+        raise AnimationError(f"{source}: {error}") from None
     timings["detect"] = time.perf_counter() - start
-    logger.debug("photo: %d detections, box %s", len(detections), box)
+    logger.debug("photo: %d detections, figure %d, box %s", len(detections), choice.index, choice.box_xywh)
+    start = time.perf_counter()
+    region = choice.members_box_xywh
+    own_mask = figure_detector_mask(detections, choice, region)
+    image_result = None
+    try:
+        if segmentation in ("image", "auto"):
+            try:
+                image_result = segment(image_rgb, IMAGE_PROCESSING_PARAMS, bbox_xywh=region, prefer=own_mask)
+            except SegmentationError:
+                if segmentation == "image":
+                    raise
+        if image_result is not None:
+            refined = refine_box(image_result.mask > 0, choice.box_xywh, image_result.regions, own_mask)
+        elif own_mask is not None and own_mask.any():
+            main = largest_component(own_mask)
+            refined = refine_box(main, choice.box_xywh, own_mask, own_mask)
+        else:
+            raise SegmentationError("maskrcnn segmentation: the detector found no figure, so there is no mask")
+    except SegmentationError as error:
+        raise SegmentationError(f"{source}: {error}") from None
+    box = refined.box_xywh
+    timings["segment"] = time.perf_counter() - start
     start = time.perf_counter()
     keypoints = pose(image_rgb, box)
     timings["pose"] = time.perf_counter() - start
     start = time.perf_counter()
     try:
         if segmentation == "image":
-            mask = segment(image_rgb, IMAGE_PROCESSING_PARAMS, bbox_xywh=box).mask > 0
+            mask = image_result.mask > 0
         elif segmentation == "maskrcnn":
-            mask = _detector_mask(detections, box)
+            mask = _detector_mask(own_mask, box)
         else:
-            mask, chosen = select_mask(image_rgb, detections, box, keypoints)
+            image_mask = None if image_result is None else image_result.mask > 0
+            mask, chosen = select_mask(image_mask, own_mask, box, keypoints)
             logger.debug("photo: per-image selector chose the %s mask", chosen)
     except SegmentationError as error:
         raise SegmentationError(f"{source}: {error}") from None
-    timings["segment"] = time.perf_counter() - start
+    timings["segment"] += time.perf_counter() - start
     start = time.perf_counter()
     try:
         character = character_from_keypoints(image_rgb, mask, keypoints, crop_xywh=box, name=name)
     except AnimationError as error:
         raise type(error)(f"{source}: {error}") from None
     timings["character"] = time.perf_counter() - start
-    return PhotoResult(character=character, bbox_xywh=box, keypoints=keypoints, num_detections=len(detections))
+    return PhotoResult(character=character, bbox_xywh=box, keypoints=keypoints, num_detections=len(detections),
+                       detected_box_xywh=choice.box_xywh, box_source=refined.source,
+                       candidates=tuple(choice.candidates(detections)),
+                       enclosing_box_xywh=enclosing_box_xywh(detections, width, height))
 
 
-def _detector_mask(detections: Detections, box_xywh: np.ndarray) -> np.ndarray:
-    """Union of the kept detections' masks (at the model's mask threshold), inside the enclosing box."""
-    if len(detections) == 0:
+def largest_component(mask: np.ndarray) -> np.ndarray:
+    """The largest 8-connected component of a bool mask (empty in, empty out)."""
+    import cv2
+
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(np.asarray(mask, np.uint8), connectivity=8)
+    if count <= 1:
+        return np.zeros(mask.shape, bool)
+    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+
+
+def _detector_mask(own_mask: np.ndarray | None, box_xywh: np.ndarray) -> np.ndarray:
+    """The chosen figure's detector mask (at the model's mask threshold), inside ``box_xywh``."""
+    if own_mask is None:
         raise SegmentationError("maskrcnn segmentation: the detector found no figure, so there is no mask")
-    mask = detections.union_mask(box_xywh)
+    x, y, w, h = (float(v) for v in box_xywh)
+    x0, y0 = max(0, int(np.floor(x))), max(0, int(np.floor(y)))
+    inside = np.zeros_like(own_mask)
+    inside[y0:int(np.ceil(y + h)), x0:int(np.ceil(x + w))] = True
+    mask = own_mask & inside
     if not mask.any():
         raise SegmentationError("maskrcnn segmentation: the detector's masks are empty at its mask_threshold")
     return mask
 
 
-def select_mask(image_rgb: np.ndarray, detections: Detections, box_xywh: np.ndarray,
+def select_mask(image_mask: np.ndarray | None, detector_mask: np.ndarray | None, box_xywh: np.ndarray,
                 keypoints: np.ndarray | None = None) -> tuple[np.ndarray, str]:
-    """The per-image choice between the image-processing mask and the detector's
+    """The per-image choice between the image-processing mask and the chosen figure's detector mask
     (:func:`amateur_drawings.segment.selector.select_mask`: the joints on each mask, its pieces and holes,
     its area against the other's and the box). Returns (mask, "image" or "maskrcnn")."""
-    from amateur_drawings.segment.image_processing import segment
     from amateur_drawings.segment.selector import MASKRCNN, select_mask as choose
 
     try:
-        image_mask = segment(image_rgb, IMAGE_PROCESSING_PARAMS, bbox_xywh=box_xywh).mask > 0
-    except SegmentationError:
-        image_mask = None
-    try:
-        detector_mask = _detector_mask(detections, box_xywh)
+        detector_only = _detector_mask(detector_mask, box_xywh)
     except SegmentationError:
         if image_mask is None:
             raise
         return image_mask, "image"
     x, y, w, h = box_xywh
-    choice, why, _ = choose(image_mask, detector_mask, (x, y, x + w, y + h), keypoints)
+    choice, why, _ = choose(image_mask, detector_only, (x, y, x + w, y + h), keypoints)
     logger.debug("selector: %s (%s)", choice, why)
-    return (detector_mask, "maskrcnn") if choice == MASKRCNN else (image_mask, "image")
+    return (detector_only, "maskrcnn") if choice == MASKRCNN else (image_mask, "image")
 
 
 def character_from_photo_file(
-    path: str | os.PathLike, detector_path, pose_path, segmentation: Segmentation = "image"
+    path: str | os.PathLike, detector_path, pose_path, segmentation: Segmentation = "image",
+    figure: int | None = None,
 ) -> PhotoResult:
     image = load_image(path, mode="RGB")
     return character_from_photo(image, load_detector(detector_path), load_pose(pose_path), segmentation,
-                                name=Path(path).stem, source=str(path))
+                                name=Path(path).stem, source=str(path), figure=figure)

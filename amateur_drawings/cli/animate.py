@@ -37,7 +37,11 @@ def register(subparsers) -> None:
     parser.add_argument("--segmentation", choices=["image", "maskrcnn", "auto"], default="image",
                         help="photo path: the paper's image-processing mask (default), the detector's mask, or "
                              "auto: the detector's when the image-processing mask fails or lost much of the figure")
-    parser.add_argument("--save-character", metavar="DIR", help="photo path: also write the character folder")
+    parser.add_argument("--save-character", metavar="DIR",
+                        help="photo path: also write the character folder (with candidates.json: every detection)")
+    parser.add_argument("--figure", type=int, metavar="RANK",
+                        help="photo path: animate the detected candidate of this rank (0 = the one the figure rule "
+                             "chose; the summary lists them)")
     parser.add_argument("--detect-long-side", type=int, default=1000, metavar="PX",
                         help="photo path: the detector sees a copy this long on its long side (default 1000, as the "
                              "reference; 0: the photo as it is); segmentation and pose use the full photo")
@@ -113,6 +117,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.photo is not None:
         result = animate_photo(args.photo, args.detector, args.pose, motion, outputs,
                                segmentation=args.segmentation, save_character_dir=args.save_character,
+                               figure=args.figure,
                                detection_long_side_px=args.detect_long_side or None, **options)
     else:
         result = animate_character_folder(character_folder(args.character), motion, outputs, **options)
@@ -152,13 +157,9 @@ def run_scene(args: argparse.Namespace) -> int:
 def default_photo_models(detector: str | None, pose: str | None) -> tuple[str, str]:
     """``--detector``/``--pose``, each missing one taken from the built default models (``models build``)."""
     from amateur_drawings.animate import AnimationError
-    from amateur_drawings.cli.models import BUILD_COMMAND, MODELS_ENV, default_models, default_models_dir
+    from amateur_drawings.cli.models import resolve_models
 
-    found = default_models()
-    if found is None:
-        raise AnimationError(f"animate PHOTO needs --detector DET.onnx and --pose POSE.onnx, or the default models in "
-                             f"{default_models_dir()} (${MODELS_ENV}): build them with `{BUILD_COMMAND}`")
-    return detector or str(found[0]), pose or str(found[1])
+    return resolve_models(detector, pose, "animate PHOTO", AnimationError)
 
 
 def character_folder(text: str) -> Path:
@@ -181,7 +182,13 @@ def human_summary(summary: dict) -> str:
              + (f", rig rules {summary['rig_rules']}" if "rig_rules" in summary else "")]
     if "bbox_xywh" in summary:
         box = ", ".join(f"{v:.0f}" for v in summary["bbox_xywh"])
-        lines.append(f"  figure box [{box}] (x, y, w, h in the photo) from {summary['detections']} detection(s)")
+        lines.append(f"  figure box [{box}] (x, y, w, h in the photo; from the figure's {summary.get('box_source')}) "
+                     f"from {summary['detections']} detection(s)")
+        others = [c for c in summary.get("candidates", []) if not c["chosen"]]
+        if others:
+            lines.append(f"  {len(others)} other candidate(s): "
+                         + "; ".join(f"--figure {c['rank']}: box [{', '.join(f'{v:.0f}' for v in c['box_xywh'])}]"
+                                     f" score {c['score']:.2f}" for c in others[:4]))
     timings = ", ".join(f"{name} {value:.2f} s" for name, value in summary["timings_s"].items())
     lines.append(f"  took {summary['seconds']:.2f} s ({timings}); --json for the full summary")
     return "\n".join(lines)

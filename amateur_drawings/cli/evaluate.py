@@ -232,8 +232,9 @@ def _add_real(eval_subparsers) -> None:
     )
     parser.add_argument("characters", nargs="+", metavar="CHAR_DIR",
                         help="character folders (char_cfg.yaml, mask.png, texture.png[, image.png, bounding_box.yaml])")
-    parser.add_argument("--detector", required=True, metavar="ONNX", help="exported detector model")
-    parser.add_argument("--pose", required=True, metavar="ONNX", help="exported pose model")
+    parser.add_argument("--detector", metavar="ONNX",
+                        help="exported detector model (default: the one `models build` wrote, as `animate` finds it)")
+    parser.add_argument("--pose", metavar="ONNX", help="exported pose model (default: as --detector)")
     parser.add_argument("--segmentation", choices=["image", "maskrcnn", "auto"], default="image",
                         help="the mask that is scored, as `animate --segmentation` (default: image)")
     parser.add_argument("--views", nargs="+", choices=["drawing", "synthetic-photo", "photo"],
@@ -244,9 +245,11 @@ def _add_real(eval_subparsers) -> None:
 
 
 def _run_real(args: argparse.Namespace) -> int:
+    from amateur_drawings.cli.models import resolve_models
     from eval.real import evaluate_real, summary_markdown
 
-    summary = evaluate_real(args.characters, args.detector, args.pose, args.out, segmentation=args.segmentation,
+    detector, pose = resolve_models(args.detector, args.pose, "eval real")
+    summary = evaluate_real(args.characters, detector, pose, args.out, segmentation=args.segmentation,
                             views=[view.replace("-", " ") for view in args.views], seed=args.seed)
     print(summary_markdown(summary), end="")
     print(f"wrote {Path(args.out) / 'summary.md'}, summary.json and overlays/")

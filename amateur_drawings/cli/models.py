@@ -39,6 +39,22 @@ def default_models() -> tuple[Path, Path] | None:
     return (detector, pose) if detector.is_file() and pose.is_file() else None
 
 
+def resolve_models(detector: str | None, pose: str | None, command: str, error=None) -> tuple[str, str]:
+    """``detector``/``pose`` as given, each missing one taken from :func:`default_models`; ``error`` (an
+    :class:`~amateur_drawings.errors.AmateurDrawingsError` class, default ``ConfigError``) names ``command`` and how
+    to build them when they are not there."""
+    from amateur_drawings.errors import ConfigError
+
+    if detector is not None and pose is not None:
+        return str(detector), str(pose)
+    found = default_models()
+    if found is None:
+        raise (error or ConfigError)(f"{command} needs --detector DET.onnx and --pose POSE.onnx, or the default "
+                                     f"models in {default_models_dir()} (${MODELS_ENV}): build them with "
+                                     f"`{BUILD_COMMAND}`")
+    return str(detector or found[0]), str(pose or found[1])
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser("models", help="the default detector and pose models (build)",
                                    description="Build the default models that `animate PHOTO` uses.")

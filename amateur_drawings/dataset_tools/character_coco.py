@@ -88,18 +88,17 @@ def characters_to_coco(paths: Sequence[str | os.PathLike], setting: str = "textu
         mask, image_file, (height, width) = character.mask, TEXTURE_FILE, (character.height, character.width)
         if setting == "photo":
             try:
-                photo = load_character_photo(folder, mask.shape)
+                photo = load_character_photo(folder, character.texture)
             except CharacterError as error:
                 raise AnnotationError(str(error)) from None
             if photo is None:
                 raise AnnotationError(f"{folder}: no {PHOTO_FILE}: the photo setting needs {PHOTO_FILE} and "
                                       f"{BOX_FILE} (the reference tool writes both; the shipped characters have "
                                       f"only {TEXTURE_FILE}: use the texture setting)")
-            (height, width), (left, top) = photo[0].shape[:2], photo[1]
-            placed = np.zeros((height, width), bool)
-            placed[top:top + mask.shape[0], left:left + mask.shape[1]] = mask
-            mask, image_file = placed, PHOTO_FILE
-            keypoints[:, :2] += np.where(keypoints[:, 2:] > 0, [left, top], 0.0)
+            (height, width) = photo.image.shape[:2]
+            # The texture's place in the photo, in whichever frame bounding_box.yaml was written (issue 20).
+            mask, image_file = photo.place_mask(mask), photo.path.name
+            keypoints = photo.place_keypoints(keypoints)
         file_name = (folder.resolve() / image_file).relative_to(parent).as_posix()
         images.append({"id": number, "file_name": file_name, "width": width, "height": height,
                        "attributes": {"character": folder.name}})

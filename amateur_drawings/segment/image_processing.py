@@ -151,14 +151,22 @@ class SegmentationResult:
     area_px: int
     #: ``(x, y, width, height)`` of the crop that was segmented (the whole image when no box was given).
     bounding_box_xywh: tuple[int, int, int, int]
+    #: ``(H, W)`` bool, every filled region the threshold found in the crop (the chosen one among them), in the
+    #: whole image's frame: the candidates for a figure's separate parts (:func:`amateur_drawings.inference.figure`).
+    regions: np.ndarray | None = None
 
 
 def segment(
     image: np.ndarray,
     params: SegmentationParams | None = None,
     bbox_xywh: Sequence[float] | None = None,
+    prefer: np.ndarray | None = None,
 ) -> SegmentationResult:
     """Segment the drawn figure in ``image`` (or in its ``bbox_xywh`` crop) into one hole-free region.
+
+    ``prefer``: an optional ``(H, W)`` bool mask in the image's frame (a detector's mask of the chosen figure). The
+    region that holds most of its pixels is kept instead of the largest (ties: the larger); when no region meets it,
+    the largest, as without it. A crop that holds the figure and other drawn objects then keeps the figure.
 
     ``image``: ``(H, W)`` gray, ``(H, W, 3)`` RGB or ``(H, W, 4)`` RGBA, uint8. Alpha is composited over white
     paper, so fully transparent pixels count as blank background (an opaque RGBA image segments like its RGB).
@@ -179,7 +187,13 @@ def segment(
     if min(crop.shape) < 3:
         raise ValueError(f"segment: the crop is {crop.shape[1]}x{crop.shape[0]} px; at least 3x3 is needed")
 
-    crop_mask = _segment_gray(crop, params)
+    prefer_crop = None
+    if prefer is not None:
+        prefer = np.asarray(prefer, bool)
+        if prefer.shape != (height, width):
+            raise ValueError(f"segment: prefer is {prefer.shape[1]}x{prefer.shape[0]}, the image {width}x{height}")
+        prefer_crop = np.ascontiguousarray(prefer[y0:y1, x0:x1])
+    crop_mask, crop_regions = _segment_gray(crop, params, prefer_crop)
     if crop_mask is None:
         raise SegmentationError(
             f"segment: no figure found in the {crop.shape[1]}x{crop.shape[0]} px crop at (x={x0}, y={y0}) "
@@ -189,12 +203,17 @@ def segment(
 
     mask = np.zeros((height, width), np.uint8)
     mask[y0:y1, x0:x1] = crop_mask
+    regions = np.zeros((height, width), bool)
+    regions[y0:y1, x0:x1] = crop_regions
+    regions |= mask > 0
+    regions.setflags(write=False)
     polygon = _outer_polygon(crop_mask) + np.array([x0, y0], dtype=np.float64)
     area_px = int(np.count_nonzero(crop_mask))
     mask.setflags(write=False)
     polygon.setflags(write=False)
     logger.debug("segment: figure of %d px, polygon of %d points, crop %s", area_px, len(polygon), (x0, y0, x1, y1))
-    return SegmentationResult(mask=mask, polygon=polygon, area_px=area_px, bounding_box_xywh=(x0, y0, x1 - x0, y1 - y0))
+    return SegmentationResult(mask=mask, polygon=polygon, area_px=area_px, bounding_box_xywh=(x0, y0, x1 - x0, y1 - y0),
+                              regions=regions)
 
 
 def save_mask_png(path: str | os.PathLike, mask: np.ndarray) -> None:
@@ -260,25 +279,31 @@ def _validated_box(bbox_xywh: Sequence[float] | None, width: int, height: int) -
     return x0, y0, x1, y1
 
 
-def _segment_gray(gray: np.ndarray, params: SegmentationParams) -> np.ndarray | None:
-    """The paper's steps on one grayscale crop; a uint8 0/255 mask of the crop's size, or None when empty."""
+def _segment_gray(gray: np.ndarray, params: SegmentationParams, prefer: np.ndarray | None = None
+                  ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The paper's steps on one grayscale crop: a uint8 0/255 mask of the crop's size (None when empty) and a bool
+    map of every filled region (the figure's candidates), both at the crop's size."""
     height, width = gray.shape
-    work = gray
+    work, work_prefer = gray, prefer
     if params.resize_width_px is not None and params.resize_width_px != width:
         new_height = max(3, round(height * params.resize_width_px / width))
         interpolation = _INTERPOLATIONS[params.resize_interpolation]
         work = cv2.resize(gray, (params.resize_width_px, new_height), interpolation=interpolation)
+        if prefer is not None:
+            work_prefer = cv2.resize(prefer.view(np.uint8), (work.shape[1], work.shape[0]),
+                                     interpolation=cv2.INTER_NEAREST).astype(bool)
 
     figure = _figure_pixels(work, params)
-    mask = _largest_filled_region(figure, params.figure_connectivity)
+    mask, regions = _largest_filled_region(figure, params.figure_connectivity, work_prefer, with_regions=True)
     if mask is None:
-        return None
+        return None, None
     if work.shape != gray.shape:
         shrink = work.shape[1] > width
         scaled = cv2.resize(mask, (width, height), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
         # Re-select after scaling: interpolation can pinch a thin limb or open a one-pixel hole.
-        mask = _largest_filled_region(scaled >= 128, params.figure_connectivity)
-    return mask
+        mask = _largest_filled_region(scaled >= 128, params.figure_connectivity, prefer)
+        regions = cv2.resize(regions.view(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST).astype(bool)
+    return mask, regions
 
 
 def _figure_pixels(gray: np.ndarray, params: SegmentationParams) -> np.ndarray:
@@ -311,8 +336,11 @@ def _figure_pixels(gray: np.ndarray, params: SegmentationParams) -> np.ndarray:
     return figure
 
 
-def _largest_filled_region(figure: np.ndarray, connectivity: int) -> np.ndarray | None:
-    """Fill every hole, then keep the region with the most pixels; uint8 0/255, or None when there is none.
+def _largest_filled_region(figure: np.ndarray, connectivity: int, prefer: np.ndarray | None = None,
+                           with_regions: bool = False):
+    """Fill every hole, then keep the region with the most pixels; uint8 0/255, or None when there is none. With
+    ``prefer`` (bool, same shape) the region holding most of its pixels is kept when any does (ties: the larger).
+    ``with_regions`` also returns the bool map of every filled region.
 
     Filling first makes a region's pixel count its filled area, so a hollow outline outranks a solid blob with more
     ink but less extent, and nothing nested inside a region can beat it.
@@ -327,9 +355,16 @@ def _largest_filled_region(figure: np.ndarray, connectivity: int) -> np.ndarray 
 
     count, labels, stats, _ = cv2.connectedComponentsWithStats(filled, connectivity=connectivity)
     if count <= 1:
-        return None
-    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return (labels == largest).view(np.uint8) * np.uint8(255)
+        return (None, None) if with_regions else None
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    chosen = 1 + int(np.argmax(areas))
+    if prefer is not None and prefer.any():
+        overlap = np.bincount(labels[prefer], minlength=count)[1:]
+        if overlap.max() > 0:
+            # lexsort: the last key is the primary one; argmax of equal keys would take the first, so sort instead.
+            chosen = 1 + int(np.lexsort((areas, overlap))[-1])
+    mask = (labels == chosen).view(np.uint8) * np.uint8(255)
+    return (mask, filled.astype(bool)) if with_regions else mask
 
 
 def _outer_polygon(mask: np.ndarray) -> np.ndarray:

@@ -56,9 +56,13 @@ def test_eval_success_and_animate_see_the_same_box_mask_and_joints(models_and_da
         image = load_dataset_image(dataset, data["images"], record["image_id"])
         assert max(image.shape[:2]) > 1000  # the detector gets a resized copy on both paths
         photo = character_from_photo(image, detector, pose, segmentation="maskrcnn")
-        x, y, w, h = photo.bbox_xywh
+        # animate's detected box (before its mask refines it, issue 20) is eval success's; the same predictor
+        # on that box gives eval success's joints, and the detector's mask inside it is eval success's mask.
+        x, y, w, h = photo.detected_box_xywh
         np.testing.assert_allclose(record["detection"]["box"], [x, y, x + w, y + h], atol=1e-3)
-        np.testing.assert_allclose(np.reshape(record["pose"]["keypoints"], (17, 3)), photo.keypoints, atol=1e-3)
+        np.testing.assert_allclose(np.reshape(record["pose"]["keypoints"], (17, 3)),
+                                   pose(image, photo.detected_box_xywh), atol=1e-3)
+        np.testing.assert_allclose(pose(image, photo.bbox_xywh), photo.keypoints, atol=1e-3)
         eval_mask = rle_to_mask(record["segmentation"]["maskrcnn"]["rle"])
-        animate_mask = _detector_mask(detector(image), photo.bbox_xywh)
+        animate_mask = _detector_mask(detector(image).mask(0), photo.detected_box_xywh)
         assert eval_mask.any() and np.array_equal(eval_mask, animate_mask)

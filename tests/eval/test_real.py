@@ -127,9 +127,84 @@ def test_a_photo_with_its_bounding_box_is_a_third_view(sample_data_dir, tmp_path
     (folder / "bounding_box.yaml").write_text(yaml.safe_dump({"left": 70, "top": 100, "right": 70 + width}))
     with pytest.raises(EvaluationError, match="bounding_box.yaml: needs integer left, top, right, bottom"):
         character_views(folder)
+    # A box that holds no texture in any frame: the texture is searched for, and found where it is.
     (folder / "bounding_box.yaml").write_text(yaml.safe_dump({"left": 70, "top": 100, "right": 71, "bottom": 101}))
-    with pytest.raises(EvaluationError, match="does not hold the"):
-        character_views(folder)
+    view = character_views(folder, [PHOTO])[0]
+    assert "template search" in view.source
+    np.testing.assert_allclose(view.box_xyxy, views[PHOTO].box_xyxy, atol=2)
+
+
+def _reference_folder(sample_data_dir, tmp_path, name: str, photo_wh: tuple[int, int], box_ltrb, place_xy, scale):
+    """A reference-style folder: char1 whose image.png is ``photo_wh`` with the texture at ``place_xy`` scaled by
+    ``scale``, and ``bounding_box.yaml`` as given (None: no file)."""
+    folder = tmp_path / name
+    shutil.copytree(sample_data_dir / "characters" / "char1", folder)
+    texture = load_character(folder).texture[..., :3]
+    photo = np.full((photo_wh[1], photo_wh[0], 3), 244, np.uint8)
+    size = (round(texture.shape[1] * scale), round(texture.shape[0] * scale))
+    x, y = place_xy
+    photo[y:y + size[1], x:x + size[0]] = cv2.resize(texture, size, interpolation=cv2.INTER_AREA)
+    Image.fromarray(photo).save(folder / "image.png")
+    if box_ltrb is not None:
+        (folder / "bounding_box.yaml").write_text(yaml.safe_dump(dict(zip(("left", "top", "right", "bottom"),
+                                                                          box_ltrb))))
+    return folder, texture.shape[1], texture.shape[0]
+
+
+@pytest.mark.parametrize("photo_wh, factor", [((2000, 1500), 2.0), ((600, 450), 0.6)])
+def test_a_box_in_the_reference_s_1000_px_frame_is_read_in_the_frame_it_was_written_in(
+        sample_data_dir, tmp_path, photo_wh, factor):
+    # The reference writes bounding_box.yaml in the photo resized to a 1,000 px long side (1000 x 750 here),
+    # with the texture at that frame's size, while image.png is kept at another size.
+    width, height = load_character(sample_data_dir / "characters" / "char1").mask.shape[::-1]
+    left, top = 150, 40
+    folder, width, height = _reference_folder(sample_data_dir, tmp_path, "ref", photo_wh,
+                                              (left, top, left + width, top + height),
+                                              (round(left * factor), round(top * factor)), factor)
+    views = {view.name: view for view in character_views(folder)}
+    assert "1000 px frame" in views[PHOTO].source
+    np.testing.assert_allclose(views[PHOTO].box_xyxy, views[DRAWING].box_xyxy * factor
+                               + [left * factor, top * factor] * 2, atol=2)
+    labelled = views[DRAWING].keypoints[:, 2] > 0
+    np.testing.assert_allclose(views[PHOTO].keypoints[labelled, :2],
+                               views[DRAWING].keypoints[labelled, :2] * factor + [left * factor, top * factor],
+                               atol=1)
+
+
+def test_a_photo_without_a_box_is_searched_and_one_without_the_texture_fails_alone(
+        sample_data_dir, tmp_path, tiny_models):
+    folder, width, height = _reference_folder(sample_data_dir, tmp_path, "nobox", (1600, 1200), None, (300, 200),
+                                              1.5)
+    view = character_views(folder, [PHOTO])[0]
+    assert view.source == "image.png (template search)"
+    drawing = character_views(folder, [DRAWING])[0]
+    np.testing.assert_allclose(view.box_xyxy, drawing.box_xyxy * 1.5 + [300, 200, 300, 200], atol=3)
+    # A photo of something else: that view fails with the file's name, the folder's other views still count.
+    blank = tmp_path / "other"
+    shutil.copytree(sample_data_dir / "characters" / "char2", blank)
+    rng = np.random.default_rng(0)
+    Image.fromarray(rng.integers(0, 255, (300, 400, 3), dtype=np.uint8)).save(blank / "image.png")
+    with pytest.raises(EvaluationError, match=r"other/image.png: the \d+x\d+ texture is not in the 400x300 photo"):
+        character_views(blank, [PHOTO])
+    detector, pose = tiny_models
+    summary = evaluate_real([blank], detector, pose, views=[DRAWING, PHOTO])
+    assert [(r["view"], "error" in r) for r in summary["records"]] == [(DRAWING, False), (PHOTO, True)]
+    assert summary["means"][PHOTO]["failed"] == 1
+
+
+def test_eval_real_uses_the_built_default_models(sample_data_dir, tiny_models, tmp_path, monkeypatch, capsys):
+    detector, pose = tiny_models
+    models = tmp_path / "models"
+    models.mkdir()
+    monkeypatch.setenv("AMATEUR_DRAWINGS_MODELS", str(models))
+    character = str(sample_data_dir / "characters" / "char1")
+    assert main(["eval", "real", character, "--views", "drawing", "--out", str(tmp_path / "a")]) == 1
+    assert "models build" in capsys.readouterr().err
+    shutil.copy(detector, models / "detector.onnx")
+    shutil.copy(pose, models / "pose.onnx")
+    assert main(["eval", "real", character, "--views", "drawing", "--out", str(tmp_path / "b")]) == 0
+    summary = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert summary["detector"] == str(models / "detector.onnx") and summary["records"][0]["source"] == "texture.png"
 
 
 def test_eval_real_on_the_shipped_characters_with_exported_models(sample_data_dir, tiny_models, tmp_path, capsys):
@@ -148,7 +223,8 @@ def test_eval_real_on_the_shipped_characters_with_exported_models(sample_data_di
     assert set(summary["means"]) == {DRAWING, SYNTHETIC_PHOTO}
     assert summary["means"][DRAWING]["characters"] == 3
     table = (out / "summary.md").read_text()
-    assert table.count("\n| char") == 1 + 6  # the header and a row per character and view and "**mean** (3)" in table
+    # Two tables (the scores; the boxes before refinement): a header and a row per character and view each.
+    assert table.count("\n| char") == 2 * (1 + 6) and "**mean** (3)" in table
     assert summary_markdown(summary) in table
     for name in ("char1", "char2", "char3"):
         image = np.asarray(Image.open(out / "overlays" / f"{name}.png"))

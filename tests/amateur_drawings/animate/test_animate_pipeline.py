@@ -58,18 +58,31 @@ def figure_box(mask: np.ndarray) -> np.ndarray:
     return np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)
 
 
-def test_several_detections_become_one_box_and_the_rig_follows_the_keypoints(photo, tmp_path):
+def _box_iou_xywh(a, b) -> float:
+    ax0, ay0, aw, ah = a
+    bx0, by0, bw, bh = b
+    inter = max(0, min(ax0 + aw, bx0 + bw) - max(ax0, bx0)) * max(0, min(ay0 + ah, by0 + bh) - max(ay0, by0))
+    return inter / (aw * ah + bw * bh - inter)
+
+
+def test_a_figure_found_in_two_halves_gets_its_mask_box_and_the_rig_follows_the_keypoints(photo, tmp_path):
     image, mask, keypoints, character = photo
     x0, y0, x1, y1 = figure_box(mask)
     middle = (y0 + y1) / 2
     boxes = [[x0, y0, x1, middle + 10], [x0 + 20, middle - 10, x1 - 20, y1], [0, 0, 30, 30]]
     masks = np.stack([mask, mask, np.zeros_like(mask)])
     detector = load_detector(detector_model(tmp_path / "det.onnx", boxes, [0.9, 0.8, 0.1], masks))
-    union_xywh = [x0, y0, x1 - x0, y1 - y0]
-    pose = load_pose(pose_model(tmp_path / "pose.onnx", keypoints, union_xywh))
+    figure_xywh = [x0, y0, x1 - x0, y1 - y0]
+    pose = load_pose(pose_model(tmp_path / "pose.onnx", keypoints, figure_xywh))
     result = character_from_photo(image, detector, pose)
     assert result.num_detections == 2  # the 0.1-score box is under the model's threshold
-    np.testing.assert_allclose(result.bbox_xywh, union_xywh)
+    # The top half is the chosen detection; the figure's mask (one region across both halves) gives the box.
+    np.testing.assert_allclose(result.detected_box_xywh, [x0, y0, x1 - x0, middle + 10 - y0])
+    assert result.box_source == "mask" and _box_iou_xywh(result.bbox_xywh, figure_xywh) > 0.9
+    assert [c["chosen"] for c in result.candidates] == [True, False]
+    # The pose model is given the refined box: a stand-in that reads the joints right only on that crop.
+    pose = load_pose(pose_model(tmp_path / "pose_refined.onnx", keypoints, result.bbox_xywh))
+    result = character_from_photo(image, detector, pose)
     assert np.abs(result.keypoints[:, :2] - keypoints).max() < 8.0
     crop_origin = np.floor(result.bbox_xywh[:2])
     rig = result.character.skeleton.positions + crop_origin
@@ -83,6 +96,7 @@ def test_several_detections_become_one_box_and_the_rig_follows_the_keypoints(pho
     # With "maskrcnn" the detector's mask is used as it is.
     masked = character_from_photo(image, detector, pose, segmentation="maskrcnn")
     crop_mask[:] = False
+    cx, cy = np.floor(masked.bbox_xywh[:2]).astype(int)
     crop_mask[cy:cy + masked.character.height, cx:cx + masked.character.width] = masked.character.mask
     assert (crop_mask & mask).sum() / (crop_mask | mask).sum() > 0.99
 
@@ -93,8 +107,15 @@ def test_no_detection_uses_the_whole_image_and_a_blank_photo_fails_clearly(photo
     whole = [0, 0, PHOTO_HW[1], PHOTO_HW[0]]
     pose = load_pose(pose_model(tmp_path / "pose.onnx", keypoints, whole))
     result = character_from_photo(image, detector, pose)
-    np.testing.assert_allclose(result.bbox_xywh, whole)
-    assert np.abs(result.keypoints[:, :2] - keypoints).max() < 12.0
+    # Nothing detected: the whole photo is segmented, and the pose model gets the mask's box.
+    np.testing.assert_allclose(result.detected_box_xywh, whole)
+    assert result.box_source == "mask" and result.candidates == ()
+    segmented = np.zeros(PHOTO_HW, bool)
+    x, y = np.floor(result.bbox_xywh[:2]).astype(int)
+    segmented[y:y + result.character.height, x:x + result.character.width] = result.character.mask
+    np.testing.assert_allclose(result.bbox_xywh, figure_box(segmented) - [0, 0, x, y], atol=1)
+    pose = load_pose(pose_model(tmp_path / "pose_refined.onnx", keypoints, result.bbox_xywh))
+    assert np.abs(character_from_photo(image, detector, pose).keypoints[:, :2] - keypoints).max() < 12.0
     blank = np.full_like(image, 255)
     with pytest.raises(ImageLoadError, match=r"^blank\.png: photo is blank"):
         character_from_photo(blank, detector, pose, source="blank.png")
@@ -144,28 +165,29 @@ def test_importing_the_animation_path_does_not_import_torch():
 
 
 def test_per_image_selector_falls_back_to_the_detector_mask(photo):
-    from amateur_drawings.animate.pipeline import Detections, select_mask
+    from amateur_drawings.animate.pipeline import IMAGE_PROCESSING_PARAMS, select_mask
+    from amateur_drawings.errors import SegmentationError
+    from amateur_drawings.segment.image_processing import segment
 
     image, mask, _, _ = photo
     box_xyxy = figure_box(mask)
     x0, y0, x1, y1 = box_xyxy
     box = np.array([x0, y0, x1 - x0, y1 - y0])
-
-    def detections(masks):
-        return Detections(boxes_xyxy=box_xyxy[None], scores=np.ones(1), mask_probabilities=masks[None].astype(np.float32),
-                          mask_threshold=0.5, photo_hw=masks.shape)
+    image_mask = segment(image, IMAGE_PROCESSING_PARAMS, bbox_xywh=box).mask > 0
 
     # A detector's mask is a soft blob, a little larger than the ink: the tight image-processing mask is kept.
     blob = cv2.dilate(mask.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
-    chosen, which = select_mask(image, detections(blob), box)
+    chosen, which = select_mask(image_mask, blob, box)
     assert which == "image" and (chosen & mask).sum() / (chosen | mask).sum() > 0.8
     # The detector sees a figure twice as large as the image-processing mask: the outline must have been open.
     rectangle = np.zeros_like(mask)
     rectangle[int(y0):int(y1), int(x0):int(x1)] = True
-    assert select_mask(image, detections(rectangle), box)[1] == "maskrcnn"
+    assert select_mask(image_mask, rectangle, box)[1] == "maskrcnn"
     # Blank paper: the image-processing method finds nothing, the detector's mask is used.
     blank = np.full_like(image, 255)
-    chosen, which = select_mask(blank, detections(mask), box)
+    with pytest.raises(SegmentationError):
+        segment(blank, IMAGE_PROCESSING_PARAMS, bbox_xywh=box)
+    chosen, which = select_mask(None, mask, box)
     assert which == "maskrcnn" and (chosen == mask).all()
 
 
@@ -189,3 +211,34 @@ def test_animate_photo_and_character_folder_in_one_call(photo, tmp_path, sample_
     assert again.outputs == [tmp_path / "b.gif"] and again.planes["legs"] == "sagittal"
     with pytest.raises(AnimationError, match="must end in .gif, .mp4 or .glb"):
         animate_character_folder(sample_data_dir / "characters" / "char3", "zombie", [tmp_path / "b.avi"])
+
+
+def test_the_other_detections_are_candidates_to_switch_to_and_open_in_the_editor(photo, tmp_path, capsys):
+    from amateur_drawings.annotate.sources import open_source
+    from amateur_drawings.coco import load_coco
+
+    image, mask, keypoints, _ = photo
+    Image.fromarray(image).save(tmp_path / "photo.png")
+    x0, y0, x1, y1 = figure_box(mask)
+    ball = [x1 - 40, y1 - 60, x1 + 40, y1 + 20]  # a drawn ball beside the figure, found with a lower score
+    masks = np.stack([mask, np.zeros_like(mask)])
+    det = detector_model(tmp_path / "det.onnx", [figure_box(mask), ball], [0.9, 0.6], masks)
+    pose = pose_model(tmp_path / "pose.onnx", keypoints, [x0, y0, x1 - x0, y1 - y0])
+    common = ["animate", str(tmp_path / "photo.png"), "--detector", det, "--pose", pose, "--max-frames", "2",
+              "--max-size", "96", "--json"]
+    assert main([*common, "--out", str(tmp_path / "a.gif"), "--save-character", str(tmp_path / "char")]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert [c["chosen"] for c in summary["candidates"]] == [True, False]
+    np.testing.assert_allclose(summary["detected_box_xywh"], [x0, y0, x1 - x0, y1 - y0])
+    dataset = load_coco(tmp_path / "char" / "candidates.json")
+    assert len(dataset.annotations_for(1)) == 2
+    item = open_source(tmp_path / "char" / "candidates.json", images_dir=tmp_path,
+                       out_path=tmp_path / "corrected.json").item("1")
+    assert len(item["figures"]) == 2
+    # --figure 1: the ball's candidate is animated instead (its box, the mask found there).
+    assert main([*common, "--out", str(tmp_path / "b.gif"), "--figure", "1"]) == 0
+    switched = json.loads(capsys.readouterr().out)
+    assert [c["chosen"] for c in switched["candidates"]] == [False, True]
+    assert switched["detected_box_xywh"][0] == pytest.approx(ball[0])
+    assert main([*common, "--out", str(tmp_path / "c.gif"), "--figure", "2"]) == 1
+    assert "figure 2: the detector found 2 candidate(s)" in capsys.readouterr().err

@@ -1,0 +1,217 @@
+"""Which detection is the figure, and its box from its mask (issue 20, item 3).
+
+A photo of a drawing often holds more than the figure: other drawn objects as large as it (a house, a sun, a ball),
+a second figure, the edge of the card. Taking one box around every detection (what the pipeline did before) gave a
+box around the figure and those objects, and its rig put the neck on one of them. Two steps replace it, used by
+every path that turns a photo into a character (``animate PHOTO``, ``eval real``: both call
+:func:`amateur_drawings.animate.pipeline.character_from_photo`):
+
+1. :func:`choose_figure`: one detection is the figure, ranked by its **figure score**, the product of
+
+   * the detector's score;
+   * **size**: ``(area / largest detection's area) ** 0.25`` (the figure is usually the largest thing drawn, but
+     a confident smaller figure still beats a large, doubtful box);
+   * **centrality**: ``1 - 0.5 * d``, ``d`` the distance of the box's centre from the photo's centre over half the
+     photo's diagonal (people centre what they photograph);
+   * **mask fill**: ``min(1, fill / 0.15)`` kept in ``[0.2, 1]``, ``fill`` the share of the box the detection's
+     own mask covers (a box round a whole page whose mask holds a small figure is not the figure's box; real
+     figures fill about 35% of their box, char1-3's median, stick figures 10-20%).
+
+   Detections whose box meets the chosen one's and is at most :data:`FRAGMENT_MAX_AREA` times its area may be parts
+   of the same figure (a figure found as two halves, a head found alone): the segmentation searches their boxes too
+   (never a larger box's, such as a page's: the crop would shrink a small figure's strokes away), but only the chosen detection's mask says which region is the figure. Every detection stays a
+   **candidate**, in figure score order, that a person can switch to (``animate PHOTO --figure N``; the detections are written beside a saved
+   character as ``candidates.json``, a COCO file the editor opens).
+
+2. :func:`refine_box`: the box the pose model and the character's crop use is the **figure mask's** box, not the
+   detector's: the mask (segmented inside the detected box, keeping the region the detector's mask of the chosen
+   figure meets most) is one connected region. The box is not grown first: a grown crop takes in the edge of a card
+   or a sheet, whose filled region then outgrows the figure; a **separate part** (a detached head,
+   an arm drawn apart) joins the box when it is a region of the segmentation's own candidates (or of the detector's
+   mask) at least :data:`PART_MIN_AREA` of the figure's area, at most :data:`PART_MAX_GAP` of the figure's longer
+   side away from it, and, when the detector gave a mask, at least half covered by it. The detected box is kept
+   instead when the mask cannot be trusted: no mask, or a mask that holds under :data:`MIN_DETECTOR_SHARE` of the
+   chosen detection's own mask pixels (the segmentation found something else).
+
+Both boxes are reported (``PhotoResult.detected_box_xywh`` and ``.bbox_xywh``), and ``eval real`` scores both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from amateur_drawings.inference.detector import Detections
+
+#: A detection whose box meets the chosen one's, and at most this many times as large, may be part of the figure.
+FRAGMENT_MAX_AREA = 1.5
+#: A separate region joins the figure's box when it is at least this fraction of the figure's area...
+PART_MIN_AREA = 0.02
+#: ... and at most this fraction of the figure's longer side away from it.
+PART_MAX_GAP = 0.12
+#: The mask's box replaces the detector's only when the mask holds at least this share of the chosen detection's
+#: own mask pixels.
+MIN_DETECTOR_SHARE = 0.25
+#: Mask fill (mask pixels / box area) at and above which a detection counts as figure-like.
+FIGURE_FILL = 0.15
+
+
+@dataclass(frozen=True, eq=False)
+class FigureChoice:
+    """``index``: the chosen detection (-1 when there is none); ``box_xywh``: its box, clipped to the photo (the
+    whole photo when nothing was detected); ``members``: the detections whose boxes the segmentation searches (the
+    chosen and those overlapping it), ``members_box_xywh`` their box; ``ranking``: every detection, best figure
+    score first; ``figure_scores`` per detection."""
+
+    index: int
+    members: tuple[int, ...]
+    box_xywh: np.ndarray
+    members_box_xywh: np.ndarray
+    ranking: tuple[int, ...]
+    figure_scores: np.ndarray
+
+    def candidates(self, detections: Detections) -> list[dict]:
+        """One dict per detection in ranking order: ``box_xywh``, ``score``, ``figure_score``, ``chosen``."""
+        out = []
+        for rank, index in enumerate(self.ranking):
+            x0, y0, x1, y1 = (float(v) for v in detections.boxes_xyxy[index])
+            out.append({"rank": rank, "box_xywh": [round(v, 1) for v in (x0, y0, x1 - x0, y1 - y0)],
+                        "score": round(float(detections.scores[index]), 4),
+                        "figure_score": round(float(self.figure_scores[index]), 4),
+                        "chosen": index == self.index})
+        return out
+
+
+def _clip_box_xywh(box_xyxy: np.ndarray, width: int, height: int) -> np.ndarray | None:
+    x0, y0 = max(0.0, float(box_xyxy[0])), max(0.0, float(box_xyxy[1]))
+    x1, y1 = min(float(width), float(box_xyxy[2])), min(float(height), float(box_xyxy[3]))
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    return np.array([x0, y0, x1 - x0, y1 - y0])
+
+
+def mask_fill(detections: Detections) -> np.ndarray:
+    """Per detection, the share of its box (in the detection copy's frame) its own mask covers."""
+    sx, sy = detections.scale_xy
+    out = np.zeros(len(detections))
+    for index in range(len(detections)):
+        x0, y0, x1, y1 = detections.boxes_xyxy[index] / np.array([sx, sy, sx, sy])
+        area = max(1.0, (x1 - x0) * (y1 - y0))
+        out[index] = float(np.count_nonzero(detections.mask_probabilities[index] > detections.mask_threshold)) / area
+    return np.clip(out, 0.0, 1.0)
+
+
+def figure_scores(detections: Detections) -> np.ndarray:
+    """The module docstring's figure score of each detection."""
+    if len(detections) == 0:
+        return np.zeros(0)
+    height, width = detections.photo_hw
+    boxes = detections.boxes_xyxy
+    areas = np.maximum(boxes[:, 2] - boxes[:, 0], 0) * np.maximum(boxes[:, 3] - boxes[:, 1], 0)
+    size = (areas / max(float(areas.max()), 1e-9)) ** 0.25
+    centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+    distance = np.linalg.norm(centres - np.array([width / 2, height / 2]), axis=1) / (0.5 * np.hypot(width, height))
+    centrality = 1.0 - 0.5 * np.clip(distance, 0.0, 1.0)
+    fill = np.clip(mask_fill(detections) / FIGURE_FILL, 0.2, 1.0)
+    return detections.scores * size * centrality * fill
+
+
+def choose_figure(detections: Detections, pick: int | None = None) -> FigureChoice:
+    """The figure among ``detections`` (the module docstring's rule); ``pick`` takes the candidate of that rank
+    instead (0 = the rule's choice), as ``animate --figure N``. Raises ``IndexError`` for a rank past the last."""
+    height, width = detections.photo_hw
+    scores = figure_scores(detections)
+    ranking = tuple(int(i) for i in np.argsort(-scores, kind="stable"))
+    whole = np.array([0.0, 0.0, float(width), float(height)])
+    if not ranking:
+        if pick:
+            raise IndexError(f"figure {pick}: the detector found no figure")
+        return FigureChoice(-1, (), whole, whole, (), scores)
+    rank = 0 if pick is None else int(pick)
+    if not 0 <= rank < len(ranking):
+        raise IndexError(f"figure {rank}: the detector found {len(ranking)} candidate(s), 0-{len(ranking) - 1}")
+    chosen = ranking[rank]
+    boxes = detections.boxes_xyxy
+    box = boxes[chosen]
+    members, union = [chosen], box.copy()
+    box_area = max(1e-9, (box[2] - box[0]) * (box[3] - box[1]))
+    for index in ranking:
+        if index == chosen:
+            continue
+        other = boxes[index]
+        area = max(1e-9, (other[2] - other[0]) * (other[3] - other[1]))
+        overlap = max(0.0, min(other[2], box[2]) - max(other[0], box[0])) * \
+            max(0.0, min(other[3], box[3]) - max(other[1], box[1]))
+        if overlap > 0 and area <= FRAGMENT_MAX_AREA * box_area:
+            members.append(index)
+            union = np.concatenate([np.minimum(union[:2], other[:2]), np.maximum(union[2:], other[2:])])
+    clipped, clipped_union = _clip_box_xywh(box, width, height), _clip_box_xywh(union, width, height)
+    return FigureChoice(chosen, tuple(members), whole if clipped is None else clipped,
+                        whole if clipped_union is None else clipped_union, ranking, scores)
+
+
+def figure_detector_mask(detections: Detections, choice: FigureChoice, box_xywh: np.ndarray | None = None
+                         ) -> np.ndarray | None:
+    """Bool ``(H, W)``: the chosen detection's mask (inside ``box_xywh`` when given); None without a detection."""
+    return None if choice.index < 0 else detections.mask(choice.index, box_xywh)
+
+
+@dataclass(frozen=True, eq=False)
+class RefinedBox:
+    """``box_xywh``: the box the pipeline uses; ``source``: ``"mask"`` (the figure mask's, with ``parts`` separate
+    parts joined) or ``"detector"`` (the mask was not trusted: ``reason``)."""
+
+    box_xywh: np.ndarray
+    source: str
+    parts: int = 0
+    reason: str = ""
+
+
+def _mask_box_xywh(mask: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    return np.array([xs.min(), ys.min(), xs.max() + 1 - xs.min(), ys.max() + 1 - ys.min()], np.float64)
+
+
+def refine_box(figure_mask: np.ndarray, detected_box_xywh: np.ndarray, candidates: np.ndarray | None = None,
+               detector_mask: np.ndarray | None = None) -> RefinedBox:
+    """The figure's box from its mask (the module docstring's rule). ``figure_mask``: bool ``(H, W)``, the one
+    region that gets animated; ``candidates``: bool ``(H, W)`` regions the separate parts may come from (the
+    segmentation's every filled region, or the detector's mask); ``detector_mask``: the chosen detection's own mask
+    (None when the detector gave none)."""
+    detected = np.asarray(detected_box_xywh, np.float64)
+    figure_mask = np.asarray(figure_mask, bool)
+    if not figure_mask.any():
+        return RefinedBox(detected, "detector", reason="no figure mask")
+    if detector_mask is not None and detector_mask.any():
+        share = np.count_nonzero(figure_mask & detector_mask) / np.count_nonzero(detector_mask)
+        if share < MIN_DETECTOR_SHARE:
+            return RefinedBox(detected, "detector",
+                              reason=f"the mask holds {share:.0%} of the detector's mask (< {MIN_DETECTOR_SHARE:.0%})")
+    box = _mask_box_xywh(figure_mask)
+    parts = 0
+    if candidates is not None:
+        gap = max(2, int(round(PART_MAX_GAP * max(box[2], box[3]))))
+        x, y, w, h = (int(v) for v in box)
+        height, width = figure_mask.shape
+        others = np.asarray(candidates, bool) & ~figure_mask
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(others.view(np.uint8), connectivity=8)
+        if count > 1:
+            # Only the figure's box grown by the gap can meet a part: dilate in that window.
+            x0, y0, x1, y1 = max(0, x - gap), max(0, y - gap), min(width, x + w + gap), min(height, y + h + gap)
+            near = cv2.dilate(figure_mask[y0:y1, x0:x1].view(np.uint8), np.ones((2 * gap + 1, 2 * gap + 1), np.uint8))
+            touching = np.bincount(labels[y0:y1, x0:x1][near > 0], minlength=count)
+            covered = np.bincount(labels[detector_mask], minlength=count) \
+                if detector_mask is not None and detector_mask.any() else None
+            figure_area = np.count_nonzero(figure_mask)
+            chosen = [label for label in range(1, count)
+                      if stats[label, cv2.CC_STAT_AREA] >= PART_MIN_AREA * figure_area and touching[label] > 0
+                      and (covered is None or covered[label] >= 0.5 * stats[label, cv2.CC_STAT_AREA])]
+            parts = len(chosen)
+            for label in chosen:
+                px, py, pw, ph = (int(v) for v in stats[label, :4])
+                x0, y0 = min(box[0], px), min(box[1], py)
+                box = np.array([x0, y0, max(box[0] + box[2], px + pw) - x0, max(box[1] + box[3], py + ph) - y0],
+                               np.float64)
+    return RefinedBox(box, "mask", parts)

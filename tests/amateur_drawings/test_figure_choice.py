@@ -1,0 +1,113 @@
+"""Which detection is the figure, and its box from its mask (issue 20, item 3): amateur_drawings.inference.figure."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from amateur_drawings.inference import Detections
+from amateur_drawings.inference.figure import choose_figure, refine_box
+from amateur_drawings.segment.image_processing import SegmentationParams, segment
+
+HW = (400, 600)
+
+
+def _detections(boxes_xyxy, scores, masks=None) -> Detections:
+    boxes = np.asarray(boxes_xyxy, np.float64).reshape(-1, 4)
+    if masks is None:  # each detection's mask fills its box
+        masks = np.zeros((len(boxes), *HW), np.float32)
+        for index, (x0, y0, x1, y1) in enumerate(boxes.astype(int)):
+            masks[index, y0:y1, x0:x1] = 1.0
+    return Detections(boxes_xyxy=boxes, scores=np.asarray(scores, np.float64),
+                      mask_probabilities=np.asarray(masks, np.float32), mask_threshold=0.5, photo_hw=HW)
+
+
+def test_one_figure_is_chosen_by_score_size_centrality_and_fill_and_the_rest_are_candidates():
+    # The figure in the middle; a house as large at the edge with a lower score; a small confident blob.
+    figure, house, blob = [230, 100, 370, 300], [0, 150, 150, 350], [500, 20, 540, 60]
+    choice = choose_figure(_detections([house, figure, blob], [0.7, 0.9, 0.95]))
+    assert choice.index == 1 and choice.ranking[0] == 1
+    np.testing.assert_allclose(choice.box_xywh, [230, 100, 140, 200])
+    candidates = choice.candidates(_detections([house, figure, blob], [0.7, 0.9, 0.95]))
+    assert [c["chosen"] for c in candidates] == [True, False, False] and len(candidates) == 3
+    # Switching: rank 1 is the next best candidate; past the last is refused.
+    assert choose_figure(_detections([house, figure, blob], [0.7, 0.9, 0.95]), pick=1).index == choice.ranking[1]
+    with pytest.raises(IndexError, match="3 candidate"):
+        choose_figure(_detections([house, figure, blob], [0.7, 0.9, 0.95]), pick=3)
+
+
+def test_a_page_box_whose_mask_is_a_small_figure_loses_to_the_figure_box():
+    page, figure = [5, 5, 595, 395], [250, 120, 330, 280]
+    masks = np.zeros((2, *HW), np.float32)
+    masks[:, 120:280, 250:330] = 1.0  # the page detection's mask is the figure: 5% of its box
+    choice = choose_figure(_detections([page, figure], [0.9, 0.85], masks))
+    assert choice.index == 1
+    # The page box is never searched with the figure (it is larger than the figure's box).
+    assert choice.members == (1,)
+
+
+def test_a_figure_found_as_two_halves_is_searched_as_one():
+    top, bottom, apart = [200, 50, 400, 210], [210, 200, 390, 380], [480, 50, 590, 150]
+    choice = choose_figure(_detections([top, bottom, apart], [0.9, 0.8, 0.7]))
+    assert choice.index == 0 and set(choice.members) == {0, 1}
+    np.testing.assert_allclose(choice.members_box_xywh, [200, 50, 200, 330])
+
+
+def test_nothing_detected_is_the_whole_photo():
+    choice = choose_figure(_detections(np.zeros((0, 4)), np.zeros(0), np.zeros((0, *HW))))
+    assert choice.index == -1 and choice.ranking == ()
+    np.testing.assert_allclose(choice.box_xywh, [0, 0, 600, 400])
+
+
+def _disc(center, radius) -> np.ndarray:
+    out = np.zeros(HW, np.uint8)
+    cv2.circle(out, center, radius, 1, -1)
+    return out.astype(bool)
+
+
+def test_the_box_is_the_mask_s_box_and_a_detached_head_near_it_joins():
+    body = np.zeros(HW, bool)
+    body[150:300, 260:340] = True
+    head = _disc((300, 125), 18)  # 7 px above the body: a separate region
+    ball = _disc((520, 300), 25)  # far away
+    candidates = body | head | ball
+    detector_mask = np.zeros(HW, bool)
+    detector_mask[100:305, 250:350] = True  # covers body and head, not the ball
+    loose = np.array([100.0, 50.0, 500.0, 330.0])
+    refined = refine_box(body, loose, candidates, detector_mask)
+    assert refined.source == "mask" and refined.parts == 1
+    np.testing.assert_allclose(refined.box_xywh, [260, 107, 80, 193])
+    # Without the detector's mask over it, a region near the figure is another drawn object: not joined.
+    refined = refine_box(body, loose, candidates, body.copy())
+    assert refined.parts == 0
+    np.testing.assert_allclose(refined.box_xywh, [260, 150, 80, 150])
+
+
+def test_the_detected_box_is_kept_when_the_mask_is_not_the_detector_s_figure():
+    detector_mask = np.zeros(HW, bool)
+    detector_mask[100:300, 200:400] = True
+    stray = np.zeros(HW, bool)
+    stray[100:120, 200:220] = True  # 1% of the detector's mask
+    box = np.array([200.0, 100.0, 200.0, 200.0])
+    refined = refine_box(stray, box, None, detector_mask)
+    assert refined.source == "detector" and "holds 1%" in refined.reason
+    np.testing.assert_allclose(refined.box_xywh, box)
+    assert refine_box(np.zeros(HW, bool), box).source == "detector"
+
+
+def test_segment_keeps_the_region_the_detector_s_mask_meets_not_the_largest():
+    image = np.full((*HW, 3), 250, np.uint8)
+    cv2.rectangle(image, (40, 60), (260, 340), (30, 30, 30), 3)  # a large house outline
+    cv2.circle(image, (430, 200), 60, (30, 30, 30), 3)  # a smaller round figure
+    params = SegmentationParams.reference()
+    largest = segment(image, params).mask > 0
+    assert largest[200, 150] and not largest[200, 430]
+    prefer = _disc((430, 200), 40)
+    chosen = segment(image, params, prefer=prefer)
+    assert chosen.mask[200, 430] and not chosen.mask[200, 150]
+    assert chosen.regions[200, 150] and chosen.regions[200, 430]  # both regions are candidates
+    # A preference that meets no region changes nothing.
+    far = np.zeros(HW, bool)
+    far[5:10, 5:10] = True
+    np.testing.assert_array_equal(segment(image, params, prefer=far).mask, segment(image, params).mask)
