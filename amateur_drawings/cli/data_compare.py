@@ -19,7 +19,9 @@ def register(commands) -> None:
         "(a folder with char_cfg.yaml, or a folder of such folders). Prints the proportions table; --out also "
         "writes compare.md, compare.json, compare.html and histogram PNGs.",
     )
-    compare.add_argument("real", help="reference: COCO file or character folder(s) (e.g. the real drawings)")
+    compare.add_argument("real", help="reference: COCO file, character folder(s) (e.g. the real drawings), or a "
+                         "YAML table of medians (amateur_drawings/sample_data/real_dataset_medians.yaml: the real "
+                         "dataset's)")
     compare.add_argument("other", help="COCO file or character folder(s) to compare (e.g. a synthetic set)")
     compare.add_argument("--out", help="output folder for compare.md/.json/.html and hist_*.png")
     compare.add_argument("--real-name", help="column name for REAL (default: its file or folder name)")
@@ -64,16 +66,25 @@ def _load(path: str):
 
 def run_compare(args: argparse.Namespace) -> int:
     from amateur_drawings.dataset_tools.proportions import (
-        compare, compare_markdown, measure, summary_line, write_comparison,
+        compare, compare_markdown, load_medians, measure, summary_line, write_comparison,
     )
 
-    real, real_name = _load(args.real)
+    real_count = None
+    if Path(args.real).suffix.lower() in (".yaml", ".yml"):
+        real_values, real_name, real_count = load_medians(args.real)
+    else:
+        real, real_name = _load(args.real)
+        real_values = measure(real, args.real)
     other, other_name = _load(args.other)
     real_name, other_name = args.real_name or real_name, args.other_name or other_name
     if real_name == other_name:
         real_name, other_name = f"{real_name} (real)", f"{other_name} (other)"
-    real_values, other_values = measure(real, args.real), measure(other, args.other)
+    other_values = measure(other, args.other)
     rows = compare(real_values, other_values)
+    if real_count is not None:  # a table of medians: its rows count the annotations the medians came from
+        for row in rows:
+            if row["real_count"]:
+                row["real_count"] = real_count
     groups = None if args.all else ("proportion", "angle", "box", "mask")
     print(compare_markdown(rows, real_name, other_name, groups=groups), end="")
     print(summary_line(rows))

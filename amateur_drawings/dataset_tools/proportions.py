@@ -49,6 +49,8 @@ def _limb_stats() -> list[Statistic]:
         Statistic("shoulder_width", "shoulder width / torso", "proportion"),
         Statistic("hip_width", "hip width / torso", "proportion"),
         Statistic("nose_to_mid_shoulder", "nose to mid-shoulder / torso", "proportion"),
+        # The real dataset's medians (issue 20) give the nose's distance to the left shoulder.
+        Statistic("nose_to_left_shoulder", "nose to left shoulder / torso", "proportion"),
         Statistic("head_width_ears", "head width (ear to ear) / torso", "proportion"),
         Statistic("eye_distance", "eye to eye / torso", "proportion"),
     ]
@@ -157,6 +159,7 @@ def keypoint_statistics(kp: np.ndarray, box_heights: np.ndarray | None = None) -
     for key, (a, b) in _WIDTHS.items():
         values[key] = np.linalg.norm(point(a) - point(b), axis=1) / torso
     values["nose_to_mid_shoulder"] = np.linalg.norm(point("nose") - mid_shoulder, axis=1) / torso
+    values["nose_to_left_shoulder"] = np.linalg.norm(point("nose") - point("left_shoulder"), axis=1) / torso
     if box_heights is not None:
         values["torso_over_box_height"] = torso / np.asarray(box_heights, dtype=np.float64)
     elbow, knee, shoulder, hip = [], [], [], []
@@ -209,6 +212,31 @@ def compare(real: dict[str, np.ndarray], other: dict[str, np.ndarray]) -> list[d
             row["within_tolerance"] = None if ratio is None else bool(abs(np.log(ratio)) <= np.log(1 + MATCH_TOLERANCE))
         rows.append(row)
     return rows
+
+
+def load_medians(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], str, int | None]:
+    """A table of medians (YAML: ``name``, ``count``, ``medians: {statistic key: value}``, as
+    ``amateur_drawings/sample_data/real_dataset_medians.yaml``) as :func:`measure`'s values (one value per
+    statistic), its name and its count. Raises :class:`AnnotationError` naming the file and the bad field."""
+    import yaml
+
+    path = Path(path)
+    try:
+        table = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise AnnotationError(f"{path}: cannot read the table of medians ({error})") from None
+    medians = table.get("medians") if isinstance(table, dict) else None
+    if not isinstance(medians, dict) or not medians:
+        raise AnnotationError(f"{path}: medians: expected a mapping of statistic names to numbers")
+    values = {}
+    for key, value in medians.items():
+        if key not in _BY_KEY:
+            raise AnnotationError(f"{path}: medians.{key}: not a statistic (choices: {', '.join(_BY_KEY)})")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise AnnotationError(f"{path}: medians.{key}: expected a finite number, got {value!r}")
+        values[key] = np.array([float(value)])
+    count = table.get("count")
+    return values, str(table.get("name") or path.stem), count if isinstance(count, int) else None
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:

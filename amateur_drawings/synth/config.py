@@ -100,28 +100,27 @@ class ArmPoseWeights(Weights):
 
 class ProportionConfig(StrictModel):
     """Conventional figures' proportions relative to the torso T (mid-shoulder to mid-hip), each drawn uniformly
-    from a (low, high) range. Calibrated with ``amateur-drawings data compare`` against real children's drawings:
-    characters char1 and char2 (shipped sample data; char3 is held out) and the statistics of the real dataset
-    quoted in issue 11 (our pre-calibration medians, seed 7, divided by its ratios: upper arm 0.38, forearm 0.44,
-    thigh 0.49, shin 0.535, shoulder width 0.94, nose to mid-shoulder 0.785 torsos). Measured on char1,
-    char2: upper arm 0.36-0.49, forearm 0.38-0.54, thigh 0.46-0.64, shin 0.51-0.59, shoulder width 1.17 and 0.57,
-    hip width 0.88 and 0.41, nose to mid-shoulder 0.68 and 0.71, torso / box height 0.28 and 0.29."""
+    from a (low, high) range. Calibrated (issue 20) with ``amateur-drawings data compare`` against the medians over
+    178k real annotations of the Amateur Drawings dataset (mined by a third party from the released annotations;
+    ``amateur_drawings/sample_data/real_dataset_medians.yaml``): upper arm 0.402, forearm 0.423, thigh 0.485, shin
+    0.516, shoulder width 0.753, hip width 0.448, nose to left shoulder 0.943 torsos. Before, the ranges were tuned
+    on char1 and char2 alone and gave shoulders x1.34, hips x1.71 and limbs 8-17% long against those medians
+    (figure plans, ``tests/amateur_drawings/test_synth_calibration.py``). The ranges stay wide: the real set holds
+    tadpoles, candy corns (char3: shoulders 1.8 T apart) and stick figures."""
 
-    #: Whole arm (shoulder to wrist, along the limb) / T; real 0.74 (char1), 1.01 (char2), ~0.82 (issue).
-    arm_length: tuple[float, float] = (0.6, 1.05)
-    #: Upper arm share of the arm; real 0.49 (char1), 0.47 (char2), 0.46 (issue).
-    upper_arm_share: tuple[float, float] = (0.42, 0.53)
-    #: Hip to ankle (along the leg) / T; real 1.01 (char1), 1.14 (char2), 1.03 (issue).
-    leg_length: tuple[float, float] = (0.7, 1.15)
-    #: Shoulder keypoint to shoulder keypoint / T; real 1.17 (char1), 0.57 (char2), 0.94 (issue).
-    shoulder_width: tuple[float, float] = (0.55, 1.25)
-    #: Hip keypoint to hip keypoint / T; real 0.88 (char1), 0.41 (char2); the issue found ours (0.53) within 25%.
-    hip_width: tuple[float, float] = (0.42, 1.05)
-    #: Head's vertical radius / T. Read off the textures of char1 and char2: heads about 0.35-0.4 T in vertical
-    #: radius and 0.8-0.9 T wide, shoulder keypoints 0.2-0.25 torso heights below the torso's top (see
-    #: ``_conventional_layout``); with those the nose (near the head's centre) sits about 0.7 T above the
-    #: mid-shoulder, as measured (0.68 char1, 0.71 char2, 0.785 issue).
-    head_radius: tuple[float, float] = (0.34, 0.56)
+    #: Whole arm (shoulder to wrist, along the limb) / T; real medians 0.402 + 0.423 (char1 0.74, char2 1.01).
+    arm_length: tuple[float, float] = (0.56, 0.98)
+    #: Upper arm share of the arm; real 0.402 / (0.402 + 0.423) = 0.49 (char1 0.49, char2 0.47).
+    upper_arm_share: tuple[float, float] = (0.43, 0.54)
+    #: Hip to ankle (along the leg) / T; real medians 0.485 + 0.516 (char1 1.01, char2 1.14).
+    leg_length: tuple[float, float] = (0.66, 1.1)
+    #: Shoulder keypoint to shoulder keypoint / T; real median 0.753 (char1 1.17, char2 0.57).
+    shoulder_width: tuple[float, float] = (0.41, 0.97)
+    #: Hip keypoint to hip keypoint / T; real median 0.448 (char1 0.88, char2 0.41).
+    hip_width: tuple[float, float] = (0.22, 0.62)
+    #: Head's vertical radius / T: the nose sits near the head's centre, so this sets nose to left shoulder
+    #: (real median 0.943 T; 0.90 with these ranges on figure plans) together with the shoulder width.
+    head_radius: tuple[float, float] = (0.42, 0.66)
     #: Limb thickness (hollow and solid styles) / T: char1's arms and legs are 0.35-0.45 T thick; char2 draws its
     #: limbs as lines (stick style); the range spans the two.
     arm_width: tuple[float, float] = (0.14, 0.36)
