@@ -218,13 +218,14 @@ def load_medians(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], str, i
     """A table of medians (YAML: ``name``, ``count``, ``medians: {statistic key: value}``, as
     ``amateur_drawings/sample_data/real_dataset_medians.yaml``) as :func:`measure`'s values (one value per
     statistic), its name and its count. Raises :class:`AnnotationError` naming the file and the bad field."""
-    import yaml
+    from amateur_drawings.config.loader import read_yaml_file
+    from amateur_drawings.errors import ConfigError
 
     path = Path(path)
     try:
-        table = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
-        raise AnnotationError(f"{path}: cannot read the table of medians ({error})") from None
+        table = read_yaml_file(path)
+    except ConfigError as error:
+        raise AnnotationError(f"cannot read the table of medians: {error}") from None
     medians = table.get("medians") if isinstance(table, dict) else None
     if not isinstance(medians, dict) or not medians:
         raise AnnotationError(f"{path}: medians: expected a mapping of statistic names to numbers")

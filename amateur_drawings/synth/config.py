@@ -76,16 +76,20 @@ class PaperWeights(Weights):
 
 
 class TableWeights(Weights):
-    wood: float = 0.55
-    solid: float = 0.45
+    wood: float = 0.5
+    solid: float = 0.38
+    #: A white or near-white desk: low contrast against the sheet (issue 20: a card on a white desk).
+    white: float = 0.12
 
 
 class FramingWeights(Weights):
     """How the phone framed the page: the whole sheet on a table, the sheet filling the frame, or a crop."""
 
-    whole_page: float = 0.55
+    whole_page: float = 0.45
     page_fills_frame: float = 0.3
-    close_crop: float = 0.15
+    close_crop: float = 0.13
+    #: An index card or a small sheet (aspect 1.6), whole in the photo, always on a white desk (issue 20).
+    card_on_desk: float = 0.12
 
 
 class ArmPoseWeights(Weights):
@@ -138,8 +142,9 @@ class FigureConfig(StrictModel):
     #: Figure height as a fraction of the page height: mostly large, sometimes small.
     large_height_fraction: tuple[float, float] = (0.55, 0.85)
     small_height_fraction: tuple[float, float] = (0.22, 0.4)
-    small_figure_prob: float = _probability(0.15)
-    second_figure_prob: float = _probability(0.12)
+    small_figure_prob: float = _probability(0.2)
+    #: Several figures on one page (issue 20: real uploads often hold two); the first one is drawn largest.
+    second_figure_prob: float = _probability(0.2)
     #: The second figure is drawn with the first one's medium (otherwise one is drawn afresh).
     second_figure_same_medium_prob: float = _probability(0.7)
     #: Legs spread wide (12-30 degrees each) rather than nearly parallel.
@@ -190,6 +195,10 @@ class StrokeConfig(StrictModel):
     overshoot_prob: float = _probability(0.3)
     #: Pen lifts: a stroke broken into two with a small gap.
     pen_lift_prob: float = _probability(0.12)
+    #: Pencil and pen pages drawn faintly (a hard pencil, a light ballpoint): every stroke's darkness times
+    #: ``faint_strength`` (issue 20: thin faint strokes the detector must still find).
+    faint_prob: float = _probability(0.35)
+    faint_strength: tuple[float, float] = (0.3, 0.65)
 
 
 class PageConfig(StrictModel):
@@ -207,6 +216,9 @@ class PageConfig(StrictModel):
     text_prob: float = _probability(0.3)
     #: Probability that the ground line or grass runs through the figure's feet.
     scene_touches_figure_prob: float = _probability(0.3)
+    #: Other drawn things as large as the figure beside it (a ball, a house, a tree, an animal, a scribble, a
+    #: name in big letters), often in other colours (issue 20); 1-3 of them, 0.5-1.1 times the figure's height.
+    objects_prob: float = _probability(0.4)
 
 
 class PhotoConfig(StrictModel):

@@ -234,6 +234,52 @@ class _ScenePainter:
                     tip = np.array([x + rng.normal(0, 2) * self.unit, y - height * rng.uniform(0.6, 1.3)])
                     self.canvas.draw_path(np.array([[x, y + rng.normal(0, 1)], tip]), ink, self.rng, width_scale=0.8)
 
+    def ball(self, box: np.ndarray) -> None:
+        rng = self.rng
+        center, radius = (box[:2] + box[2:]) / 2, (box[2] - box[0]) / 2 * 0.95
+        ink = self.ink(str(rng.choice(["red", "blue", "orange", "purple", "green", "black"])))
+        fill = self.ink(str(rng.choice(["red", "yellow", "blue", "orange", "pink"]))) \
+            if self.colorful and rng.random() < 0.6 else None
+        self.outline(ellipse_path(center, radius, radius, step_px=2.0), ink, 2 * radius, fill)
+        if rng.random() < 0.5:  # a seam or stripes
+            for offset in rng.uniform(-0.5, 0.5, int(rng.integers(1, 3))):
+                self.line(ellipse_path(center + [offset * radius, 0], radius * 0.35, radius * 0.9, 0.0,
+                                       -np.pi / 2, np.pi, 2.0), ink, radius)
+
+    def animal(self, box: np.ndarray) -> None:
+        """A dog or cat side on: an oval body, a round head, four stick or block legs, a tail."""
+        rng = self.rng
+        x0, y0, x1, y1 = box
+        w, h = x1 - x0, y1 - y0
+        ink = self.ink(str(rng.choice(["brown", "black", "orange"])))
+        fill = ink if self.colorful and rng.random() < 0.4 else None
+        body = np.array([x0 + w * 0.5, y0 + h * 0.5])
+        self.outline(ellipse_path(body, w * 0.32, h * 0.2, step_px=2.0), ink, w, fill)
+        head = np.array([x0 + w * rng.choice([0.15, 0.85]), y0 + h * 0.3])
+        self.outline(ellipse_path(head, w * 0.13, w * 0.12, step_px=2.0), ink, w * 0.26, fill)
+        for fx in (0.3, 0.42, 0.58, 0.7):
+            foot_x = x0 + w * fx
+            self.line(np.array([[foot_x, y0 + h * 0.62], [foot_x + rng.normal(0, w * 0.02), y1]]), ink, h * 0.4)
+        tail_x = x0 + w * (0.84 if head[0] < body[0] else 0.16)
+        self.line(np.array([[tail_x, y0 + h * 0.45], [tail_x + np.sign(tail_x - body[0]) * w * 0.12, y0 + h * 0.2]]),
+                  ink, h * 0.3)
+
+    def scribble(self, box: np.ndarray) -> None:
+        """A coloured-in blob or a tangle of loops (children fill pages with them)."""
+        rng = self.rng
+        center = (box[:2] + box[2:]) / 2
+        rx, ry = (box[2] - box[0]) / 2 * 0.9, (box[3] - box[1]) / 2 * 0.9
+        ink = self.ink(str(rng.choice(["red", "blue", "green", "purple", "orange", "black"])))
+        if rng.random() < 0.5:
+            t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+            radius = 1.0 + 0.25 * np.sin(int(rng.integers(2, 5)) * t + rng.uniform(0, 6))
+            loop = np.stack([center[0] + rx * radius * np.cos(t) * 0.8, center[1] + ry * radius * np.sin(t) * 0.8], 1)
+            self.outline(loop, ink, 2 * rx, ink)
+        else:
+            points = center + rng.normal(0, 0.45, (int(rng.integers(8, 16)), 2)) * [rx, ry]
+            points = np.clip(points, box[:2], box[2:])
+            self.line(resample(points, 2.0), ink, 2 * rx)
+
     def ground(self, y: float, x0: float, x1: float) -> None:
         ink = self.ink(str(self.rng.choice(["green", "brown", "black"])))
         xs = np.linspace(x0, x1, 30)
@@ -305,12 +351,19 @@ def render_page(rng: np.random.Generator, config: SynthConfig, page_width: int, 
         scene = _draw_scene(canvas, rng, config, shape, boxes, medium if rng.random() < 0.6
                             else config.strokes.medium_weights.sample(rng), paper)
 
-    rgb = canvas.composite(rgb, grain)
+    if rng.random() < page_cfg.objects_prob:
+        heights = [box[3] - box[1] for box in boxes]
+        scene += _draw_objects(canvas, rng, config, shape, boxes, max(heights), medium)
+    strength = 1.0
+    if medium in ("pencil", "pen") and rng.random() < config.strokes.faint_prob:
+        strength = float(rng.uniform(*config.strokes.faint_strength))
+    rgb = canvas.composite(rgb, grain, strength)
     eraser = rng.random() < page_cfg.eraser_marks_prob
     smudge = rng.random() < page_cfg.smudge_prob
     if eraser or smudge:
         _erasing_and_smudges(rng, rgb, boxes, unit, eraser, smudge, grain)
-    attributes = {"paper": paper, "scene": scene, "eraser_marks": eraser, "smudges": smudge}
+    attributes = {"paper": paper, "scene": scene, "eraser_marks": eraser, "smudges": smudge,
+                  "faint_strokes": strength < 1.0}
     return PageRender(rgb=rgb, figures=figures, attributes=attributes, unit=unit)
 
 
@@ -389,6 +442,41 @@ def _draw_scene(canvas: InkCanvas, rng: np.random.Generator, config: SynthConfig
                     cursive_line(canvas, np.array([box[0], box[3]]), box[2] - box[0], line_height * 0.7, pen, rng)
                     if "handwriting" not in drawn:
                         drawn.append("handwriting")
+    return drawn
+
+
+#: What :func:`_draw_objects` draws beside the figure, and each one's width over its height.
+OBJECTS = {"ball": 1.0, "house": 0.95, "tree": 0.65, "animal": 1.5, "scribble": 1.0, "name": None}
+
+
+def _draw_objects(canvas: InkCanvas, rng: np.random.Generator, config: SynthConfig, shape: tuple[int, int],
+                  figure_boxes: list[np.ndarray], figure_height: float, medium: str) -> list[str]:
+    """1-3 drawn things as large as the figure (0.5-1.1 of its height) beside it, clear of every figure, half the
+    time in another medium (issue 20: a real upload's figure shares its sheet with balls, houses, pets, scribbles
+    and names as large as it)."""
+    height, width = shape
+    pad = 0.02 * min(shape)
+    reserved = [box + [-pad, -pad, pad, pad] for box in figure_boxes]
+    painter = _ScenePainter(canvas, rng, medium if rng.random() < 0.5 else config.strokes.medium_weights.sample(rng),
+                            shape)
+    drawn = []
+    for _ in range(int(rng.integers(1, 4))):
+        kind = str(rng.choice(list(OBJECTS)))
+        size = figure_height * rng.uniform(0.5, 1.1)
+        if kind == "name":
+            word = str(rng.choice(WORDS))
+            letter = size * rng.uniform(0.18, 0.3)
+            box = _place(rng, (letter * 0.95 * len(word), letter * 1.4), (pad, pad, width - pad, height - pad),
+                         reserved, tries=40)
+            if box is not None:
+                ink = painter.ink(str(rng.choice(["black", "blue", "red", "purple", "green", "orange"])))
+                write_word(canvas, word, box[:2] + [0, letter * 0.2], (box[3] - box[1]) / 1.4, ink, rng)
+                drawn.append("object_name")
+            continue
+        box = _place(rng, (size * OBJECTS[kind], size), (pad, pad, width - pad, height - pad), reserved, tries=40)
+        if box is not None:
+            getattr(painter, kind)(box)
+            drawn.append(f"object_{kind}")
     return drawn
 
 

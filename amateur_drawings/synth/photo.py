@@ -50,13 +50,15 @@ def choose_homography(rng: np.random.Generator, config: PhotoConfig, page_size: 
         return abs(c) * w + abs(s) * h, abs(s) * w + abs(c) * h
 
     fig_w, fig_h = figure_box[2] - figure_box[0], figure_box[3] - figure_box[1]
-    if framing == "whole_page":
+    if framing in ("whole_page", "card_on_desk"):
         rw, rh = rotated_size(page_w, page_h)
-        scale = min(out_w / rw, out_h / rh) * rng.uniform(0.72, 0.93)
+        low, high = (0.72, 0.93) if framing == "whole_page" else (0.45, 0.8)
+        scale = min(out_w / rw, out_h / rh) * rng.uniform(low, high)
         anchor = np.array([page_w / 2, page_h / 2])
     elif framing == "page_fills_frame":
         rw, rh = rotated_size(page_w, page_h)
-        scale = max(out_w / rw, out_h / rh) * rng.uniform(1.0, 1.12)
+        # From just over the frame to a little under it: a strip of table or floor at one edge.
+        scale = max(out_w / rw, out_h / rh) * rng.uniform(0.93, 1.12)
         anchor = np.array([page_w / 2, page_h / 2]) + rng.normal(0, 0.03, 2) * [page_w, page_h]
     else:
         rw, rh = rotated_size(fig_w, fig_h)
@@ -127,7 +129,10 @@ def table_texture(rng: np.random.Generator, kind: str, size: tuple[int, int]) ->
         shade = 0.86 + 0.1 * np.tanh(value) - 0.3 * seam
         shade = cv2.resize(shade.astype(np.float32), full_size, interpolation=cv2.INTER_LINEAR)
         return np.clip(base[None, None, :] * shade[..., None], 0, 1).astype(np.float32)
-    base = np.array(_SOLIDS[int(rng.integers(len(_SOLIDS)))], dtype=np.float32)
+    if kind == "white":  # a white or near-white desk: a few grey levels from the sheet (issue 20)
+        base = np.full(3, rng.uniform(0.86, 0.97), np.float32) + rng.normal(0, 0.012, 3).astype(np.float32)
+    else:
+        base = np.array(_SOLIDS[int(rng.integers(len(_SOLIDS)))], dtype=np.float32)
     variation = 1.0 + _low_frequency(rng, size, (6, 6)) * 0.03
     return np.clip(base[None, None, :] * variation[..., None], 0, 1).astype(np.float32)
 
@@ -167,10 +172,12 @@ def _hard_shadow(rng: np.random.Generator, size: tuple[int, int]) -> np.ndarray:
 
 
 def photograph(rng: np.random.Generator, config: PhotoConfig, page_rgb: np.ndarray, homography: np.ndarray,
-               out_size: tuple[int, int]) -> tuple[np.ndarray, dict]:
-    """The photo of ``page_rgb`` (float32, page pixels) as float32 ``(H, W, 3)`` in [0, 1], and its nuisances."""
+               out_size: tuple[int, int], table_kind: str | None = None) -> tuple[np.ndarray, dict]:
+    """The photo of ``page_rgb`` (float32, page pixels) as float32 ``(H, W, 3)`` in [0, 1], and its nuisances;
+    ``table_kind`` overrides the table drawn from ``config.table_weights`` (a card always lies on a white desk)."""
     width, height = out_size
-    table_kind = config.table_weights.sample(rng)
+    sampled = config.table_weights.sample(rng)
+    table_kind = table_kind or sampled
     warped = cv2.warpPerspective(page_rgb, homography, out_size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                                  borderValue=0)
     # The sheet's coverage of each photo pixel: its warped outline, anti-aliased (cheaper than warping a channel).

@@ -49,7 +49,10 @@ def _page_size(rng: np.random.Generator, out_size: tuple[int, int], framing: str
     # Render the page at about the resolution it will have in the photo, so strokes are neither lost nor blown up.
     aspect = float(rng.choice([1.414, 1.294]))
     long_out = max(out_size)
-    long_page = long_out * {"whole_page": 0.95, "page_fills_frame": 1.15, "close_crop": 1.5}[framing]
+    if framing == "card_on_desk":
+        aspect = float(rng.uniform(1.5, 1.7))  # an index card (5 x 3 in, 6 x 4 in)
+    long_page = long_out * {"whole_page": 0.95, "page_fills_frame": 1.15, "close_crop": 1.5,
+                            "card_on_desk": 0.7}[framing]
     long_page = int(round(long_page))
     short_page = int(round(long_page / aspect))
     return (long_page, short_page) if landscape else (short_page, long_page)
@@ -74,7 +77,8 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
     boxes = np.array(boxes, dtype=np.float64)
     union = np.concatenate([boxes[:, :2].min(0), boxes[:, 2:].max(0)])
     homography, camera = choose_homography(rng, photo_cfg, page_size, out_size, framing, union)
-    image, photo = photograph(rng, photo_cfg, page.rgb, homography, out_size)
+    image, photo = photograph(rng, photo_cfg, page.rgb, homography, out_size,
+                              table_kind="white" if framing == "card_on_desk" else None)
     nuisances = {**camera, **photo["nuisances"], "eraser_marks": page.attributes["eraser_marks"],
                  "smudges": page.attributes["smudges"]}
     framing_name = nuisances.pop("framing")

@@ -341,8 +341,9 @@ class InkCanvas:
             ys, xs = slice(layer.y0, layer.y1), slice(layer.x0, layer.x1)
             layer.coverage[ys, xs] = cv2.GaussianBlur(layer.coverage[ys, xs], (0, 0), sigma_px)
 
-    def composite(self, paper_rgb: np.ndarray, grain: np.ndarray) -> np.ndarray:
-        """Multiply every layer onto ``paper_rgb`` (float32 ``(H, W, 3)`` in [0, 1], modified and returned)."""
+    def composite(self, paper_rgb: np.ndarray, grain: np.ndarray, strength: float = 1.0) -> np.ndarray:
+        """Multiply every layer onto ``paper_rgb`` (float32 ``(H, W, 3)`` in [0, 1], modified and returned);
+        ``strength`` below 1 draws every stroke fainter (its ink's log-transmittance scaled)."""
         for layer in self._layers.values():
             if layer.x1 <= layer.x0:
                 continue
@@ -359,5 +360,5 @@ class InkCanvas:
                 effective = np.minimum(coverage, 1.3)
             transmittance = 1.0 - layer.ink.opacity * (1.0 - np.asarray(layer.ink.color_rgb, dtype=np.float32))
             log_t = np.log(np.maximum(transmittance, 0.02)).astype(np.float32)
-            paper_rgb[ys, xs] *= np.exp(effective[..., None] * log_t)
+            paper_rgb[ys, xs] *= np.exp(effective[..., None] * (log_t * np.float32(strength)))
         return paper_rgb
