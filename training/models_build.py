@@ -42,6 +42,16 @@ DETECTOR_FILE, POSE_FILE = "detector.onnx", "pose.onnx"
 from training import TASKS  # noqa: E402  (the one list of tasks)
 from training.sweep_layout import RunLayout  # noqa: E402  (the one owner of a run folder's file names)
 
+#: CPU seconds per unit of each step, measured on the shared 2-core machine (issue 20: load 19-21, one process per
+#: core; an idle machine is faster): a synthetic photo at a 384 px long side (``generate_sample``, in process: 0.092 s);
+#: a detector iteration of batch 4 at a 288 px long side (0.70 s: 115 s for the first 166 of the short recipe); a pose
+#: iteration of batch 16 at 96 x 128 (0.37 s: 108 s for 295). The progress line weighs each step by these, scaled by
+#: the recipe (pixels and batch), so its share and ETA follow the work, not the step count.
+DATA_CPU_S_PER_IMAGE_384 = 0.1
+DETECTOR_CPU_S_PER_ITERATION_288 = 0.7
+POSE_CPU_S_PER_ITERATION_96X128 = 0.37
+EXPORT_CPU_S, EVAL_REAL_CPU_S = 10.0, 30.0
+
 #: ``evaluate(character_dirs, detector_onnx, pose_onnx, out_dir) -> summary dict`` (:func:`eval.real.evaluate_real`).
 Evaluate = Callable[[list[Path], Path, Path, Path], dict]
 DEFAULT_CONFIG = shipped_config("models_build/default.yaml")  # found through the installed package
@@ -163,6 +173,50 @@ def _train_config(config: ModelsBuildConfig, task: str, overrides: list[str]):
     return resolved
 
 
+def step_costs(config: "ModelsBuildConfig", tasks: dict) -> dict[str, float]:
+    """Estimated seconds of one core's work per step (see :data:`DATA_CPU_S_PER_IMAGE_384`); ``tasks``: the resolved
+    train config of each task. With parallel training the two trainings share one "training" entry (the longer)."""
+    long_side = int(config.data.synth.get("photo", {}).get("image_long_side_px", 512))
+    costs = {"data": config.data.num_images * DATA_CPU_S_PER_IMAGE_384 * (long_side / 384) ** 2 / config.data.workers,
+             "splits": 1.0}
+    detector, pose = tasks["detector"].model, tasks["pose"].model
+    size = detector.task.max_size or detector.task.model.max_size or 288
+    train = {"detector": (detector.schedule.max_iterations or 0) * DETECTOR_CPU_S_PER_ITERATION_288
+             * (size / 288) ** 2 * detector.data.batch_size / 4 * detector.data.accumulation_steps,
+             "pose": (pose.schedule.max_iterations or 0) * POSE_CPU_S_PER_ITERATION_96X128
+             * (pose.task.model.input_size_wh[0] * pose.task.model.input_size_wh[1] / (96 * 128))
+             * pose.data.batch_size / 16 * pose.data.accumulation_steps}
+    costs.update(train if not config.parallel_training else {"training": max(train.values())})
+    costs.update(export=EXPORT_CPU_S, **({"eval real": EVAL_REAL_CPU_S} if config.evaluate_sample_characters else {}))
+    return costs
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Initializer of a spawned trainer: it stops when the build's process is gone, whichever way it went (``kill
+    PID``, ``kill -9``, a crash), instead of training on as an orphan. On Linux the kernel sends it SIGTERM
+    (``PR_SET_PDEATHSIG``); everywhere a watchdog thread checks once a second that its parent is still the build."""
+    import signal
+    import sys
+    import threading
+
+    if os.getppid() != parent_pid:  # the build died before this process got here
+        os._exit(1)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="models-build-parent-watch", daemon=True).start()
+
+
 def _train_job(task_config: str, overrides: list[str], work_dir: str, progress: bool):
     """One training run (in this process or a spawned one); returns its result and wall seconds."""
     from training.config import TrainConfig
@@ -186,7 +240,8 @@ def _train_all(jobs: dict[str, tuple], parallel: bool, progress: bool) -> dict[s
     from concurrent.futures import ProcessPoolExecutor
 
     tasks = list(jobs)
-    with ProcessPoolExecutor(max_workers=len(tasks) - 1, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(max_workers=len(tasks) - 1, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
         futures = {task: pool.submit(_train_job, *jobs[task], progress) for task in tasks[1:]}
         results = {tasks[0]: _train_job(*jobs[tasks[0]], progress)}
         results.update({task: future.result() for task, future in futures.items()})
@@ -212,13 +267,20 @@ def build_models(resolved: ResolvedConfig[ModelsBuildConfig], out_dir: str | os.
     record = _Record(out / RECORD_FILE)
     timings: dict[str, float] = {}
     evaluating = config.evaluate_sample_characters and evaluate is not None
-    steps = ["data", "splits", "detector", "pose", "export"] + (["eval real"] if evaluating else [])
-    bar = progress_bar(total=len(steps), desc="models build", unit="step", disable=not progress)
+    placeholder = work / "data" / "annotations.json"  # the costs read the recipe only, not the data
+    costs = step_costs(config, {task: _train_config(config, task, train_overrides(config, task, placeholder,
+                                                                                   work / "splits"))
+                                for task in TASKS})
+    if not evaluating:
+        costs.pop("eval real", None)
+    # The line counts estimated seconds of work (step_costs), so its share and ETA follow the work, not the steps.
+    bar = progress_bar(total=max(1, round(sum(costs.values()))), desc="models build", unit="s of work",
+                       disable=not progress)
 
-    def finished(step: str, start: float) -> None:
+    def finished(step: str, start: float, cost_key: str | None = None) -> None:
         timings[step] = round(time.perf_counter() - start, 1)
         bar.set_postfix_str(f"{step} {timings[step]:.0f} s")
-        bar.update(1)
+        bar.update(round(costs.get(cost_key or step, 0.0)))
 
     start = time.perf_counter()
     annotations = _data_step(config, work, progress)
@@ -257,7 +319,10 @@ def build_models(resolved: ResolvedConfig[ModelsBuildConfig], out_dir: str | os.
         record.finish(task, pending[task][1], best_metric=result.best_metric, best_iteration=result.best_iteration,
                       iterations=result.iteration, status=result.status, seconds=round(seconds, 1))
         timings[task] = round(seconds, 1)
-        bar.update(1)
+        if not config.parallel_training:
+            bar.update(round(costs[task]))
+    if config.parallel_training:
+        bar.update(round(costs["training"]))
 
     start = time.perf_counter()
     models = {"detector": out / DETECTOR_FILE, "pose": out / POSE_FILE}

@@ -80,7 +80,7 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
     image, photo = photograph(rng, photo_cfg, page.rgb, homography, out_size,
                               table_kind="white" if framing == "card_on_desk" else None)
     nuisances = {**camera, **photo["nuisances"], "eraser_marks": page.attributes["eraser_marks"],
-                 "smudges": page.attributes["smudges"]}
+                 "smudges": page.attributes["smudges"], "faint_strokes": page.attributes["faint_strokes"]}
     framing_name = nuisances.pop("framing")
     rotation_deg = nuisances.pop("rotation_deg")
 

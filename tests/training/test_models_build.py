@@ -114,3 +114,71 @@ def test_device_cuda_without_a_gpu_is_a_one_line_error(tmp_path, capsys):
                  "data.val_images=2"]) == 1
     assert "device cuda, but torch sees no CUDA device" in capsys.readouterr().err
     assert not (tmp_path / "out" / "work").exists()
+
+
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (Linux /proc)."""
+    from pathlib import Path
+
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    from pathlib import Path
+
+    state = Path(f"/proc/{pid}/stat")
+    return state.exists() and state.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="reads /proc")
+def test_kill_pid_of_the_build_stops_the_pose_trainer_too(tmp_path):
+    """`kill PID` of the build (SIGTERM to its process only, not Ctrl-C's process group) used to leave the spawned
+    pose trainer training on for ~70 s; now it dies with the build."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    long_pose = [item.replace("schedule.max_iterations=3", "schedule.max_iterations=100000") for item in TINY_POSE]
+    long_detector = [item.replace("schedule.max_iterations=3", "schedule.max_iterations=100000")
+                     for item in TINY_DETECTOR]
+    command = [sys.executable, "-m", "amateur_drawings.cli.main", "models", "build", str(tmp_path / "out"),
+               "--no-progress", "--set", *tiny_overrides(long_detector, long_pose), "evaluate_sample_characters=false"]
+    build = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)  # its own group: only the build gets the signal
+    try:
+        deadline, trainer = time.monotonic() + 240, None
+        while time.monotonic() < deadline and trainer is None:
+            time.sleep(0.5)
+            assert build.poll() is None, build.stderr.read()
+            for child in _children(build.pid):
+                command_line = open(f"/proc/{child}/cmdline", "rb").read()
+                if b"spawn_main" in command_line and (tmp_path / "out" / "work" / "pose" / "train_log.csv").exists():
+                    trainer = child
+        assert trainer is not None, "the pose trainer never started"
+        os.kill(build.pid, signal.SIGTERM)
+        build.wait(timeout=30)
+        deadline = time.monotonic() + 15
+        while _alive(trainer) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not _alive(trainer), "the pose trainer outlived the build"
+    finally:  # never leave a trainer behind, even when the check fails
+        try:
+            os.killpg(build.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

@@ -167,6 +167,26 @@ def test_data_compare_cli(tmp_path, sample_data_dir, small_synth, capsys):
     assert png.ndim == 3 and png.shape[0] > 100 and (png < 250).any()
 
 
+def test_data_compare_against_a_table_of_medians(tmp_path, small_synth, capsys):
+    from amateur_drawings.sample_data import SAMPLE_DATA_DIR
+
+    table = SAMPLE_DATA_DIR / "real_dataset_medians.yaml"
+    out = tmp_path / "medians"
+    assert main(["data", "compare", str(table), str(small_synth), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| upper arm / torso | 0.402 (178166) |" in printed and "| nose to left shoulder / torso | 0.943" in printed
+    rows = {row["key"]: row for row in json.loads((out / "compare.json").read_text())["statistics"]}
+    assert rows["hip_width"]["real_median"] == 0.448 and rows["hip_width"]["ratio"] is not None
+    assert rows["elbow_angle"]["real_count"] == 0  # not in the table: no median, no ratio
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("medians: {upper_arm: 0.4, elbow: 170}\n")
+    assert main(["data", "compare", str(bad), str(small_synth)]) == 1
+    assert "bad.yaml: medians.elbow: not a statistic" in capsys.readouterr().err
+    bad.write_text("medians: {upper_arm: .nan}\n")
+    assert main(["data", "compare", str(bad), str(small_synth)]) == 1
+    assert "medians.upper_arm: expected a finite number" in capsys.readouterr().err
+
+
 def test_data_compare_page_in_headless_chromium(tmp_path, sample_data_dir, small_synth, browser_page):
     out = tmp_path / "compare"
     assert main(["data", "compare", str(sample_data_dir / "characters"), str(small_synth), "--out", str(out)]) == 0

@@ -1,0 +1,80 @@
+"""Page content and photo conditions of real uploads the generator draws (issue 20, parts 1-2): other drawn things
+as large as the figure, several figures, faint strokes, index cards on white desks, a strip of table beside a sheet
+that fills the frame."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from amateur_drawings.synth import SynthConfig
+from amateur_drawings.synth.sample import generate_sample
+
+
+def _config(**sections) -> SynthConfig:
+    base = {"photo": {"image_long_side_px": 256}}
+    for key, value in sections.items():
+        base.setdefault(key, {}).update(value)
+    return SynthConfig.model_validate(base)
+
+
+def test_objects_as_large_as_the_figure_are_drawn_beside_it_and_are_not_figures():
+    import cv2
+
+    from amateur_drawings.synth.page import render_page
+
+    quiet = {"scene_prob": 0.0, "eraser_marks_prob": 0.0, "smudge_prob": 0.0}
+    figure = {"second_figure_prob": 0.0, "small_figure_prob": 1.0}
+    with_objects = _config(page={**quiet, "objects_prob": 1.0}, figure=figure, strokes={"faint_prob": 0.0})
+    without = _config(page={**quiet, "objects_prob": 0.0}, figure=figure, strokes={"faint_prob": 0.0})
+    drawn, large = [], 0
+    for index in range(6):
+        a = render_page(np.random.default_rng(index), with_objects, 300, 420)
+        b = render_page(np.random.default_rng(index), without, 300, 420)
+        assert len(a.figures) == len(b.figures) == 1  # objects are never figures
+        np.testing.assert_array_equal(a.figures[0].footprint, b.figures[0].footprint)
+        objects = [name for name in a.attributes["scene"] if name.startswith("object_")]
+        drawn += objects
+        # The objects are the ink the page without them lacks, all outside the figure, some as tall as half of it.
+        extra = (np.abs(a.rgb - b.rgb).max(axis=2) > 0.15).astype(np.uint8)
+        x, y, w, h = cv2.boundingRect(a.figures[0].footprint)
+        assert not extra[y + 2:y + h - 2, x + 2:x + w - 2].any()
+        count, _, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(extra, np.ones((9, 9), np.uint8)))
+        large += bool(objects) and count > 1 and stats[1:, cv2.CC_STAT_HEIGHT].max() >= 0.4 * h
+    assert len(drawn) >= 6 and len(set(drawn)) >= 3
+    assert large >= 3
+
+
+def test_index_cards_lie_on_white_desks_and_a_full_sheet_can_leave_a_strip_of_table():
+    cards = _config(photo={"framing_weights": {"whole_page": 0, "page_fills_frame": 0, "close_crop": 0,
+                                               "card_on_desk": 1}})
+    for index in range(4):
+        sample = generate_sample(index, 2, cards)
+        assert sample.attributes["framing"] == "card_on_desk" and sample.attributes["table"] == "white"
+        corners = np.concatenate([sample.image[:6, :6].reshape(-1, 3), sample.image[-6:, -6:].reshape(-1, 3)])
+        height, width = sample.image.shape[:2]
+        card = np.median(sample.image[height // 3:2 * height // 3, width // 3:2 * width // 3])
+        # A white desk, not a dark table: the corners about as light as the card (the light falls off to them).
+        assert corners.mean() / card > 0.6, (corners.mean(), card)
+    filled = _config(photo={"framing_weights": {"whole_page": 0, "page_fills_frame": 1, "close_crop": 0,
+                                                "card_on_desk": 0}})
+    tables = [generate_sample(index, 6, filled).attributes["nuisances"]["table"] for index in range(16)]
+    assert any(tables) and not all(tables)  # mostly the sheet alone, sometimes a strip of table
+
+
+def test_faint_pencil_pages_are_lighter():
+    faint = _config(strokes={"medium_weights": {"crayon": 0, "marker": 0, "pencil": 1, "pen": 0}, "faint_prob": 1.0})
+    plain = _config(strokes={"medium_weights": {"crayon": 0, "marker": 0, "pencil": 1, "pen": 0}, "faint_prob": 0.0})
+    lighter = 0
+    for index in range(4):
+        a, b = generate_sample(index, 8, faint), generate_sample(index, 8, plain)
+        assert a.attributes["nuisances"]["faint_strokes"] and not b.attributes["nuisances"]["faint_strokes"]
+        mask = a.figures[0].mask(*a.image.shape[:2])
+        lighter += np.percentile(a.image.min(axis=2)[mask], 5) > np.percentile(b.image.min(axis=2)[mask], 5)
+    assert lighter >= 3
+
+
+def test_several_figures_and_stick_figures_are_in_the_default_mix():
+    config = SynthConfig()
+    assert config.figure.second_figure_prob >= 0.2 and config.figure.style_weights.stick >= 0.15
+    counts = [len(generate_sample(index, 1, _config()).figures) for index in range(20)]
+    assert 2 in counts
