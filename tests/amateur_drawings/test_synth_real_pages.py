@@ -62,15 +62,18 @@ def test_index_cards_lie_on_white_desks_and_a_full_sheet_can_leave_a_strip_of_ta
 
 
 def test_faint_pencil_pages_are_lighter():
-    faint = _config(strokes={"medium_weights": {"crayon": 0, "marker": 0, "pencil": 1, "pen": 0}, "faint_prob": 1.0})
-    plain = _config(strokes={"medium_weights": {"crayon": 0, "marker": 0, "pencil": 1, "pen": 0}, "faint_prob": 0.0})
-    lighter = 0
-    for index in range(4):
-        a, b = generate_sample(index, 8, faint), generate_sample(index, 8, plain)
-        assert a.attributes["nuisances"]["faint_strokes"] and not b.attributes["nuisances"]["faint_strokes"]
-        mask = a.figures[0].mask(*a.image.shape[:2])
-        lighter += np.percentile(a.image.min(axis=2)[mask], 5) > np.percentile(b.image.min(axis=2)[mask], 5)
-    assert lighter >= 3
+    from amateur_drawings.synth.page import render_page
+
+    pencil = {"medium_weights": {"crayon": 0, "marker": 0, "pencil": 1, "pen": 0}}
+    faint = _config(strokes={**pencil, "faint_prob": 1.0}, page={"eraser_marks_prob": 0.0, "smudge_prob": 0.0})
+    plain = _config(strokes={**pencil, "faint_prob": 0.0}, page={"eraser_marks_prob": 0.0, "smudge_prob": 0.0})
+    for index in range(3):
+        a = render_page(np.random.default_rng(index), faint, 300, 420)
+        b = render_page(np.random.default_rng(index), plain, 300, 420)
+        assert a.attributes["faint_strokes"] and not b.attributes["faint_strokes"]
+        ink = b.rgb.min(axis=2) < 0.6  # the plain page's strokes
+        assert a.rgb.min(axis=2)[ink].mean() > b.rgb.min(axis=2)[ink].mean() + 0.08
+    assert "faint_strokes" in generate_sample(0, 1, faint).attributes["nuisances"]
 
 
 def test_several_figures_and_stick_figures_are_in_the_default_mix():
