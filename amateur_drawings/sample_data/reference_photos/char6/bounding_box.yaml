@@ -1,0 +1,4 @@
+bottom: 629
+left: 226
+right: 790
+top: 277
