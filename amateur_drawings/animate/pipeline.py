@@ -92,8 +92,7 @@ def character_from_photo(
     with the reason when a step fails; each message starts with ``source`` (the photo's path; ``name`` when not
     given). ``timings_s``, when given, receives each step's wall seconds ("detect", "segment", "pose",
     "character")."""
-    from amateur_drawings.inference.figure import choose_figure, figure_detector_mask, refine_box
-    from amateur_drawings.segment.image_processing import segment
+    from amateur_drawings.inference.figure import choose_figure, figure_detector_mask, refine_box, segment_figure
 
     source = name if source is None else source
     if segmentation not in ("image", "maskrcnn", "auto"):
@@ -117,7 +116,7 @@ def character_from_photo(
     try:
         if segmentation in ("image", "auto"):
             try:
-                image_result = segment(image_rgb, IMAGE_PROCESSING_PARAMS, bbox_xywh=region, prefer=own_mask)
+                image_result = segment_figure(image_rgb, IMAGE_PROCESSING_PARAMS, region, own_mask)
             except SegmentationError:
                 if segmentation == "image":
                     raise

@@ -17,21 +17,28 @@ every path that turns a photo into a character (``animate PHOTO``, ``eval real``
      own mask covers (a box round a whole page whose mask holds a small figure is not the figure's box; real
      figures fill about 35% of their box, char1-3's median, stick figures 10-20%).
 
-   Detections whose box meets the chosen one's and is at most :data:`FRAGMENT_MAX_AREA` times its area may be parts
-   of the same figure (a figure found as two halves, a head found alone): the segmentation searches their boxes too
-   (never a larger box's, such as a page's: the crop would shrink a small figure's strokes away), but only the chosen detection's mask says which region is the figure. Every detection stays a
+   Detections whose box meets the chosen one's, at most :data:`FRAGMENT_MAX_AREA` times its area and with at least
+   :data:`FRAGMENT_MIN_SCORE` of its figure score, may be parts of the same figure (a figure found as two halves, a
+   head found alone): the segmentation searches their boxes too (never a much larger box's, such as a page's: the
+   crop would shrink a small figure's strokes away), but only the chosen detection's mask says which region is the figure. Every detection stays a
    **candidate**, in figure score order, that a person can switch to (``animate PHOTO --figure N``; the detections are written beside a saved
    character as ``candidates.json``, a COCO file the editor opens).
 
 2. :func:`refine_box`: the box the pose model and the character's crop use is the **figure mask's** box, not the
    detector's: the mask (segmented inside the detected box, keeping the region the detector's mask of the chosen
    figure meets most) is one connected region. The box is not grown first: a grown crop takes in the edge of a card
-   or a sheet, whose filled region then outgrows the figure; a **separate part** (a detached head,
+   or a sheet, whose filled region then outgrows the figure. When the region found is such a sheet anyway (it fills
+   :data:`SHEET_CROP_SHARE` of the crop and :data:`SHEET_RECTANGULARITY` of its smallest rectangle: a loose box round a card on a
+   desk), the figure is segmented again inside the detector's mask grown by :data:`SHEET_GROW` (or the sheet's box
+   inset by :data:`SHEET_INSET`); when it reaches the
+   crop's edge (a box drawn too tight cut it), the crop grows on those sides (:func:`segment_figure`).
+   A **separate part** (a detached head,
    an arm drawn apart) joins the box when it is a region of the segmentation's own candidates (or of the detector's
    mask) at least :data:`PART_MIN_AREA` of the figure's area, at most :data:`PART_MAX_GAP` of the figure's longer
-   side away from it, and, when the detector gave a mask, at least half covered by it. The detected box is kept
+   side away from it and lying whole within three times that of the figure's box, and, when the detector gave a mask, at least half covered by it. The detected box is kept
    instead when the mask cannot be trusted: no mask, or a mask that holds under :data:`MIN_DETECTOR_SHARE` of the
-   chosen detection's own mask pixels (the segmentation found something else).
+   chosen detection's own mask pixels while under :data:`MIN_INSIDE_DETECTOR` of it lies in that mask (the
+   segmentation found something else).
 
 Both boxes are reported (``PhotoResult.detected_box_xywh`` and ``.bbox_xywh``), and ``eval real`` scores both.
 """
@@ -45,15 +52,27 @@ import numpy as np
 
 from amateur_drawings.inference.detector import Detections
 
-#: A detection whose box meets the chosen one's, and at most this many times as large, may be part of the figure.
-FRAGMENT_MAX_AREA = 1.5
+#: A detection whose box meets the chosen one's, at most this many times as large and with at least
+#: FRAGMENT_MIN_SCORE of its figure score, may be part of the figure.
+FRAGMENT_MAX_AREA = 2.0
+FRAGMENT_MIN_SCORE = 0.25
+#: A segmented region that fills this share of the crop and of its own smallest enclosing rectangle is a sheet or a
+#: card whose edge lies in the crop (its outline encloses the figure), not the figure: the crop is taken inside it.
+#: (An ellipse fills 79% of its rectangle; a figure with limbs far less.)
+SHEET_CROP_SHARE, SHEET_RECTANGULARITY = 0.45, 0.9
+#: The second crop inside a sheet: the detector's mask of the figure grown by SHEET_GROW of its size, else the
+#: sheet's box inset by SHEET_INSET of its size (the threshold turns a band along a sheet's edge into ink).
+SHEET_GROW, SHEET_INSET = 0.1, 0.1
+#: A crop whose figure region reaches its edge grows by this share of its size on those sides, at most so often.
+GROW_STEP, GROW_ROUNDS = 0.25, 3
 #: A separate region joins the figure's box when it is at least this fraction of the figure's area...
 PART_MIN_AREA = 0.02
 #: ... and at most this fraction of the figure's longer side away from it.
 PART_MAX_GAP = 0.12
-#: The mask's box replaces the detector's only when the mask holds at least this share of the chosen detection's
-#: own mask pixels.
-MIN_DETECTOR_SHARE = 0.25
+#: The mask's box replaces the detector's when the mask holds at least MIN_DETECTOR_SHARE of the chosen detection's
+#: own mask pixels or at least MIN_INSIDE_DETECTOR of the mask lies in that mask (a loose detector mask round a
+#: right figure mask).
+MIN_DETECTOR_SHARE, MIN_INSIDE_DETECTOR = 0.25, 0.5
 #: Mask fill (mask pixels / box area) at and above which a detection counts as figure-like.
 FIGURE_FILL = 0.15
 
@@ -144,7 +163,8 @@ def choose_figure(detections: Detections, pick: int | None = None) -> FigureChoi
         area = max(1e-9, (other[2] - other[0]) * (other[3] - other[1]))
         overlap = max(0.0, min(other[2], box[2]) - max(other[0], box[0])) * \
             max(0.0, min(other[3], box[3]) - max(other[1], box[1]))
-        if overlap > 0 and area <= FRAGMENT_MAX_AREA * box_area:
+        if overlap > 0 and area <= FRAGMENT_MAX_AREA * box_area and \
+                scores[index] >= FRAGMENT_MIN_SCORE * scores[chosen]:
             members.append(index)
             union = np.concatenate([np.minimum(union[:2], other[:2]), np.maximum(union[2:], other[2:])])
     clipped, clipped_union = _clip_box_xywh(box, width, height), _clip_box_xywh(union, width, height)
@@ -156,6 +176,96 @@ def figure_detector_mask(detections: Detections, choice: FigureChoice, box_xywh:
                          ) -> np.ndarray | None:
     """Bool ``(H, W)``: the chosen detection's mask (inside ``box_xywh`` when given); None without a detection."""
     return None if choice.index < 0 else detections.mask(choice.index, box_xywh)
+
+
+def sheet_like(mask: np.ndarray, crop_xywh) -> bool:
+    """Whether ``mask`` (bool, the photo's frame) is a sheet or card filling the crop rather than a figure."""
+    area = int(np.count_nonzero(mask))
+    _, _, w, h = (float(v) for v in crop_xywh)
+    if area < SHEET_CROP_SHARE * w * h:
+        return False
+    contours, _ = cv2.findContours(np.ascontiguousarray(mask, np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return False
+    (_, _), (rect_w, rect_h), _ = cv2.minAreaRect(np.concatenate(contours))
+    return rect_w * rect_h > 0 and area / (rect_w * rect_h) >= SHEET_RECTANGULARITY
+
+
+def _cut_sides(mask: np.ndarray, crop_xywh: np.ndarray, photo_hw: tuple[int, int]) -> list[int]:
+    """Sides (0 left, 1 top, 2 right, 3 bottom) where the region reaches the crop's edge inside the photo: the crop
+    cut the figure there."""
+    x, y, w, h = _mask_box_xywh(mask)
+    cx, cy, cw, ch = (float(v) for v in crop_xywh)
+    height, width = photo_hw
+    reach = 3.0
+    sides = []
+    if x <= cx + reach and cx > 0.5:
+        sides.append(0)
+    if y <= cy + reach and cy > 0.5:
+        sides.append(1)
+    if x + w >= cx + cw - reach and cx + cw < width - 0.5:
+        sides.append(2)
+    if y + h >= cy + ch - reach and cy + ch < height - 0.5:
+        sides.append(3)
+    return sides
+
+
+def segment_figure(image: np.ndarray, params, crop_xywh: np.ndarray, prefer: np.ndarray | None):
+    """:func:`amateur_drawings.segment.image_processing.segment` of the figure in ``crop_xywh`` (the region
+    ``prefer`` meets most), with two corrections of the crop:
+
+    * a region that reaches the crop's edge was cut by a box drawn too tight: the crop grows by
+      :data:`GROW_STEP` of its size on those sides and the figure is segmented again, up to :data:`GROW_ROUNDS`
+      times (the growth stops at the photo's edge and at a sheet);
+    * a region that is a sheet (:func:`sheet_like`) is segmented once more inside ``prefer``'s box grown by
+      :data:`SHEET_GROW` (without ``prefer``: the sheet's box inset by :data:`SHEET_INSET`), the second result kept
+      when it is no sheet.
+
+    Raises ``SegmentationError`` as ``segment`` does."""
+    from amateur_drawings.errors import SegmentationError
+    from amateur_drawings.segment.image_processing import segment
+
+    height, width = image.shape[:2]
+    crop = np.asarray(crop_xywh, np.float64)
+    result = segment(image, params, bbox_xywh=crop, prefer=prefer)
+    for _ in range(GROW_ROUNDS):
+        mask = result.mask > 0
+        sides = _cut_sides(mask, crop, (height, width))
+        if not sides or sheet_like(mask, crop):
+            break
+        x0, y0, x1, y1 = crop[0], crop[1], crop[0] + crop[2], crop[1] + crop[3]
+        grow_x, grow_y = GROW_STEP * crop[2], GROW_STEP * crop[3]
+        x0, y0 = (max(0.0, x0 - grow_x) if 0 in sides else x0), (max(0.0, y0 - grow_y) if 1 in sides else y0)
+        x1 = min(float(width), x1 + grow_x) if 2 in sides else x1
+        y1 = min(float(height), y1 + grow_y) if 3 in sides else y1
+        grown = np.array([x0, y0, x1 - x0, y1 - y0])
+        try:
+            again = segment(image, params, bbox_xywh=grown, prefer=prefer)
+        except SegmentationError:
+            break
+        if sheet_like(again.mask > 0, grown):
+            break
+        crop, result = grown, again
+    mask = result.mask > 0
+    if not sheet_like(mask, crop):
+        return result
+    if prefer is not None and prefer.any():
+        x, y, w, h = _mask_box_xywh(prefer)
+        inner = np.array([x - SHEET_GROW * w, y - SHEET_GROW * h, (1 + 2 * SHEET_GROW) * w, (1 + 2 * SHEET_GROW) * h])
+    else:
+        x, y, w, h = _mask_box_xywh(mask)
+        inner = np.array([x + SHEET_INSET * w, y + SHEET_INSET * h, (1 - 2 * SHEET_INSET) * w,
+                          (1 - 2 * SHEET_INSET) * h])
+    x0, y0 = max(inner[0], crop[0]), max(inner[1], crop[1])
+    x1, y1 = min(inner[0] + inner[2], crop[0] + crop[2]), min(inner[1] + inner[3], crop[1] + crop[3])
+    inner = np.array([x0, y0, x1 - x0, y1 - y0])
+    if inner[2] < 8 or inner[3] < 8:
+        return result
+    try:
+        again = segment(image, params, bbox_xywh=inner, prefer=prefer)
+    except SegmentationError:
+        return result
+    return result if sheet_like(again.mask > 0, inner) else again
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,10 +295,12 @@ def refine_box(figure_mask: np.ndarray, detected_box_xywh: np.ndarray, candidate
     if not figure_mask.any():
         return RefinedBox(detected, "detector", reason="no figure mask")
     if detector_mask is not None and detector_mask.any():
-        share = np.count_nonzero(figure_mask & detector_mask) / np.count_nonzero(detector_mask)
-        if share < MIN_DETECTOR_SHARE:
+        both = np.count_nonzero(figure_mask & detector_mask)
+        share, inside = both / np.count_nonzero(detector_mask), both / np.count_nonzero(figure_mask)
+        if share < MIN_DETECTOR_SHARE and inside < MIN_INSIDE_DETECTOR:
             return RefinedBox(detected, "detector",
-                              reason=f"the mask holds {share:.0%} of the detector's mask (< {MIN_DETECTOR_SHARE:.0%})")
+                              reason=f"the mask holds {share:.0%} of the detector's mask (< {MIN_DETECTOR_SHARE:.0%}) "
+                                     f"and {inside:.0%} of it lies in it (< {MIN_INSIDE_DETECTOR:.0%})")
     box = _mask_box_xywh(figure_mask)
     parts = 0
     if candidates is not None:
@@ -205,9 +317,13 @@ def refine_box(figure_mask: np.ndarray, detected_box_xywh: np.ndarray, candidate
             covered = np.bincount(labels[detector_mask], minlength=count) \
                 if detector_mask is not None and detector_mask.any() else None
             figure_area = np.count_nonzero(figure_mask)
+            # A part lies whole within three times the gap of the figure's box (a long band, a sheet's edge, does not).
+            fx0, fy0, fx1, fy1 = x - 3 * gap, y - 3 * gap, x + w + 3 * gap, y + h + 3 * gap
             chosen = [label for label in range(1, count)
                       if stats[label, cv2.CC_STAT_AREA] >= PART_MIN_AREA * figure_area and touching[label] > 0
-                      and (covered is None or covered[label] >= 0.5 * stats[label, cv2.CC_STAT_AREA])]
+                      and (covered is None or covered[label] >= 0.5 * stats[label, cv2.CC_STAT_AREA])
+                      and stats[label, 0] >= fx0 and stats[label, 1] >= fy0
+                      and stats[label, 0] + stats[label, 2] <= fx1 and stats[label, 1] + stats[label, 3] <= fy1]
             parts = len(chosen)
             for label in chosen:
                 px, py, pw, ph = (int(v) for v in stats[label, :4])

@@ -88,10 +88,14 @@ def test_the_detected_box_is_kept_when_the_mask_is_not_the_detector_s_figure():
     detector_mask = np.zeros(HW, bool)
     detector_mask[100:300, 200:400] = True
     stray = np.zeros(HW, bool)
-    stray[100:120, 200:220] = True  # 1% of the detector's mask
+    stray[300:320, 420:440] = True  # something else, beside the detector's figure
     box = np.array([200.0, 100.0, 200.0, 200.0])
     refined = refine_box(stray, box, None, detector_mask)
-    assert refined.source == "detector" and "holds 1%" in refined.reason
+    assert refined.source == "detector" and "holds 0%" in refined.reason and "0% of it" in refined.reason
+    # A small right mask inside a loose detector mask is trusted: all of it lies in the detector's mask.
+    inside = np.zeros(HW, bool)
+    inside[150:200, 250:300] = True
+    assert refine_box(inside, box, None, detector_mask).source == "mask"
     np.testing.assert_allclose(refined.box_xywh, box)
     assert refine_box(np.zeros(HW, bool), box).source == "detector"
 
@@ -111,3 +115,32 @@ def test_segment_keeps_the_region_the_detector_s_mask_meets_not_the_largest():
     far = np.zeros(HW, bool)
     far[5:10, 5:10] = True
     np.testing.assert_array_equal(segment(image, params, prefer=far).mask, segment(image, params).mask)
+
+
+def test_a_box_drawn_too_tight_grows_until_the_figure_is_whole():
+    from amateur_drawings.inference.figure import segment_figure
+
+    image = np.full((*HW, 3), 250, np.uint8)
+    cv2.ellipse(image, (300, 200), (120, 150), 0, 0, 360, (40, 40, 40), 3)  # a round figure, 240 x 300
+    params = SegmentationParams.reference()
+    tight = np.array([200.0, 120.0, 200.0, 160.0])  # cuts the figure on every side
+    cut = segment(image, params, bbox_xywh=tight).mask > 0
+    assert cut.sum() < 0.5 * np.pi * 120 * 150
+    whole = segment_figure(image, params, tight, None).mask > 0
+    ys, xs = np.nonzero(whole)
+    assert xs.min() <= 182 and xs.max() >= 418 and ys.min() <= 52 and ys.max() >= 348
+
+
+def test_a_sheet_in_the_crop_is_not_taken_for_the_figure():
+    from amateur_drawings.inference.figure import segment_figure, sheet_like
+
+    image = np.full((*HW, 3), 215, np.uint8)  # a light desk
+    cv2.rectangle(image, (120, 60), (480, 340), (250, 250, 250), -1)  # a card on it, a little lighter
+    cv2.circle(image, (300, 200), 50, (30, 30, 30), 3)  # the figure drawn on the card
+    params = SegmentationParams.reference_resized()
+    loose = np.array([100.0, 40.0, 400.0, 320.0])  # the whole card and some desk
+    plain = segment(image, params, bbox_xywh=loose).mask > 0
+    assert sheet_like(plain, loose)  # the card's outline encloses the figure: one filled card-shaped region
+    figure = segment_figure(image, params, loose, None).mask > 0
+    ys, xs = np.nonzero(figure)
+    assert 240 <= xs.min() and xs.max() <= 360 and 140 <= ys.min() and ys.max() <= 260
