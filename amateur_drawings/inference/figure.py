@@ -1,4 +1,4 @@
-"""Which detection is the figure, and its box from its mask (issue 20, item 3).
+"""Which detection is the figure, and its box from its mask.
 
 A photo of a drawing often holds more than the figure: other drawn objects as large as it (a house, a sun, a ball),
 a second figure, the edge of the card. Taking one box around every detection (what the pipeline did before) gave a
@@ -20,25 +20,26 @@ every path that turns a photo into a character (``animate PHOTO``, ``eval real``
    Detections whose box meets the chosen one's, at most :data:`FRAGMENT_MAX_AREA` times its area and with at least
    :data:`FRAGMENT_MIN_SCORE` of its figure score, may be parts of the same figure (a figure found as two halves, a
    head found alone): the segmentation searches their boxes too (never a much larger box's, such as a page's: the
-   crop would shrink a small figure's strokes away), but only the chosen detection's mask says which region is the figure. Every detection stays a
-   **candidate**, in figure score order, that a person can switch to (``animate PHOTO --figure N``; the detections are written beside a saved
-   character as ``candidates.json``, a COCO file the editor opens).
+   crop would shrink a small figure's strokes away), but only the chosen detection's mask says which region is the
+   figure. Every detection stays a **candidate**, in figure-score order, that a person can switch to
+   (``animate PHOTO --figure RANK``; beside a saved character, ``candidates.json`` is a COCO file of them that the
+   editor opens).
 
-2. :func:`refine_box`: the box the pose model and the character's crop use is the **figure mask's** box, not the
-   detector's: the mask (segmented inside the detected box, keeping the region the detector's mask of the chosen
-   figure meets most) is one connected region. The box is not grown first: a grown crop takes in the edge of a card
-   or a sheet, whose filled region then outgrows the figure. When the region found is such a sheet anyway (it fills
-   :data:`SHEET_CROP_SHARE` of the crop and :data:`SHEET_RECTANGULARITY` of its smallest rectangle: a loose box round a card on a
-   desk), the figure is segmented again inside the detector's mask grown by :data:`SHEET_GROW` (or the sheet's box
-   inset by :data:`SHEET_INSET`); when it reaches the
-   crop's edge (a box drawn too tight cut it), the crop grows on those sides (:func:`segment_figure`).
-   A **separate part** (a detached head,
-   an arm drawn apart) joins the box when it is a region of the segmentation's own candidates (or of the detector's
-   mask) at least :data:`PART_MIN_AREA` of the figure's area, at most :data:`PART_MAX_GAP` of the figure's longer
-   side away from it and lying whole within three times that of the figure's box, and, when the detector gave a mask, at least half covered by it. The detected box is kept
-   instead when the mask cannot be trusted: no mask, or a mask that holds under :data:`MIN_DETECTOR_SHARE` of the
-   chosen detection's own mask pixels while under :data:`MIN_INSIDE_DETECTOR` of it lies in that mask (the
-   segmentation found something else).
+2. :func:`segment_figure` and :func:`refine_box`: the box the pose model and the character's crop use is the
+   **figure mask's** box, not the detector's. The mask is segmented inside the search box, keeping the region the
+   chosen detection's mask meets most (one connected region). The search box is not grown in advance (a grown crop
+   takes in a card's or a sheet's edge, whose filled region then outgrows the figure); it grows by
+   :data:`GROW_STEP` on a side where the region reaches its edge (a box drawn too tight cut the figure), at most
+   :data:`GROW_ROUNDS` times. A region that is a sheet (it fills :data:`SHEET_CROP_SHARE` of the crop and
+   :data:`SHEET_RECTANGULARITY` of its smallest rectangle: a loose box round a card on a desk) is segmented again
+   inside the detector's mask grown by :data:`SHEET_GROW` (or the sheet's box inset by :data:`SHEET_INSET`).
+   A **separate part** (a detached head, an arm drawn apart) joins the box when it is a region of the
+   segmentation's candidates (or of the detector's mask) of at least :data:`PART_MIN_AREA` of the figure's area, at
+   most :data:`PART_MAX_GAP` of the figure's longer side away from it, lying whole within three times that of the
+   figure's box and, when the detector gave a mask, at least half covered by it. The detected box is kept instead
+   when the mask cannot be trusted: no mask, or one that holds under :data:`MIN_DETECTOR_SHARE` of the chosen
+   detection's own mask while under :data:`MIN_INSIDE_DETECTOR` of it lies in that mask (the segmentation found
+   something else).
 
 Both boxes are reported (``PhotoResult.detected_box_xywh`` and ``.bbox_xywh``), and ``eval real`` scores both.
 """
