@@ -19,7 +19,8 @@ def models_and_data(tmp_path_factory):
     from training.models import PoseConfig, build_pose_model
 
     root = tmp_path_factory.mktemp("paths")
-    config = SynthConfig.model_validate({"photo": {"image_long_side_px": 1200}})
+    # One figure per photo: the stand-in detector boxes one figure.
+    config = SynthConfig.model_validate({"photo": {"image_long_side_px": 1200}, "figure": {"second_figure_prob": 0.0}})
     annotations = write_dataset(root / "data", 4, seed=5, config=config, progress=False)
     dataset = load_coco(annotations)
 
