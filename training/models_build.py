@@ -180,7 +180,7 @@ def step_costs(config: "ModelsBuildConfig", tasks: dict) -> dict[str, float]:
     costs = {"data": config.data.num_images * DATA_CPU_S_PER_IMAGE_384 * (long_side / 384) ** 2 / config.data.workers,
              "splits": 1.0}
     detector, pose = tasks["detector"].model, tasks["pose"].model
-    size = detector.task.max_size or detector.task.model.max_size or 288
+    size = detector.task.model.max_size or 288
     train = {"detector": (detector.schedule.max_iterations or 0) * DETECTOR_CPU_S_PER_ITERATION_288
              * (size / 288) ** 2 * detector.data.batch_size / 4 * detector.data.accumulation_steps,
              "pose": (pose.schedule.max_iterations or 0) * POSE_CPU_S_PER_ITERATION_96X128
