@@ -351,7 +351,6 @@ TARGETS: dict[str, Callable[[st.DataObject], None]] = {
 
 
 TRIED = [0]  # inputs of the batch in progress (a failing batch's count)
-STOP_AT = [math.inf]  # when a --minutes run ends (checked before each input)
 
 
 class _InputTimeout(Exception):
@@ -374,8 +373,6 @@ def run_target(name: str, examples: int, seed: int | None, input_timeout_s: floa
               suppress_health_check=list(HealthCheck), print_blob=True)
     @given(st.data())
     def fuzz(data):
-        if time.monotonic() > STOP_AT[0]:  # the run's time is up: the rest of the batch passes at once
-            return
         counts["inputs"] += 1
         TRIED[0] += 1
         signal.setitimer(signal.ITIMER_PROF, input_timeout_s)
@@ -394,7 +391,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--target", default="all", choices=["all", *TARGETS])
     parser.add_argument("--minutes", type=float, help="fuzz each target for this long (in batches of --examples)")
-    parser.add_argument("--examples", type=int, default=200, help="inputs per batch (default 200)")
+    parser.add_argument("--examples", type=int, default=100,
+                        help="inputs per batch (default 100); a --minutes run checks its time between batches")
     parser.add_argument("--seed", type=int, help="derandomise (the suite's small budget uses this)")
     parser.add_argument("--memory-gib", type=float, default=2.0, help="RLIMIT_AS of this process (default 2 GiB)")
     parser.add_argument("--input-timeout-s", type=float, default=20.0,
@@ -419,7 +417,6 @@ def main(argv: list[str] | None = None) -> int:
         for name in names:
             print(f"fuzzing {name}", flush=True)
             start, counts = time.monotonic(), {"inputs": 0, "errors": 0}
-            STOP_AT[0] = start + 60 * args.minutes if args.minutes is not None else math.inf
             while True:
                 try:
                     batch = run_target(name, args.examples, args.seed, args.input_timeout_s)
