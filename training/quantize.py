@@ -44,7 +44,7 @@ INT8_GROUPS: dict[str, tuple[str, ...]] = {
 }
 #: Op types quantised inside those groups: the multiply-adds, and the ops between them that onnxruntime runs on
 #: uint8 (or passes its QDQ pairs through), so no dequantise / quantise pair sits between two int8 convolutions.
-INT8_OP_TYPES = ("Conv", "Gemm", "Add", "MaxPool", "Resize", "Concat", "Slice", "Reshape", "Transpose", "Pad",
+INT8_OP_TYPES = ("Conv", "Gemm", "Add", "Relu", "MaxPool", "Resize", "Concat", "Slice", "Reshape", "Transpose", "Pad",
                  "Flatten")
 
 
