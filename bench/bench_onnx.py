@@ -45,6 +45,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from amateur_drawings.inference import onnx_session
 from training.export import (
+    ExportError,
     export_detector,
     export_pose,
     int8_path,
@@ -323,7 +324,10 @@ def main() -> None:
         print(HEADER, flush=True)
         rows = []
         for size in sizes:
-            rows += bench_size(size, args, threads, peaks, scratch)
+            try:
+                rows += bench_size(size, args, threads, peaks, scratch)
+            except ExportError as error:  # a model that fails its parity check is not timed
+                print(f"{size}: not timed: {error}", flush=True)
     print("wall ms (median):")
     for row in rows:
         print(f"  {row['size']:9s} {row['model']:15s} torch {row['torch_wall_ms']:.1f}, ORT fp32 "

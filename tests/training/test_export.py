@@ -142,9 +142,12 @@ def test_detection_comparison_ignores_threshold_ties_but_not_a_misplaced_mask():
 def test_export_cli_on_a_checkpoint(tmp_path, capsys):
     checkpoint = save_model_checkpoint(tmp_path / "pose.pt", build_pose_model(POSE), "pose", POSE, "beef")
     out = tmp_path / "exported" / "pose.onnx"
-    assert main(["export", str(checkpoint), "--out", str(out), "--quantize-int8"]) == 0
+    # A random model's flat heatmaps make its PCK a coin toss: the limit here is loose, the gate is tested below.
+    assert main(["export", str(checkpoint), "--out", str(out), "--quantize-int8", "--int8-max-loss", "100",
+                 "--int8-validation-images", "2"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["parity"] == "passed" and summary["int8"] == str(int8_path(out))
+    assert set(summary["int8_loss_points"]) == {"keypoint_map", "pck_0.1"}
     report = json.loads(parity_path(out).read_text())
     assert report["int8"]["ok"] and report["checkpoint"] == str(checkpoint)
     assert read_metadata(out)["config_sha256"] == "beef"
@@ -188,3 +191,17 @@ def test_int8_is_static_qdq_and_the_gate_refuses_a_copy_that_loses_too_much(tmp_
     refused = quantize_int8(out, "pose", pose_crops, validation=validation, max_loss_points=-1000.0)
     assert not refused["ok"] and refused["refused"] and "not written" in refused["error"]
     assert not int8_path(out).exists() and out.exists()
+
+
+def test_tied_scores_check_counts_and_scores_but_not_which_boxes():
+    masks = np.zeros((3, 1, 40, 40), np.float32)
+    masks[:, :, 5:20, 5:20] = 0.9
+    reference = _detections(masks)
+    moved = {**_detections(masks, shift_px=9), "boxes": reference["boxes"] + 9.0}
+    untied = compare_detections(reference, moved)
+    assert any("box differs" in f for f in export_module._detector_failures(0, untied))
+    tied_reference = {**reference, "scores": np.full(3, 0.99999, np.float32)}
+    tied = compare_detections(tied_reference, {**moved, "scores": np.full(3, 0.99999, np.float32)})
+    assert tied["reference_score_spread"] == 0.0 and not export_module._detector_failures(0, tied)
+    fewer = compare_detections(tied_reference, {k: v[:2] for k, v in moved.items()})
+    assert any("detections" in f for f in export_module._detector_failures(0, fewer))
