@@ -2,8 +2,8 @@
 each model's distance to the machine's GEMM limit.
 
 Sizes (``--sizes``, default all three, one run, the same threads): ``sweep-cpu`` (the CPU sweep's models,
-``configs/_base_/models/maskrcnn_r18w16_cpu.yaml`` and ``pose_r18w32_cpu.yaml``), ``r18`` (full-width ResNet-18: detector
-at 128 px, pose at 96 x 128) and ``paper`` (the paper's ResNet-50 FPN detector at 800 px on a 1,000-px photo, pose
+``configs/_base_/models/maskrcnn_r18w16_cpu.yaml`` and ``pose_r18w32_cpu.yaml``), ``r18`` (full-width ResNet-18:
+detector at 128 px, pose at 96 x 128) and ``paper`` (the paper's ResNet-50 FPN detector at 800 px on a 1,000-px photo, pose
 ResNet-50 at 192 x 256). Models are randomly initialised (speed does not depend on the weights; INT8 accuracy on
 trained models is ``training.quantize``'s gate and ``eval real``); the detector keeps every box (score threshold 0)
 up to ``--detections`` so both runtimes do the same RoI and mask work. Inputs are synthetic drawings; every export
