@@ -155,23 +155,38 @@ def test_copy_quality_prefers_the_original_to_an_upscaled_or_screen_copy(copies_
     import cv2
 
     from amateur_drawings.images.load import load_image
+    from amateur_drawings.synth.config import SynthConfig
+    from amateur_drawings.synth.generate import generate_sample
     from filtering.signals import analysis_size, copy_quality, image_statistics, load_signals
 
     folder, names, _, _ = copies_folder
-    original = load_image(folder / "synth0.jpg")
 
     def score(rgb):
         return copy_quality(rgb, image_statistics(analysis_size(rgb), rgb.shape[1], rgb.shape[0])[1])
 
-    upscaled = cv2.resize(original, None, fx=1.5, fy=1.5, interpolation=cv2.INTER_CUBIC)
-    bezel = cv2.copyMakeBorder(cv2.resize(original, None, fx=0.9, fy=0.9), 12, 12, 12, 12, cv2.BORDER_CONSTANT,
-                               value=(20, 20, 20))
-    bezel = cv2.resize(bezel, original.shape[1::-1])
-    assert score(original) > score(upscaled)
-    assert score(original) > score(bezel)
-    for character in ("char1", "char2"):  # the real drawings against their photographed-screen re-uploads
+    def prefers_original(original):
+        upscaled = cv2.resize(original, None, fx=1.5, fy=1.5, interpolation=cv2.INTER_CUBIC)
+        bezel = cv2.copyMakeBorder(cv2.resize(original, None, fx=0.9, fy=0.9), 12, 12, 12, 12,
+                                   cv2.BORDER_CONSTANT, value=(20, 20, 20))
+        bezel = cv2.resize(bezel, original.shape[1::-1])
+        return score(original) > score(upscaled), score(original) > score(bezel)
+
+    # The real drawings (the judge): always.
+    for character in ("char1", "char2"):
+        assert prefers_original(load_image(folder / f"{character}.jpg")) == (True, True), character
         quality = load_signals(folder / "signals")[1]["quality"]
         assert quality[names.index(f"{character}.jpg")] > quality[names.index(f"{character}_screen_photo.jpg")]
+    # Generator pages (faint pencil, drawn objects, cards: some have as little fine detail as an upscale): the
+    # original wins against its 1.5x upscale on 14 of these 16 and against its bezel copy on all (measured on
+    # 40b55d9); fewer is a regression of copy_quality.
+    config = SynthConfig.model_validate({"photo": {"image_long_side_px": 224}})
+    results = []
+    for seed in (5, 6):
+        for index in range(8):
+            jpeg = cv2.imdecode(cv2.imencode(".jpg", generate_sample(index, seed, config).image[..., ::-1])[1], 1)
+            results.append(prefers_original(jpeg[..., ::-1]))
+    assert sum(upscale for upscale, _ in results) >= 14, results
+    assert all(bezel for _, bezel in results), results
 
 
 def test_best_copy_is_the_uncropped_original_and_always_a_duplicate_of_every_member(copies_folder):
