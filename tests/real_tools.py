@@ -1,6 +1,11 @@
 """The real Label Studio and CVAT's dataset framework (datumaro) for the interop tests, each in its own virtual
 environment: their dependency trees are big and pinned (Label Studio pins Django, numpy and ~150 more), so they stay
-out of the toolkit's. Standard library only, so that ``.ci/run`` can build them before the toolkit is installed:
+out of the toolkit's; and the npm packages of the glTF tests (``tests/js``: the Khronos validator, three.js).
+
+The tests build what they need on first use (``ensure_tool``, ``ensure_npm_packages``: once per machine, under a file
+lock, so pytest-xdist's workers never build the same thing twice or use it half-built), so the README's two commands
+are all a fresh machine needs. Standard library only, so that ``.ci/run`` can build the venvs ahead, while the toolkit
+installs:
 
     python3.11 tests/real_tools.py build                  # both, at the repository root (idempotent)
     python3.11 tests/real_tools.py build label-studio     # or one of them
@@ -15,6 +20,7 @@ its version check, analytics and error reporting off: it reaches nothing outside
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import shutil
@@ -26,7 +32,7 @@ import time
 import urllib.error
 import urllib.request
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator, TypeVar
 
 REPO = Path(__file__).resolve().parents[1]
 #: tool -> (pip requirement, venv folder at the repository root, environment variable that overrides it)
@@ -38,6 +44,8 @@ TOOLS = {
 USERNAME, PASSWORD, TOKEN = "tester@example.com", "local-test-password", "a1b2c3d4e5f60718293a4b5c6d7e8f9012345678"
 TEMPLATE = "test-data-template"
 BUILT = ".built"  # in a venv: the requirement it was built with
+JS = REPO / "tests" / "js"  # package.json + package-lock.json of the glTF tests' npm packages
+Built = TypeVar("Built")
 
 
 def venv_path(tool: str) -> Path:
@@ -52,9 +60,56 @@ def built_venv(tool: str) -> Path | None:
     return venv if marker.is_file() and marker.read_text().strip() == TOOLS[tool][0] else None
 
 
-def missing_message(tool: str) -> str:
-    return (f"{tool} is not built in {venv_path(tool)}: `python3.11 tests/real_tools.py build {tool}` builds it "
-            f"(.ci/run does)")
+@contextlib.contextmanager
+def _exclusive(lock: Path) -> Iterator[None]:
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)  # released when the file closes, also when the process dies
+        yield
+
+
+def build_once(lock: Path, is_built: Callable[[], Built | None], build: Callable[[], None]) -> Built:
+    """``is_built()``'s answer, after ``build()`` when it had none. Checked and built under an exclusive lock on
+    ``lock``, so that of several processes asking at once one builds and the others wait and use what it built
+    (never half of it); a build that dies leaves no answer, and the next caller builds again."""
+    with _exclusive(lock):
+        found = is_built()
+        if found is None:
+            build()
+            found = is_built()
+    if found is None:
+        raise RuntimeError(f"built, but still not found (lock {lock})")
+    return found
+
+
+def ensure_tool(tool: str) -> Path:
+    """The tool's venv, built first if it is not (Label Studio: ~14 min on a busy 2-core machine, see
+    docs/editor.md)."""
+    venv = venv_path(tool)
+    return build_once(venv.with_name(venv.name + ".lock"), lambda: built_venv(tool), lambda: build([tool]))
+
+
+def npm_packages() -> Path | None:
+    """``tests/js/node_modules`` when every package of ``package-lock.json`` is installed at its locked version."""
+    locked = json.loads((JS / "package-lock.json").read_text(encoding="utf-8"))["packages"]
+    for where, entry in locked.items():
+        manifest = JS / where / "package.json"
+        if where and (not manifest.is_file()
+                      or json.loads(manifest.read_text(encoding="utf-8")).get("version") != entry["version"]):
+            return None
+    return JS / "node_modules"
+
+
+def install_npm_packages() -> None:
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        raise RuntimeError("the glTF tests need node and npm: apt-get install -y nodejs npm (.ci/run does)")
+    print(f"npm ci in {JS} ...", flush=True)
+    subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--silent"], cwd=JS, check=True, timeout=1200)
+
+
+def ensure_npm_packages() -> Path:
+    """``tests/js/node_modules``, installed first (``npm ci``, pinned by package-lock.json) if it is not."""
+    return build_once(JS / ".npm-ci.lock", npm_packages, install_npm_packages)
 
 
 def server_environment(data_dir: Path, document_root: Path | None = None) -> dict[str, str]:
@@ -180,4 +235,5 @@ def run_in_venv(venv: Path, script: Path, *arguments: str, timeout_s: float = 60
 if __name__ == "__main__":
     if len(sys.argv) < 2 or sys.argv[1] != "build" or not set(sys.argv[2:]) <= set(TOOLS):
         sys.exit(f"usage: {sys.argv[0]} build [{'|'.join(TOOLS)} ...]")
-    build(sys.argv[2:] or list(TOOLS))
+    for name in sys.argv[2:] or list(TOOLS):
+        print(f"{name}: {ensure_tool(name)} holds {TOOLS[name][0]}")

@@ -15,7 +15,18 @@ from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.sample_data import sample_character
 
-JS = Path(__file__).resolve().parents[2] / "js"  # tests/js: npm packages installed by .ci/run
+
+
+@pytest.fixture(scope="session")
+def node_modules() -> Path:
+    """tests/js/node_modules (the Khronos glTF validator, three.js; pinned by tests/js/package-lock.json), installed
+    by `npm ci` on first use (once per machine, under a file lock: .ci/run installs them ahead)."""
+    import real_tools
+
+    try:
+        return real_tools.ensure_npm_packages()
+    except (OSError, RuntimeError, subprocess.SubprocessError) as error:
+        pytest.fail(f"tests/js/node_modules: {error}")
 
 
 def _accessor(document: pygltflib.GLTF2, index: int) -> np.ndarray:
@@ -86,12 +97,9 @@ def test_the_model_plays_our_motion_through_its_skin(char1_model):
     np.testing.assert_allclose(np.diff(times), 1.0 / result.fps, rtol=1e-5)
 
 
-def test_the_khronos_validator_passes_the_model(char1_model):
-    if shutil.which("node") is None or not (JS / "node_modules" / "gltf-validator").is_dir():
-        pytest.fail("node or tests/js/node_modules missing: apt-get install -y nodejs npm; cd tests/js && npm ci "
-                    "(.ci/run does)")
+def test_the_khronos_validator_passes_the_model(char1_model, node_modules):
     _, path = char1_model
-    run = subprocess.run(["node", str(JS / "validate_gltf.mjs"), str(path)], capture_output=True, text=True,
+    run = subprocess.run(["node", str(node_modules.parent / "validate_gltf.mjs"), str(path)], capture_output=True, text=True,
                          check=True, timeout=120)
     report = json.loads(run.stdout)
     assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0, report["issues"]["messages"]
@@ -110,7 +118,7 @@ def test_a_model_path_must_end_in_glb(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_three_js_plays_the_model_in_chromium_like_our_frame(char1_model, browser_page, tmp_path):
+def test_three_js_plays_the_model_in_chromium_like_our_frame(char1_model, node_modules, browser_page, tmp_path):
     """three.js (npm) loads the GLB in Debian's Chromium and plays its animation: the screenshot at frame 20 shows
     the figure our renderer draws at frame 20 (silhouettes compared after cropping both to the figure)."""
     import functools
@@ -119,14 +127,12 @@ def test_three_js_plays_the_model_in_chromium_like_our_frame(char1_model, browse
 
     import cv2
 
-    if not (JS / "node_modules" / "three").is_dir():
-        pytest.fail("tests/js/node_modules missing: cd tests/js && npm ci (.ci/run does)")
     result, path = char1_model
     site = tmp_path / "site"
     site.mkdir()
-    shutil.copy(JS / "view_gltf.html", site / "view_gltf.html")
+    shutil.copy(node_modules.parent / "view_gltf.html", site / "view_gltf.html")
     shutil.copy(path, site / "model.glb")
-    (site / "node_modules").symlink_to(JS / "node_modules")
+    (site / "node_modules").symlink_to(node_modules)
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
     handler.log_message = lambda *args: None
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)

@@ -3,14 +3,16 @@ venv, 127.0.0.1, a local test user) takes our export through its API and gives i
 (CVAT's dataset framework, its own venv) reads our CVAT XML, and our reader reads the CVAT XML datumaro writes.
 Boxes must come back within 1 px, masks with IoU >= 0.99 and labelled joints exactly.
 
-The venvs are built by ``python3.11 tests/real_tools.py build`` (``.ci/run`` does it); without them these tests are
-skipped, except in CI (``CI`` set), where a missing venv fails."""
+The first test that needs a tool's venv builds it (``real_tools.ensure_tool``: once per machine, under a file lock, so
+both of pytest-xdist's workers can ask; ``.ci/run`` builds them ahead, while the toolkit installs); a venv that cannot
+be built fails the test, never skips it."""
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
+import subprocess
+import sys
 import urllib.parse
 from pathlib import Path
 
@@ -30,12 +32,39 @@ CHARACTERS = ("char1", "char2", "char3")
 
 
 def tool_venv(tool: str) -> Path:
-    venv = real_tools.built_venv(tool)
-    if venv is None:
-        if os.environ.get("CI"):
-            pytest.fail(real_tools.missing_message(tool))
-        pytest.skip(real_tools.missing_message(tool))
-    return venv
+    """The tool's venv, built here on first use (minutes: a test waits for it; the other worker waits on the lock)."""
+    try:
+        return real_tools.ensure_tool(tool)
+    except (OSError, RuntimeError, subprocess.SubprocessError) as error:
+        pytest.fail(f"{tool}: building {real_tools.venv_path(tool)} failed: {error}")
+
+
+def test_of_processes_asking_at_once_one_builds_and_all_get_what_it_built(tmp_path):
+    """real_tools.build_once under pytest-xdist: three processes ask for the same thing at once; one builds (slowly),
+    the others wait for it and never see it half-built; a build that fails is done again by the next caller."""
+    script = tmp_path / "ask.py"
+    script.write_text(
+        "import sys, time; from pathlib import Path\n"
+        f"sys.path.insert(0, {str(Path(real_tools.__file__).parent)!r})\n"
+        "import real_tools\n"
+        "work = Path(sys.argv[1]); done = work / 'done'\n"
+        "def build():\n"
+        "    with open(work / 'builds', 'a') as log: log.write('b')\n"
+        "    if sys.argv[2] == 'die': raise SystemExit(3)\n"
+        "    time.sleep(1.0); done.write_text('ok')\n"
+        "print(real_tools.build_once(work / 'lock', lambda: done.read_text() if done.exists() else None, build))\n")
+    asks = [subprocess.Popen([sys.executable, str(script), str(tmp_path), "build"], stdout=subprocess.PIPE, text=True)
+            for _ in range(3)]
+    assert [ask.communicate(timeout=60)[0].strip() for ask in asks] == ["ok"] * 3
+    assert (tmp_path / "builds").read_text() == "b"  # one build for three processes
+
+    (tmp_path / "done").unlink()
+    (tmp_path / "builds").unlink()
+    dying = subprocess.run([sys.executable, str(script), str(tmp_path), "die"], capture_output=True, timeout=60)
+    assert dying.returncode == 3
+    again = subprocess.run([sys.executable, str(script), str(tmp_path), "build"], capture_output=True, text=True,
+                           timeout=60)
+    assert again.stdout.strip() == "ok" and (tmp_path / "builds").read_text() == "bb"
 
 
 @pytest.fixture(scope="module")
