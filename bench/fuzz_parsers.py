@@ -200,10 +200,10 @@ FIXTURES: Fixtures | None = None
 def target_cvat(data: st.DataObject) -> None:
     import re
 
-    from amateur_drawings.annotate import interop
+    from amateur_drawings.annotate import cvat
     from amateur_drawings.coco import CocoDataset
 
-    text = interop.to_cvat_xml(CocoDataset.from_dict(seed_coco()))
+    text = cvat.to_cvat_xml(CocoDataset.from_dict(seed_coco()))
     if data.draw(st.booleans(), label="drop side record"):
         text = re.sub(r"<coco>.*</coco>", "", text, flags=re.S)
     values = list(re.finditer(r'="([^"]*)"', text))
@@ -213,18 +213,18 @@ def target_cvat(data: st.DataObject) -> None:
                                                                                   max_size=12)), label="value")
         text = text[:match.start(1)] + replacement.replace('"', "") + text[match.end(1):]
         values = list(re.finditer(r'="([^"]*)"', text))
-    interop.from_cvat_xml(text, "fuzz.xml")
+    cvat.from_cvat_xml(text, "fuzz.xml")
 
 
 def target_labelstudio(data: st.DataObject) -> None:
-    from amateur_drawings.annotate import interop
+    from amateur_drawings.annotate import labelstudio
     from amateur_drawings.coco import CocoDataset
 
-    tasks = interop.to_label_studio(CocoDataset.from_dict(seed_coco()))
+    tasks = labelstudio.to_label_studio(CocoDataset.from_dict(seed_coco()))
     if data.draw(st.booleans(), label="drop side record"):
         for task in tasks:
             task["data"].pop("coco")
-    interop.from_label_studio(json.loads(json.dumps(mutate_json(data, tasks))), "fuzz.json")
+    labelstudio.from_label_studio(json.loads(json.dumps(mutate_json(data, tasks))), "fuzz.json")
 
 
 def target_coco(data: st.DataObject) -> None:
@@ -281,7 +281,7 @@ def target_char_cfg(data: st.DataObject) -> None:
 
 
 def target_mask_runs(data: st.DataObject) -> None:
-    from amateur_drawings.annotate.interop import label_studio_rle_decode
+    from amateur_drawings.annotate.labelstudio import label_studio_rle_decode
     from amateur_drawings.annotate.records import runs_to_mask
 
     height = data.draw(st.sampled_from([0, 1, 3, -2, 70000, 2 ** 31, 2 ** 16]) | st.integers(-5, 50), label="h")

@@ -3,7 +3,8 @@
 ``amateur-drawings annotate`` serves :mod:`editor.html <amateur_drawings.annotate.server>` from a small local server
 over a COCO file with its images (:class:`~amateur_drawings.annotate.sources.CocoSource`, corrections written to a
 new file) or a character folder (:class:`~amateur_drawings.annotate.sources.CharacterSource`, corrected in place
-with a backup). :mod:`~amateur_drawings.annotate.interop` converts to and from Label Studio and CVAT. No torch.
+with a backup). :mod:`~amateur_drawings.annotate.labelstudio` and :mod:`~amateur_drawings.annotate.cvat` convert to and from
+Label Studio and CVAT. No torch.
 """
 
 from amateur_drawings.annotate.records import EDITS_KEY, AnnotateError, StaleSaveError, edit_counts

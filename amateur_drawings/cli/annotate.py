@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _convert(args: argparse.Namespace) -> int:
-    from amateur_drawings.annotate import AnnotateError, interop
+    from amateur_drawings.annotate import AnnotateError, cvat, labelstudio
     from amateur_drawings.coco import load_coco, save_coco
 
     if not args.out:
@@ -56,13 +56,13 @@ def _convert(args: argparse.Namespace) -> int:
     if args.export:
         dataset = load_coco(args.path)
         if args.export == "labelstudio":
-            written = interop.write_label_studio(dataset, args.out, image_url_prefix=args.image_url_prefix)
+            written = labelstudio.write_label_studio(dataset, args.out, image_url_prefix=args.image_url_prefix)
         else:
-            written = interop.write_cvat(dataset, args.out)
+            written = cvat.write_cvat(dataset, args.out)
         print(json.dumps({"exported": str(written), "format": args.export, "images": len(dataset),
                           "annotations": dataset.num_annotations}))
         return 0
-    reader = interop.read_label_studio if args.import_format == "labelstudio" else interop.read_cvat
+    reader = labelstudio.read_label_studio if args.import_format == "labelstudio" else cvat.read_cvat
     dataset = reader(args.path)
     save_coco(dataset, args.out)
     print(json.dumps({"imported": str(args.out), "format": args.import_format, "images": len(dataset),

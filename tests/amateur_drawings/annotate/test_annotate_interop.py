@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ElementTree
 import numpy as np
 import pytest
 
-from amateur_drawings.annotate import AnnotateError, interop
+from amateur_drawings.annotate import AnnotateError, cvat, labelstudio
 from amateur_drawings.cli.main import main
 from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.coco.masks import polygons_to_mask, rle_to_mask
@@ -47,12 +47,12 @@ def assert_same_coco(original: dict, back: dict) -> None:
 
 def round_trip(dataset: CocoDataset, tool: str, tmp_path) -> dict:
     if tool == "labelstudio":
-        path = interop.write_label_studio(dataset, tmp_path / "tasks.json")
+        path = labelstudio.write_label_studio(dataset, tmp_path / "tasks.json")
         json.loads(path.read_text())  # plain JSON
-        return interop.read_label_studio(path).to_dict()
-    path = interop.write_cvat(dataset, tmp_path / "annotations.xml")
+        return labelstudio.read_label_studio(path).to_dict()
+    path = cvat.write_cvat(dataset, tmp_path / "annotations.xml")
     ElementTree.parse(path)  # well-formed XML
-    return interop.read_cvat(path).to_dict()
+    return cvat.read_cvat(path).to_dict()
 
 
 @pytest.mark.parametrize("tool", ["labelstudio", "cvat"])
@@ -88,8 +88,8 @@ def test_label_studio_rle_bit_stream():
     bits = f"{4:032b}" + "00111" + "0010" + "0011" + "0111" + "1111" + "1" + "00" + "011" + "11111111"
     bits += "0" * (-len(bits) % 8)
     expected = list(int(bits, 2).to_bytes(len(bits) // 8, "big"))
-    assert interop.label_studio_rle_encode(np.ones((1, 1), bool)) == expected
-    assert interop.label_studio_rle_decode(expected, 1, 1).tolist() == [[True]]
+    assert labelstudio.label_studio_rle_encode(np.ones((1, 1), bool)) == expected
+    assert labelstudio.label_studio_rle_decode(expected, 1, 1).tolist() == [[True]]
     # A literal run (flag 0) of 4 words, as Label Studio's own browser encoder writes: alpha 0 255 0 255 on 1x4.
     literal = f"{16:032b}" + "00111" + "0010" + "0011" + "0111" + "1111"
     literal += "1" + "01" + f"{7:04b}" + "00000000"  # 8 zeros: pixels 0 and 1 ... then per-pixel words below
@@ -97,14 +97,14 @@ def test_label_studio_rle_bit_stream():
     literal += "1" + "00" + "011" + "00000000"       # pixel 3: zeros
     literal += "0" * (-len(literal) % 8)
     stream = list(int(literal, 2).to_bytes(len(literal) // 8, "big"))
-    assert interop.label_studio_rle_decode(stream, 1, 4).tolist() == [[False, False, True, False]]
+    assert labelstudio.label_studio_rle_decode(stream, 1, 4).tolist() == [[False, False, True, False]]
     # Long runs are split at 2**16 values.
     mask = np.zeros((300, 300), bool)
     mask[10:290, 5:295] = True
     mask[100:200, 100:200] = False
-    assert np.array_equal(interop.label_studio_rle_decode(interop.label_studio_rle_encode(mask), 300, 300), mask)
+    assert np.array_equal(labelstudio.label_studio_rle_decode(labelstudio.label_studio_rle_encode(mask), 300, 300), mask)
     with pytest.raises(AnnotateError, match="a 300x299 RGBA image"):
-        interop.label_studio_rle_decode(interop.label_studio_rle_encode(mask), 299, 300)
+        labelstudio.label_studio_rle_decode(labelstudio.label_studio_rle_encode(mask), 299, 300)
 
 
 def test_label_studio_tasks_made_in_label_studio_import(tmp_path):
@@ -116,13 +116,13 @@ def test_label_studio_tasks_made_in_label_studio_import(tmp_path):
     tasks = [{"id": 7, "data": {"image": "/data/local-files/?d=drawings/kid.png"}, "annotations": [{"result": [
         result("rectanglelabels", {"x": 40, "y": 25, "width": 30, "height": 50, "rectanglelabels": ["human figure"]},
                id="box1"),
-        result("brushlabels", {"format": "rle", "rle": interop.label_studio_rle_encode(mask),
+        result("brushlabels", {"format": "rle", "rle": labelstudio.label_studio_rle_encode(mask),
                                "brushlabels": ["human figure"]}, id="m1"),
         result("keypointlabels", {"x": 50, "y": 50, "width": 0.5, "keypointlabels": ["nose"]}, id="k1"),
         result("keypointlabels", {"x": 60, "y": 75, "width": 0.5, "keypointlabels": ["left_ankle"]}, id="k2",
                meta={"text": ["hidden"]}),
     ]}]}]
-    dataset = interop.from_label_studio(tasks)
+    dataset = labelstudio.from_label_studio(tasks)
     image = dataset.image(7)
     assert (image.file_name, image.width, image.height) == ("drawings/kid.png", 50, 40)
     annotation = dataset.annotations_for(7)[0]
@@ -133,7 +133,7 @@ def test_label_studio_tasks_made_in_label_studio_import(tmp_path):
     two_boxes = json.loads(json.dumps(tasks))
     two_boxes[0]["annotations"][0]["result"].append(dict(two_boxes[0]["annotations"][0]["result"][0], id="box2"))
     with pytest.raises(AnnotateError, match="belongs to no box"):
-        interop.from_label_studio(two_boxes)
+        labelstudio.from_label_studio(two_boxes)
 
 
 def test_cvat_xml_made_in_cvat_imports_and_bad_files_are_named(tmp_path):
@@ -146,7 +146,7 @@ def test_cvat_xml_made_in_cvat_imports_and_bad_files_are_named(tmp_path):
           <points label="left_eye" outside="1" occluded="0" points="0,0"/>
         </skeleton>
       </image></annotations>"""
-    dataset = interop.from_cvat_xml(xml)
+    dataset = cvat.from_cvat_xml(xml)
     annotation = dataset.annotations_for(1)[0]
     np.testing.assert_allclose(annotation.bbox_xywh, [2, 1, 10.5, 8])
     expected = np.zeros((10, 20), bool)
@@ -157,14 +157,14 @@ def test_cvat_xml_made_in_cvat_imports_and_bad_files_are_named(tmp_path):
     path = tmp_path / "broken.xml"
     path.write_text("<annotations><image name='a' width='x' height='2'/></annotations>")
     with pytest.raises(AnnotateError, match=r"broken.xml: image 'a': width and height must be integers"):
-        interop.read_cvat(path)
+        cvat.read_cvat(path)
     path.write_text("{}")
     with pytest.raises(AnnotateError, match="broken.xml: not CVAT XML"):
-        interop.read_cvat(path)
+        cvat.read_cvat(path)
 
 
 def test_label_studio_image_names_keep_enough_of_their_path():
-    names = interop.label_studio_image_names
+    names = labelstudio.label_studio_image_names
     assert names(["char1/texture.png", "char2/texture.png"]) == ["char1/texture.png", "char2/texture.png"]
     assert names(["/data/local-files/?d=chars%2Fchar1%2Ftexture.png", "/data/local-files/?d=chars/char2/texture.png"]
                  ) == ["chars/char1/texture.png", "chars/char2/texture.png"]
@@ -185,7 +185,7 @@ def test_characters_without_side_records_import_with_their_folders(prefix, sampl
     from amateur_drawings.dataset_tools.character_coco import characters_to_coco
 
     source = CocoDataset.from_dict(characters_to_coco([sample_data_dir / "characters"]))
-    tasks = interop.to_label_studio(source, image_url_prefix=prefix)
+    tasks = labelstudio.to_label_studio(source, image_url_prefix=prefix)
     for task in tasks:
         del task["data"]["coco"]
     path = tmp_path / "tasks.json"
@@ -219,13 +219,13 @@ def test_cvat_points_one_per_joint_as_datumaro_writes_them():
     grouped = ('<points label="nose" occluded="0" outside="0" points="5.50,3.00" group_id="4"/>'
                '<points label="left_eye" occluded="1" outside="0" points="6.00,2.00" group_id="4"/>'
                '<points label="right_eye" occluded="0" outside="1" points="0.00,0.00" group_id="4"/>')
-    keypoints = interop.from_cvat_xml(xml(grouped)).annotations_for(1)[0].keypoints
+    keypoints = cvat.from_cvat_xml(xml(grouped)).annotations_for(1)[0].keypoints
     assert keypoints[:3].tolist() == [[5.5, 3, 2], [6, 2, 1], [0, 0, 0]] and not keypoints[3:].any()
     ungrouped = grouped.replace(' group_id="4"', "")
-    assert interop.from_cvat_xml(xml(ungrouped)).annotations_for(1)[0].keypoints.tolist() == keypoints.tolist()
+    assert cvat.from_cvat_xml(xml(ungrouped)).annotations_for(1)[0].keypoints.tolist() == keypoints.tolist()
     two_figures = '<box label="human figure" xtl="2" ytl="1" xbr="12" ybr="9" group_id="4"/>' \
                   '<box label="human figure" xtl="0" ytl="0" xbr="5" ybr="5" group_id="5"/>'
     with pytest.raises(AnnotateError, match="without group_id on an image of 2 figures"):
-        interop.from_cvat_xml(xml(ungrouped, two_figures))
+        cvat.from_cvat_xml(xml(ungrouped, two_figures))
     with pytest.raises(AnnotateError, match="no <box> has group_id 9"):
-        interop.from_cvat_xml(xml(grouped.replace('group_id="4"', 'group_id="9"')))
+        cvat.from_cvat_xml(xml(grouped.replace('group_id="4"', 'group_id="9"')))

@@ -268,7 +268,8 @@ def test_the_command_serves_the_editor_and_names_bad_input(sample_data_dir, tmp_
 
 
 def test_the_editor_imports_no_torch():
-    code = ("import sys, amateur_drawings.annotate, amateur_drawings.annotate.interop, amateur_drawings.cli.annotate; "
+    code = ("import sys, amateur_drawings.annotate, amateur_drawings.annotate.labelstudio, "
+            "amateur_drawings.annotate.cvat, amateur_drawings.cli.annotate; "
             "print('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() \
         == "False"

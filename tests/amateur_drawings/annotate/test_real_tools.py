@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 
 import real_tools
-from amateur_drawings.annotate import interop
 from amateur_drawings.annotate.records import mask_to_runs
 from amateur_drawings.cli.main import main
 from amateur_drawings.coco import CocoDataset, load_coco
