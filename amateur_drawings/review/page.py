@@ -27,6 +27,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from amateur_drawings.images.jpeg import encode_jpeg
 from amateur_drawings.util.fileio import atomic_write_text
 from amateur_drawings.viz.webpage import page_head
 
@@ -80,10 +81,7 @@ def thumbnail_data_uri(image: np.ndarray, size_px: int, quality: int = 80) -> st
     if factor < 1:
         image = cv2.resize(image, (max(1, round(width * factor)), max(1, round(height * factor))),
                            interpolation=cv2.INTER_AREA)
-    ok, encoded = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        raise OSError("OpenCV could not encode a thumbnail")
-    return "data:image/jpeg;base64," + base64.b64encode(encoded.tobytes()).decode("ascii")
+    return "data:image/jpeg;base64," + base64.b64encode(encode_jpeg(image, quality)).decode("ascii")
 
 
 _STYLE = """

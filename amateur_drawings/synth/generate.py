@@ -28,6 +28,7 @@ from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.coco.schema import CATEGORY_ID, category_dict
 from amateur_drawings.errors import ConfigError
+from amateur_drawings.images.jpeg import encode_jpeg
 from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json
 from amateur_drawings.synth.config import SynthConfig
 from amateur_drawings.synth.label_noise import apply_label_noise
@@ -95,20 +96,12 @@ def sample_records(sample: SynthSample, config: SynthConfig) -> dict:
     }
 
 
-def _encode_jpeg(sample: SynthSample) -> bytes:
-    quality = int(sample.attributes["jpeg_quality"])
-    ok, encoded = cv2.imencode(".jpg", np.ascontiguousarray(sample.image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        raise RuntimeError(f"JPEG encoding failed for synthetic image {sample.index}")
-    return encoded.tobytes()
-
-
 def _make_index(task: tuple[str, int, int, SynthConfig, str]) -> int:
     """Generate one index and write its image, then its sidecar (top level so that spawned workers find it)."""
     out_dir, index, seed, config, config_hash = task
     out = Path(out_dir)
     sample = generate_sample(index, seed, config)
-    atomic_write_bytes(out / IMAGE_DIR / image_file_name(index), _encode_jpeg(sample))
+    atomic_write_bytes(out / IMAGE_DIR / image_file_name(index), encode_jpeg(sample.image, int(sample.attributes["jpeg_quality"])))
     part = {"index": index, "seed": seed, "config_hash": config_hash, **sample_records(sample, config)}
     atomic_write_json(out / PART_DIR / f"{index:06d}.json", part)
     return index

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from amateur_drawings.coco.masks import mask_bbox_xywh
+from amateur_drawings.images.jpeg import jpeg_round_trip
 from amateur_drawings.synth.config import SynthConfig
 from amateur_drawings.coco.masks import mask_to_polygon, polygon_iou
 from amateur_drawings.synth.masks import snap_to_mask, solidify
@@ -90,8 +91,7 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
     nuisances["jpeg"] = jpeg
     pixels = np.round(image * 255.0).astype(np.uint8)
     if jpeg:
-        _, encoded = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
-        pixels = cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1]
+        pixels = jpeg_round_trip(pixels, quality)
     pixels = np.ascontiguousarray(pixels)
 
     scale = float(np.sqrt(abs(np.linalg.det(homography[:2, :2] / homography[2, 2]))))

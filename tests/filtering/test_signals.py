@@ -5,7 +5,7 @@ import pytest
 
 from amateur_drawings.synth import SynthConfig, generate_sample
 from amateur_drawings.synth.uploads import character_textures, real_drawing, reupload
-from amateur_drawings.synth.uploads.reupload import encode_jpeg
+from amateur_drawings.images.jpeg import encode_jpeg
 from filtering.dedup import calibrate_rule, candidate_pairs, leader_groups, pair_features, rule_matches
 from filtering.signals import compute_signals, load_signals, tolerant_distance, verified_matches
 

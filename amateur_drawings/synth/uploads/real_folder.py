@@ -23,7 +23,8 @@ import numpy as np
 
 from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json
 from amateur_drawings.synth.uploads.out_of_domain import OUT_OF_DOMAIN_IMAGES, OUT_OF_DOMAIN_KINDS
-from amateur_drawings.synth.uploads.reupload import box_through, encode_jpeg, reupload
+from amateur_drawings.images.jpeg import encode_jpeg
+from amateur_drawings.synth.uploads.reupload import box_through, reupload
 from amateur_drawings.synth.uploads.stream import (ANNOTATIONS_FILE, IMAGE_DIR, TRUTH_FILE, real_drawing,
                                                    user_box)
 

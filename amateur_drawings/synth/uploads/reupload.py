@@ -8,14 +8,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from amateur_drawings.images.jpeg import jpeg_round_trip
+
 RIGHT_ANGLE_TRANSFORMS = ("rotate_90", "rotate_180", "rotate_270")
 DUPLICATE_TRANSFORMS = ("exact", "jpeg", "resize", "rotate", "light", "crop", "rephotograph", "screen_photo",
                         *RIGHT_ANGLE_TRANSFORMS)
-
-
-def _encode_decode(image: np.ndarray, quality: int) -> np.ndarray:
-    _, encoded = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)[..., ::-1].copy()
 
 
 def _relight(rng: np.random.Generator, image: np.ndarray, strength: float) -> np.ndarray:
@@ -51,7 +48,7 @@ def rephotograph(rng: np.random.Generator, image: np.ndarray, strength: float = 
     homography = np.diag([new_w / crop_w, new_h / crop_h, 1.0]) @ np.array(
         [[1, 0, -x0], [0, 1, -y0], [0, 0, 1]], np.float64) @ warp
     out = _relight(rng, out, strength)
-    return _encode_decode(out, int(rng.integers(40, 86))), homography
+    return jpeg_round_trip(out, int(rng.integers(40, 86))), homography
 
 
 def rotate(rng: np.random.Generator, image: np.ndarray, max_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +58,7 @@ def rotate(rng: np.random.Generator, image: np.ndarray, max_deg: float = 10.0) -
     angle = float(rng.uniform(2, max_deg)) * (1 if rng.random() < 0.5 else -1)
     affine = cv2.getRotationMatrix2D((width / 2, height / 2), angle, 1.0)
     out = cv2.warpAffine(image, affine, (width, height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return _encode_decode(out, int(rng.integers(70, 95))), np.vstack([affine, [0, 0, 1]])
+    return jpeg_round_trip(out, int(rng.integers(70, 95))), np.vstack([affine, [0, 0, 1]])
 
 
 def rotate_right_angle(rng: np.random.Generator, image: np.ndarray, quarter_turns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -73,7 +70,7 @@ def rotate_right_angle(rng: np.random.Generator, image: np.ndarray, quarter_turn
         turn_width = width if turn % 2 == 0 else height
         homography = np.array([[0, 1, 0], [-1, 0, turn_width], [0, 0, 1]], np.float64) @ homography
     out = np.ascontiguousarray(np.rot90(image, quarter_turns))
-    return _encode_decode(out, int(rng.integers(70, 95))), homography
+    return jpeg_round_trip(out, int(rng.integers(70, 95))), homography
 
 
 def crop(rng: np.random.Generator, image: np.ndarray, max_fraction: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
@@ -91,7 +88,7 @@ def resize(rng: np.random.Generator, image: np.ndarray) -> tuple[np.ndarray, np.
     scale = float(rng.choice([rng.uniform(0.5, 0.85), rng.uniform(1.2, 1.6)]))
     new_w, new_h = max(16, int(round(width * scale))), max(16, int(round(height * scale)))
     out = cv2.resize(image, (new_w, new_h), interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC)
-    return _encode_decode(out, int(rng.integers(60, 92))), np.diag([new_w / width, new_h / height, 1.0])
+    return jpeg_round_trip(out, int(rng.integers(60, 92))), np.diag([new_w / width, new_h / height, 1.0])
 
 
 def photograph_screen(rng: np.random.Generator, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -126,16 +123,16 @@ def photograph_screen(rng: np.random.Generator, image: np.ndarray) -> tuple[np.n
     out = cv2.GaussianBlur(out, (0, 0), rng.uniform(0.4, 1.2))
     out = np.clip(out + rng.normal(0, rng.uniform(2, 6), out.shape), 0, 255).astype(np.uint8)
     homography = warp @ np.diag([grid, grid, 1.0])
-    return _encode_decode(out, int(rng.integers(50, 86))), homography
+    return jpeg_round_trip(out, int(rng.integers(50, 86))), homography
 
 
 def reupload(rng: np.random.Generator, image: np.ndarray, transform: str) -> tuple[np.ndarray, np.ndarray]:
     """``image`` re-uploaded by ``transform`` (one of :data:`DUPLICATE_TRANSFORMS` except ``exact``, which
     :func:`amateur_drawings.synth.uploads.stream.render_record` writes as the original's bytes) and the homography from its pixels to the new ones."""
     if transform == "jpeg":
-        return _encode_decode(image, int(rng.integers(20, 60))), np.eye(3)
+        return jpeg_round_trip(image, int(rng.integers(20, 60))), np.eye(3)
     if transform == "light":
-        return _encode_decode(_relight(rng, image, 1.5), int(rng.integers(70, 95))), np.eye(3)
+        return jpeg_round_trip(_relight(rng, image, 1.5), int(rng.integers(70, 95))), np.eye(3)
     functions = {"resize": resize, "rotate": rotate, "crop": crop, "rephotograph": rephotograph,
                  "screen_photo": photograph_screen}
     if transform in RIGHT_ANGLE_TRANSFORMS:
@@ -152,10 +149,3 @@ def box_through(homography: np.ndarray, bbox_xywh: np.ndarray, width: int, heigh
     x0, y0 = np.clip(corners.min(0), 0, [width, height])
     x1, y1 = np.clip(corners.max(0), 0, [width, height])
     return np.array([x0, y0, x1 - x0, y1 - y0])
-
-
-def encode_jpeg(image: np.ndarray, quality: int = 92) -> bytes:
-    ok, encoded = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        raise OSError("OpenCV could not encode a JPEG")
-    return encoded.tobytes()

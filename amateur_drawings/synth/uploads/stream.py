@@ -18,8 +18,8 @@ from amateur_drawings.images.load import load_image
 from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.synth import SynthConfig, generate_sample
 from amateur_drawings.synth.uploads.out_of_domain import OUT_OF_DOMAIN_KINDS, OUT_OF_DOMAIN_IMAGES, photo_texture
-from amateur_drawings.synth.uploads.reupload import (DUPLICATE_TRANSFORMS, RIGHT_ANGLE_TRANSFORMS, box_through,
-                                                    encode_jpeg, reupload)
+from amateur_drawings.images.jpeg import encode_jpeg
+from amateur_drawings.synth.uploads.reupload import DUPLICATE_TRANSFORMS, RIGHT_ANGLE_TRANSFORMS, box_through, reupload
 
 TRUTH_FILE = "truth.json"
 ANNOTATIONS_FILE = "annotations.json"  # COCO, one uploader-drawn box per image (the paper embeds box crops)
