@@ -26,10 +26,8 @@ from amateur_drawings.animate.output.mp4 import open_mp4, write_mp4
 from amateur_drawings.animate.output.sink import FrameSink
 from amateur_drawings.animate.render import MeshRenderer, composite, fit_canvas, side_by_side
 from amateur_drawings.sample_data import MOTIONS_DIR  # the shipped clips live with the sample data
-from amateur_drawings.animate.retarget import (
-    Facing, MotionSettings, Projection, Retargeted, RetargetConfig, RetargetPlan, plan_for_character, prepare_motion,
-    resample_indices, retarget,
-)
+from amateur_drawings.animate.retarget import Facing, Projection, Retargeted, prepare_motion, resample_indices, retarget
+from amateur_drawings.animate.retarget_plan import MotionSettings, RetargetConfig, RetargetPlan, plan_for_character
 
 logger = logging.getLogger(__name__)
 

@@ -172,7 +172,7 @@ class MvcConfig(StrictModel):
     view: ViewSection = ViewSection()
     controller: ControllerSection = ControllerSection()
     #: Ours (the reference reads only the three sections, so the file stays the reference's): the rules the scene's
-    #: characters are posed by (retarget.RigRules); None: "reference".
+    #: characters are posed by (rig_rules.RigRules); None: "reference".
     rig_rules: Literal["reference", "drawn"] | None = None
 
     def output_path(self) -> str | None:

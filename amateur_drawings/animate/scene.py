@@ -28,9 +28,8 @@ from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.reference_configs import MvcConfig, load_mvc_config, resolve_reference_path
 from amateur_drawings.animate.output.gif import gif_fps
 from amateur_drawings.animate.render import Canvas, composite
-from amateur_drawings.animate.retarget import (
-    RetargetPlan, Retargeted, plan_for_motion, prepare_motion, resample_indices, retarget,
-)
+from amateur_drawings.animate.retarget import Retargeted, prepare_motion, resample_indices, retarget
+from amateur_drawings.animate.retarget_plan import RetargetPlan, plan_for_motion
 from amateur_drawings.errors import AmateurDrawingsError
 from amateur_drawings.safety.limits import check_deformation, check_fps, check_frame_count, check_frame_size
 

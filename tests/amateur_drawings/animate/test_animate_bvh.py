@@ -342,7 +342,8 @@ def test_the_rest_pose_axis_would_lay_the_mixamo_clip_down(rigged_char1, mixamo_
     """What the detection replaces: the rest pose's head-over-root axis (+X in this clip) is not up, nor is any
     axis but +Y; the upright check tells them apart."""
     from amateur_drawings.animate.errors import AnimationError
-    from amateur_drawings.animate.retarget import MotionSettings, plan_for_motion, prepare_motion, retarget
+    from amateur_drawings.animate.retarget import prepare_motion, retarget
+    from amateur_drawings.animate.retarget_plan import MotionSettings, plan_for_motion
 
     motion = load_bvh(mixamo_style_path)
     rest = motion.rest_positions()

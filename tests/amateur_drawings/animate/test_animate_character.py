@@ -195,7 +195,8 @@ def test_a_skirt_turns_with_the_pelvis_instead_of_folding_between_wide_apart_leg
     and char3 have no skirt (their crotches fill a third of the thigh rows) and are rigged as before."""
     from amateur_drawings.animate.animation import load_motion, rig_character
     from amateur_drawings.animate.mesh import skirt_triangles
-    from amateur_drawings.animate.retarget import plan_for_character, prepare_motion, retarget
+    from amateur_drawings.animate.retarget import prepare_motion, retarget
+    from amateur_drawings.animate.retarget_plan import plan_for_character
 
     for name in ("char1", "char3"):
         character = load_character(sample_data_dir / "characters" / name)

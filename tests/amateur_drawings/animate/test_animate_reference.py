@@ -16,7 +16,8 @@ from amateur_drawings.animate.reference_configs import (
     REFERENCE_CONFIGS_DIR, STAND_INS, load_motion_config, load_mvc_config, load_reference_retarget,
     resolve_reference_path,
 )
-from amateur_drawings.animate.retarget import plan_for_motion, prepare_motion, retarget
+from amateur_drawings.animate.retarget import prepare_motion, retarget
+from amateur_drawings.animate.retarget_plan import plan_for_motion
 from amateur_drawings.cli.main import main
 from amateur_drawings.errors import ConfigError
 
@@ -375,7 +376,7 @@ def test_planes_angles_and_depths_match_the_references_retargeter(pair):
 def _reference_lateral_steps(prepared, scale):
     """Per frame, the reference's frontal root step: (-f_z, -f_x) . (dx, dz), in the clip turned about +Y so that
     its first frame's forward vector f is +X."""
-    from amateur_drawings.animate.retarget import up_axis_rotation
+    from amateur_drawings.animate.bvh import up_axis_rotation
 
     plan, bvh = prepared.config, prepared.motion  # the clip already sliced to the motion config's frames
     world = bvh.world_positions() * scale @ up_axis_rotation(prepared.up).T
@@ -474,7 +475,7 @@ def test_a_scene_inside_a_reference_checkout_finds_the_files_beside_it_from_anyw
 
 def test_our_own_retarget_format_drives_a_six_armed_character(tmp_path):
     # Our format with the reference's draw passes, plane classes and root chains for the extra arms.
-    from amateur_drawings.animate.retarget import CONFIG_DIR
+    from amateur_drawings.animate.retarget_plan import CONFIG_DIR
 
     config = yaml.safe_load((CONFIG_DIR / "fair1.yaml").read_text())
     for side, bvh_side in (("left", "Left"), ("right", "Right")):
@@ -535,7 +536,7 @@ def _scene_joint_errors_px(scene: dict, name: str, rig_rules: str | None) -> lis
 
     from amateur_drawings.animate.animation import Motion
     from amateur_drawings.animate.character import skeleton_from_config
-    from amateur_drawings.animate.retarget import MotionSettings
+    from amateur_drawings.animate.retarget_plan import MotionSettings
     from amateur_drawings.animate.scene import character_to_window
     from amateur_drawings.sample_data import MOTIONS_DIR
 
@@ -594,7 +595,7 @@ def test_scenes_default_to_the_reference_rules_and_take_the_key_and_flag(tmp_pat
                      "--max-frames", "2", "--json", *retarget_args]) == 0
         assert yaml.safe_load(capsys.readouterr().out)["rig_rules"] == expected
     # Our own retarget format takes the key too.
-    from amateur_drawings.animate.retarget import CONFIG_DIR
+    from amateur_drawings.animate.retarget_plan import CONFIG_DIR
 
     ours = yaml.safe_load((CONFIG_DIR / "fair1.yaml").read_text())
     ours["rig_rules"] = "reference"

@@ -9,9 +9,8 @@ from amateur_drawings.animate.animation import builtin_motions
 from amateur_drawings.animate.bvh import load_bvh, parse_bvh
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
-from amateur_drawings.animate.retarget import (
-    auto_config, builtin_configs, config_for_motion, prepare_motion, project, resample_indices, retarget,
-)
+from amateur_drawings.animate.retarget import prepare_motion, project, resample_indices, retarget
+from amateur_drawings.animate.retarget_plan import auto_config, builtin_configs, config_for_motion
 
 # A Y-up actor facing +Z (its left is +X), in Rokoko-style names (Thigh / Shin).
 _JOINTS = [  # name, parent, offset
@@ -180,7 +179,7 @@ def test_resampling_keeps_playback_speed():
 
 
 def test_a_profile_drawing_moves_the_way_it_faces(char1):
-    from amateur_drawings.animate.retarget import facing_of
+    from amateur_drawings.animate.rig_rules import facing_of
 
     positions = char1.skeleton.positions.copy()
     index = char1.skeleton.index
@@ -196,7 +195,7 @@ def test_a_profile_drawing_moves_the_way_it_faces(char1):
 
 
 def test_limb_groups_are_chains_and_a_flat_joint_list_fails_at_load(tmp_path):
-    from amateur_drawings.animate.retarget import CONFIG_DIR, load_retarget_config
+    from amateur_drawings.animate.retarget_plan import CONFIG_DIR, load_retarget_config
 
     shipped = load_retarget_config(CONFIG_DIR / "fair1.yaml")
     assert shipped.upper_limbs[0] == ("LeftArm", "LeftForeArm", "LeftHand")  # root (shoulder) first
