@@ -25,6 +25,7 @@ from pydantic import Field
 from amateur_drawings.coco.schema import KEYPOINT_NAMES, RIG_JOINTS
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.segment.image_processing import SegmentationParams
+from amateur_drawings.segment.mask_shape import count_pieces, holes
 
 __all__ = [
     "DetectionCriteria", "PoseCriteria", "SegmentationCriteria", "SuccessCriteria", "POSE_JOINTS", "FUSED_LIMB_PAIRS",
@@ -233,13 +234,6 @@ def _labelled_joint(keypoints: np.ndarray | None, name: str) -> np.ndarray | Non
     return row[:2]
 
 
-def _holes(mask: np.ndarray) -> np.ndarray:
-    """Background regions (4-connected) that a flood from outside the mask cannot reach."""
-    framed = cv2.copyMakeBorder(mask.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    cv2.floodFill(framed, None, (0, 0), 2, flags=4)
-    return framed[1:-1, 1:-1] == 0
-
-
 def _gap_is_fused(pred: np.ndarray, gt: np.ndarray, gt_distance: np.ndarray, start: np.ndarray, end: np.ndarray,
                   band_px: float, min_gap_px: float, fill_fraction: float) -> bool:
     height, width = gt.shape
@@ -303,15 +297,13 @@ def segmentation_failures(
     if iou < criteria.min_iou or boundary_f < criteria.min_boundary_f:
         reasons.append("not_tight")
 
-    holes = _holes(pred) & gt
-    if holes.any():
-        count, _, stats, _ = cv2.connectedComponentsWithStats(holes.view(np.uint8), connectivity=4)
+    holes_on_figure = holes(pred) & gt
+    if holes_on_figure.any():
+        count, _, stats, _ = cv2.connectedComponentsWithStats(holes_on_figure.view(np.uint8), connectivity=4)
         if count > 1 and stats[1:, cv2.CC_STAT_AREA].max() > criteria.hole_min_fraction * gt_area:
             reasons.append("interior_holes")
 
-    count, _, stats, _ = cv2.connectedComponentsWithStats(pred.view(np.uint8), connectivity=8)
-    components = int(np.sum(stats[1:, cv2.CC_STAT_AREA] > criteria.component_min_fraction * gt_area))
-    if components > 1:
+    if count_pieces(pred, criteria.component_min_fraction * gt_area) > 1:
         reasons.append("multiple_polygons")
 
     if keypoints is not None:

@@ -60,6 +60,7 @@ from pydantic import Field, field_validator
 
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import SegmentationError
+from amateur_drawings.segment.mask_shape import REACHED, flood_from_outside
 from amateur_drawings.util.fileio import atomic_path
 
 __all__ = ["SegmentationParams", "SegmentationResult", "segment", "save_mask_png"]
@@ -345,13 +346,8 @@ def _largest_filled_region(figure: np.ndarray, connectivity: int, prefer: np.nda
     Filling first makes a region's pixel count its filled area, so a hollow outline outranks a solid blob with more
     ink but less extent, and nothing nested inside a region can beat it.
     """
-    figure = figure.view(np.uint8) if figure.dtype == np.bool_ else (figure != 0).view(np.uint8)
     # Holes: background (of the complementary connectivity) that a flood from outside the image cannot reach.
-    # One floodFill on a 1-px zero frame reaches every edge-touching background region at once.
-    framed = cv2.copyMakeBorder(figure, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    background_connectivity = 4 if connectivity == 8 else 8
-    cv2.floodFill(framed, None, (0, 0), 2, flags=background_connectivity)
-    filled = (framed[1:-1, 1:-1] != 2).view(np.uint8)
+    filled = (flood_from_outside(figure, 4 if connectivity == 8 else 8) != REACHED).view(np.uint8)
 
     count, labels, stats, _ = cv2.connectedComponentsWithStats(filled, connectivity=connectivity)
     if count <= 1:

@@ -34,6 +34,7 @@ from pydantic import Field
 
 from amateur_drawings.coco.schema import KEYPOINT_NAMES, RIG_JOINTS
 from amateur_drawings.config.base import StrictModel
+from amateur_drawings.segment.mask_shape import count_pieces, holes
 
 __all__ = ["SelectorParams", "mask_features", "select_mask"]
 
@@ -74,11 +75,8 @@ def mask_features(mask: np.ndarray, box_xyxy: Sequence[float], keypoints: np.nda
     if area == 0:
         features["joints_on"] = 0.0 if keypoints is not None else None
         return features
-    count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    features["components"] = int(np.sum(stats[1:, cv2.CC_STAT_AREA] > 0.0005 * area))
-    framed = cv2.copyMakeBorder(mask.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    cv2.floodFill(framed, None, (0, 0), 2, flags=4)
-    features["holes"] = int(np.count_nonzero(framed[1:-1, 1:-1] == 0))
+    features["components"] = count_pieces(mask, 0.0005 * area)
+    features["holes"] = int(np.count_nonzero(holes(mask)))
     if keypoints is not None:
         points = np.asarray(keypoints, np.float64).reshape(len(KEYPOINT_NAMES), 3)[_JOINTS]
         usable = (points[:, 2] > params.min_joint_score) & np.all(np.isfinite(points[:, :2]), axis=1)
