@@ -244,6 +244,22 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return "n/a" if value is None else f"{value:.{digits}g}"
 
 
+def _cells(row: dict) -> tuple[str, str, str, str, bool | None]:
+    """One row's cells, as both the Markdown table and the page show them: statistic (with its unit), each side's
+    median (n), the ratio, and whether a proportion is within the tolerance (None: not a proportion, or no ratio)."""
+    unit = f" ({row['unit']})" if row["unit"] else ""
+    within = row.get("within_tolerance") if row["group"] == "proportion" else None
+    return (row["label"] + unit, f"{_fmt(row['real_median'])} ({row['real_count']})",
+            f"{_fmt(row['other_median'])} ({row['other_count']})", _fmt(row["ratio"]), within)
+
+
+def _heading(real_name: str, other_name: str) -> tuple[str, str]:
+    """The title of a comparison and the sentence on what its ratio and proportions are."""
+    return (f"{other_name} against {real_name}",
+            f"Ratio = {other_name} / {real_name}; proportions are relative to the torso (mid-shoulder to mid-hip); "
+            f"rates are means.")
+
+
 def compare_markdown(rows: list[dict], real_name: str, other_name: str, groups: tuple[str, ...] | None = None) -> str:
     """The comparison table in Markdown (``groups`` limits it to some statistic groups)."""
     lines = [f"| statistic | {real_name} median (n) | {other_name} median (n) | ratio | within 25% |",
@@ -251,11 +267,8 @@ def compare_markdown(rows: list[dict], real_name: str, other_name: str, groups: 
     for row in rows:
         if groups and row["group"] not in groups:
             continue
-        within = {True: "yes", False: "**no**", None: ""}[row.get("within_tolerance")] \
-            if row["group"] == "proportion" else ""
-        unit = f" ({row['unit']})" if row["unit"] else ""
-        lines.append(f"| {row['label']}{unit} | {_fmt(row['real_median'])} ({row['real_count']}) | "
-                     f"{_fmt(row['other_median'])} ({row['other_count']}) | {_fmt(row['ratio'])} | {within} |")
+        *cells, within = _cells(row)
+        lines.append("| " + " | ".join(cells + [{True: "yes", False: "**no**", None: ""}[within]]) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -322,24 +335,21 @@ def histogram_png(real: np.ndarray, other: np.ndarray, stat: Statistic, real_nam
 def compare_html(rows: list[dict], real_name: str, other_name: str, plots: dict[str, str]) -> str:
     """A self-contained page: the table and the histograms (``plots``: statistic key -> PNG file name)."""
     e = html.escape
+    title, ratio_sentence = _heading(real_name, other_name)
     head = (f"<tr><th>statistic</th><th>{e(real_name)} median (n)</th><th>{e(other_name)} median (n)</th>"
             f"<th>ratio</th><th>within 25%</th></tr>")
     body = []
     for row in rows:
-        within = {True: "yes", False: "no", None: ""}[row.get("within_tolerance")] if row["group"] == "proportion" else ""
-        css = ' class="off"' if within == "no" else ""
-        unit = f" ({row['unit']})" if row["unit"] else ""
-        body.append(f"<tr{css}><td>{e(row['label'] + unit)}</td><td>{_fmt(row['real_median'])} ({row['real_count']})"
-                    f"</td><td>{_fmt(row['other_median'])} ({row['other_count']})</td><td>{_fmt(row['ratio'])}</td>"
-                    f"<td>{within}</td></tr>")
+        *cells, within = _cells(row)
+        css = ' class="off"' if within is False else ""
+        cells.append({True: "yes", False: "no", None: ""}[within])
+        body.append(f"<tr{css}>" + "".join(f"<td>{e(cell)}</td>" for cell in cells) + "</tr>")
     figures = "".join(f'<figure><img src="{e(name)}" alt="{e(_BY_KEY[key].label if key in _BY_KEY else key)}">'
                       f"</figure>" for key, name in plots.items())
     return (f"<!doctype html><html><head><meta charset='utf-8'>{csp_meta()}<title>data compare</title><style>"
             "body{font-family:sans-serif;margin:20px}table{border-collapse:collapse}td,th{border:1px solid #ccc;"
             "padding:3px 8px}tr.off td{background:#fde2e2}figure{display:inline-block;margin:4px}</style></head>"
-            f"<body><h1>{e(other_name)} against {e(real_name)}</h1><p>{e(summary_line(rows))}. Ratio = "
-            f"{e(other_name)} / {e(real_name)}; proportions are relative to the torso (mid-shoulder to mid-hip)."
-            f"</p><table>{head}{''.join(body)}</table><h2>Histograms</h2>{figures}</body></html>\n")
+            f"<body><h1>{e(title)}</h1><p>{e(summary_line(rows))}. {e(ratio_sentence)}</p><table>{head}{''.join(body)}</table><h2>Histograms</h2>{figures}</body></html>\n")
 
 
 def write_comparison(real: dict[str, np.ndarray], other: dict[str, np.ndarray], out_dir: str | os.PathLike,
@@ -357,9 +367,8 @@ def write_comparison(real: dict[str, np.ndarray], other: dict[str, np.ndarray], 
         plots[stat.key] = name
     record = {"real": real_name, "other": other_name, "sources": sources or {}, "tolerance": MATCH_TOLERANCE,
               "summary": summary_line(rows), "statistics": rows}
-    markdown = (f"# {other_name} against {real_name}\n\n{summary_line(rows)}. Ratio = {other_name} / {real_name}; "
-                f"proportions are relative to the torso (mid-shoulder to mid-hip); rates are means.\n\n"
-                + compare_markdown(rows, real_name, other_name))
+    title, ratio_sentence = _heading(real_name, other_name)
+    markdown = f"# {title}\n\n{summary_line(rows)}. {ratio_sentence}\n\n" + compare_markdown(rows, real_name, other_name)
     return {
         "json": atomic_write_json(out_dir / "compare.json", record, indent=1),
         "markdown": atomic_write_text(out_dir / "compare.md", markdown),
