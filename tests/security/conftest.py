@@ -1,4 +1,5 @@
-"""Fixtures of the security tests: a planted malicious pickle, tiny synthetic datasets."""
+"""Fixtures of the security tests: a planted malicious pickle, tiny synthetic datasets, a COCO file with its images,
+and a CVAT import of a hand-written XML body."""
 
 from __future__ import annotations
 
@@ -35,6 +36,35 @@ def plant_pickle(tmp_path: Path) -> Callable[[Path], Path]:
     plant.marker = marker  # type: ignore[attr-defined]
     yield plant
     assert not marker.exists(), "a planted pickle ran code"
+
+
+@pytest.fixture
+def coco_with_images(tmp_path: Path, tiny_coco_dict) -> dict:
+    """The tiny COCO dict written as ``tmp_path/ann.json`` with a black image of each recorded size in
+    ``tmp_path/images``; returns the dict."""
+    import json
+
+    from PIL import Image
+
+    coco = tiny_coco_dict()
+    (tmp_path / "images").mkdir()
+    for image in coco["images"]:
+        Image.new("RGB", (image["width"], image["height"])).save(tmp_path / "images" / image["file_name"])
+    (tmp_path / "ann.json").write_text(json.dumps(coco))
+    return coco
+
+
+@pytest.fixture
+def import_cvat(tmp_path: Path):
+    """``import_cvat(body, name="annotations.xml")``: ``<annotations>`` holding ``body`` written to ``tmp_path/name``,
+    then `annotate NAME --import cvat --out out.json` run on it in a memory-limited subprocess; returns its result."""
+    from isolated_run import run_cli
+
+    def run(body: str, name: str = "annotations.xml"):
+        (tmp_path / name).write_text(f'<?xml version="1.0"?><annotations><version>1.1</version>{body}</annotations>')
+        return run_cli(["annotate", name, "--import", "cvat", "--out", "out.json"], tmp_path)
+
+    return run
 
 
 @pytest.fixture(scope="session")

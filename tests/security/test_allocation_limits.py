@@ -25,13 +25,11 @@ controller:
 """
 
 
-def test_cvat_mask_of_1e5_by_1e5_is_refused(tmp_path):
-    path = tmp_path / "big.xml"
-    path.write_text('<annotations><image id="0" name="a.png" width="20" height="20">'
-                    '<box label="human figure" xtl="0" ytl="0" xbr="10" ybr="10" group_id="1"/>'
-                    '<mask label="human figure" rle="0, 10000000000" left="0" top="0" width="100000" height="100000"'
-                    ' group_id="1"/></image></annotations>')
-    result = run_cli(["annotate", "big.xml", "--import", "cvat", "--out", "out.json"], tmp_path)
+def test_cvat_mask_of_1e5_by_1e5_is_refused(import_cvat):
+    result = import_cvat('<image id="0" name="a.png" width="20" height="20">'
+                         '<box label="human figure" xtl="0" ytl="0" xbr="10" ybr="10" group_id="1"/>'
+                         '<mask label="human figure" rle="0, 10000000000" left="0" top="0" width="100000" '
+                         'height="100000" group_id="1"/></image>', "big.xml")
     assert_one_line_error(result, "big.xml", "<mask>", "leaves the 20x20 image")
 
 

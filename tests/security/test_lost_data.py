@@ -5,7 +5,6 @@ a log line."""
 
 from __future__ import annotations
 
-import json
 import logging
 import shutil
 
@@ -13,18 +12,7 @@ import pytest
 
 from amateur_drawings.cli.main import main
 from amateur_drawings.sample_data import CHARACTERS_DIR
-from isolated_run import assert_one_line_error, run_cli
-
-
-def _coco_with_images(tmp_path, tiny_coco_dict):
-    from PIL import Image
-
-    coco = tiny_coco_dict()
-    (tmp_path / "images").mkdir()
-    for image in coco["images"]:
-        Image.new("RGB", (image["width"], image["height"])).save(tmp_path / "images" / image["file_name"])
-    (tmp_path / "ann.json").write_text(json.dumps(coco))
-    return coco
+from isolated_run import assert_one_line_error
 
 
 @pytest.mark.parametrize("args", [
@@ -33,8 +21,7 @@ def _coco_with_images(tmp_path, tiny_coco_dict):
     ["data", "merge", "{ann}", "{ann}", "--out", "{ann}"],
     ["data", "validate", "{ann}", "--report", "{ann}"],
 ], ids=["export-cvat", "export-through-a-link", "merge", "validate-report"])
-def test_no_command_writes_over_its_input(tmp_path, tiny_coco_dict, capsys, args):
-    _coco_with_images(tmp_path, tiny_coco_dict)
+def test_no_command_writes_over_its_input(tmp_path, coco_with_images, capsys, args):
     (tmp_path / "link.json").symlink_to(tmp_path / "ann.json")
     before = (tmp_path / "ann.json").read_bytes()
     code = main([a.format(ann=tmp_path / "ann.json", link=tmp_path / "link.json") for a in args])
@@ -43,13 +30,11 @@ def test_no_command_writes_over_its_input(tmp_path, tiny_coco_dict, capsys, args
     assert (tmp_path / "ann.json").read_bytes() == before
 
 
-def test_cvat_mask_left_of_the_image_is_an_error_not_wrapped_round(tmp_path):
-    path = tmp_path / "left.xml"
-    path.write_text('<annotations><image id="0" name="a.png" width="10" height="10">'
-                    '<box label="human figure" xtl="0" ytl="0" xbr="5" ybr="5" group_id="1"/>'
-                    '<mask label="human figure" rle="0, 4" left="-3" top="0" width="2" height="2" group_id="1"/>'
-                    '</image></annotations>')
-    result = run_cli(["annotate", "left.xml", "--import", "cvat", "--out", "out.json"], tmp_path)
+def test_cvat_mask_left_of_the_image_is_an_error_not_wrapped_round(import_cvat):
+    result = import_cvat('<image id="0" name="a.png" width="10" height="10">'
+                         '<box label="human figure" xtl="0" ytl="0" xbr="5" ybr="5" group_id="1"/>'
+                         '<mask label="human figure" rle="0, 4" left="-3" top="0" width="2" height="2" group_id="1"/>'
+                         '</image>', "left.xml")
     assert_one_line_error(result, "left.xml", "left -3", "leaves the 10x10 image")
 
 
@@ -89,8 +74,8 @@ def test_image_folders_refuse_links_that_leave_them_and_report_them(tmp_path, ca
     assert "'loop.png' cannot be followed" in log
 
 
-def test_a_link_loop_in_the_editors_images_folder_is_named(tmp_path, tiny_coco_dict):
-    coco = _coco_with_images(tmp_path, tiny_coco_dict)
+def test_a_link_loop_in_the_editors_images_folder_is_named(tmp_path, coco_with_images):
+    coco = coco_with_images
     name = coco["images"][0]["file_name"]
     (tmp_path / "images" / name).unlink()
     (tmp_path / "images" / name).symlink_to(tmp_path / "images" / name)

@@ -5,7 +5,6 @@ subprocess (a crash fails the test, not the test run) under a memory limit."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from isolated_run import assert_one_line_error, run_cli, run_isolated
 
@@ -14,31 +13,17 @@ WRAPPING_RUNS = [2 ** 62, 2 ** 62, 2 ** 62, 2 ** 62 + 4]
 BOX = '<box label="human figure" xtl="0" ytl="0" xbr="2" ybr="2" group_id="1"/>'
 
 
-def _cvat(tmp_path: Path, image: str, shapes: str) -> Path:
-    path = tmp_path / "annotations.xml"
-    path.write_text(f'<?xml version="1.0"?><annotations><version>1.1</version>{image}{shapes}</image></annotations>')
-    return path
-
-
-def test_cvat_mask_runs_that_wrap_int64_are_refused(tmp_path):
+def test_cvat_mask_runs_that_wrap_int64_are_refused(tmp_path, import_cvat):
     runs = ", ".join(map(str, WRAPPING_RUNS))
-    path = _cvat(tmp_path, '<image id="0" name="a.png" width="2" height="2">',
-                 f'{BOX}<mask label="human figure" rle="{runs}" left="0" top="0" width="2" height="2" group_id="1"/>')
-    result = run_cli(["annotate", str(path), "--import", "cvat", "--out", str(tmp_path / "out.json")], tmp_path)
+    result = import_cvat(f'<image id="0" name="a.png" width="2" height="2">{BOX}<mask label="human figure" '
+                         f'rle="{runs}" left="0" top="0" width="2" height="2" group_id="1"/></image>')
     assert_one_line_error(result, "annotations.xml", "rle", "mask runs cover")
     assert not (tmp_path / "out.json").exists()
 
 
-def test_editor_save_body_with_wrapping_runs_is_refused(tmp_path, tiny_coco_dict):
+def test_editor_save_body_with_wrapping_runs_is_refused(tmp_path, coco_with_images):
     """The editor's save body carries the same run lengths (``figures[].mask``) as the CVAT mask."""
-    from PIL import Image
-
-    coco = tiny_coco_dict()
-    (tmp_path / "images").mkdir()
-    for image in coco["images"]:
-        Image.new("RGB", (image["width"], image["height"])).save(tmp_path / "images" / image["file_name"])
-    (tmp_path / "ann.json").write_text(json.dumps(coco))
-    image = coco["images"][0]
+    image = coco_with_images["images"][0]
     height, width = image["height"], image["width"]
     runs = [2 ** 62, 2 ** 62, 2 ** 62, 2 ** 62 + height * width]
     script = f"""
@@ -59,11 +44,10 @@ except AmateurDrawingsError as error:
     assert not (tmp_path / "out.json").exists()
 
 
-def test_cvat_image_past_2_to_the_32_pixels_is_refused(tmp_path):
-    path = _cvat(tmp_path, '<image id="0" name="a.png" width="70000" height="70000">',
-                 '<box label="human figure" xtl="0" ytl="0" xbr="60000" ybr="60000" group_id="1"/>'
-                 '<polygon label="human figure" points="0,0;60000,0;60000,60000" group_id="1"/>')
-    result = run_cli(["annotate", str(path), "--import", "cvat", "--out", str(tmp_path / "out.json")], tmp_path)
+def test_cvat_image_past_2_to_the_32_pixels_is_refused(import_cvat):
+    result = import_cvat('<image id="0" name="a.png" width="70000" height="70000">'
+                         '<box label="human figure" xtl="0" ytl="0" xbr="60000" ybr="60000" group_id="1"/>'
+                         '<polygon label="human figure" points="0,0;60000,0;60000,60000" group_id="1"/></image>')
     assert_one_line_error(result, "annotations.xml", "70000", "65,535")
 
 
