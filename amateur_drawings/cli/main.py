@@ -95,14 +95,28 @@ def format_error(error: AmateurDrawingsError) -> str:
 OUTPUT_OPTIONS = ("out", "report", "save_results", "out_dir", "save_character")
 
 
+def _folder_outputs(args: argparse.Namespace) -> dict[str, tuple[str, ...]]:
+    """Output folders and the file names a command writes into them (``animate PHOTO --save-character DIR`` over
+    ``DIR/texture.png`` would replace the photo with its crop)."""
+    if not getattr(args, "save_character", None):
+        return {}
+    from amateur_drawings.animate.api import CANDIDATES_FILE
+    from amateur_drawings.animate.character import CONFIG_FILE, MASK_FILE, TEXTURE_FILE
+
+    return {"save_character": (TEXTURE_FILE, MASK_FILE, CONFIG_FILE, CANDIDATES_FILE)}
+
+
 def refuse_writing_over_inputs(args: argparse.Namespace) -> None:
     """No command writes over its own input: an output option naming the same file as any input argument (the
-    same path, a link to it or a hard link: ``os.path.samefile``) is refused before the command runs."""
+    same path, a link to it or a hard link: ``os.path.samefile``), or an output folder holding an input under a name
+    the command writes there, is refused before the command runs."""
     def values(value) -> list[str]:
         items = value if isinstance(value, (list, tuple)) else [value]
         return [str(item) for item in items if isinstance(item, (str, os.PathLike))]
 
     outputs = [(dest, path) for dest in OUTPUT_OPTIONS for path in values(getattr(args, dest, None))]
+    outputs += [(dest, os.path.join(folder, name)) for dest, names in _folder_outputs(args).items()
+                for folder in values(getattr(args, dest, None)) for name in names]
     inputs = [path for dest, value in vars(args).items() if dest not in OUTPUT_OPTIONS for path in values(value)]
     for dest, output in outputs:
         if not os.path.isfile(output):

@@ -30,6 +30,19 @@ def test_no_command_writes_over_its_input(tmp_path, coco_with_images, capsys, ar
     assert (tmp_path / "ann.json").read_bytes() == before
 
 
+def test_saving_the_character_into_the_photos_folder_is_refused(tmp_path, capsys):
+    """``animate DIR/texture.png --save-character DIR`` would replace the photo with its crop: refused before any
+    model is loaded (none is needed for the refusal)."""
+    folder = tmp_path / "drawing"
+    shutil.copytree(CHARACTERS_DIR / "char1", folder)
+    before = (folder / "texture.png").read_bytes()
+    code = main(["animate", str(folder / "texture.png"), "--save-character", str(folder), "--out",
+                 str(tmp_path / "x.gif")])
+    err = capsys.readouterr().err
+    assert code == 1 and "--save-character" in err and "never writes over its input" in err, err
+    assert (folder / "texture.png").read_bytes() == before
+
+
 def test_cvat_mask_left_of_the_image_is_an_error_not_wrapped_round(import_cvat):
     result = import_cvat('<image id="0" name="a.png" width="10" height="10">'
                          '<box label="human figure" xtl="0" ytl="0" xbr="5" ybr="5" group_id="1"/>'
