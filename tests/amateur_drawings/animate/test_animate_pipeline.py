@@ -164,6 +164,18 @@ def test_importing_the_animation_path_does_not_import_torch():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def test_the_animation_job_imports_neither_torch_nor_scipy(tmp_path):
+    """The whole `animate --character` job (its ARAP solved by the C extension's envelope Cholesky): SciPy's sparse
+    modules were half of its import time; torch never belongs on the animation path."""
+    code = ("import sys; from amateur_drawings.cli.main import main; "
+            f"assert main(['animate', '--character', 'char1', '--motion', 'dab', '--max-frames', '3', '--max-size', "
+            f"'96', '--out', {str(tmp_path / 'x.gif')!r}]) == 0; "
+            "from amateur_drawings.animate.native import solve; "
+            "heavy = [m for m in ('torch', 'scipy', 'sklearn') if m in sys.modules]; "
+            "assert heavy == ([] if solve is not None else ['scipy']), heavy")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
 def test_per_image_selector_falls_back_to_the_detector_mask(photo):
     from amateur_drawings.animate.pipeline import IMAGE_PROCESSING_PARAMS, select_mask
     from amateur_drawings.errors import SegmentationError
