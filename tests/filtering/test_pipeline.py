@@ -158,8 +158,10 @@ def test_embed_stage_resumes_after_sigkill(tiny_stream, tmp_path):
 def test_shipped_filter_configs_validate():
     from pathlib import Path
 
-    for path in sorted((Path(__file__).resolve().parents[2] / "configs" / "filter").glob("*.yaml")):
-        load_config(path, FilterRunConfig)
+    paths = sorted((Path(__file__).resolve().parents[2] / "configs" / "filter").glob("*.yaml"))
+    assert len(paths) >= 3  # paper, stream_cpu, uploads_cpu at least: a moved folder must not leave nothing to check
+    for path in paths:
+        assert load_config(path, FilterRunConfig).model.work_dir, path
 
 
 def test_a_rule_with_an_unknown_feature_is_refused_at_load_naming_the_clause(tmp_path):
