@@ -112,3 +112,14 @@ def test_a_character_of_3000_joints_is_refused_at_once(tmp_path, capsys):
     assert code == 1 and "char_cfg.yaml" in err and "3,001 joints" in err and "1,024" in err, err[:500]
     long = format_error(AmateurDrawingsError("x.bvh: joints " + ", ".join(f"j{k}" for k in range(5000))))
     assert len(long) < 2100 and "more characters" in long
+
+
+def test_cvat_xml_entity_expansion_is_refused(tmp_path):
+    """A billion-laughs DTD (10^9 copies of a 3-letter entity in a 1-KB file) is refused by expat's amplification
+    limit, in one line naming the file, before anything grows."""
+    entities = ['<!ENTITY e0 "lol">'] + [f'<!ENTITY e{n} "{f"&e{n - 1};" * 10}">' for n in range(1, 10)]
+    (tmp_path / "laughs.xml").write_text(f'<?xml version="1.0"?><!DOCTYPE annotations [{"".join(entities)}]>'
+                                         '<annotations><image id="0" name="&e9;" width="2" height="2"/></annotations>')
+    result = run_cli(["annotate", "laughs.xml", "--import", "cvat", "--out", "out.json"], tmp_path)
+    assert_one_line_error(result, "laughs.xml", "amplification")
+    assert not (tmp_path / "out.json").exists()
