@@ -470,19 +470,26 @@ def test_save_refuses_nan_in_info(tiny_coco_dict, tmp_path):
 
 
 # --- the simdjson fast path against the checked Python path ------------------------------------------------------
-@pytest.mark.parametrize("block_chars", BLOCK_SIZES)
-def test_fast_path_and_checked_path_build_identical_datasets(many_coco_dict, write_coco, set_block_chars,
-                                                             assert_same_dataset, monkeypatch, block_chars):
-    source = many_coco_dict(num_images=120, seed=3)
-    path = write_coco(source)
-    checked_calls = []
+@pytest.fixture
+def checked_calls(monkeypatch) -> list[int]:
+    """The index of every annotation record that goes through the checked path (``DatasetBuilder.add_annotation``)
+    from here on, in order."""
+    calls: list[int] = []
     original = DatasetBuilder.add_annotation
 
     def counting_add_annotation(self, index, record):
-        checked_calls.append(index)
+        calls.append(index)
         return original(self, index, record)
 
     monkeypatch.setattr(DatasetBuilder, "add_annotation", counting_add_annotation)
+    return calls
+
+
+@pytest.mark.parametrize("block_chars", BLOCK_SIZES)
+def test_fast_path_and_checked_path_build_identical_datasets(many_coco_dict, write_coco, set_block_chars,
+                                                             assert_same_dataset, checked_calls, block_chars):
+    source = many_coco_dict(num_images=120, seed=3)
+    path = write_coco(source)
     set_block_chars(block_chars)
     from_file = load_coco(path)
     if block_chars == 1 << 22:
@@ -499,7 +506,7 @@ def test_fast_path_and_checked_path_build_identical_datasets(many_coco_dict, wri
     ("info", "licenses", "images", "annotations", "categories"),  # COCO's own order
     ("annotations", "images", "categories"),
 ])
-def test_plain_records_take_the_fast_path_whatever_section_follows(many_coco_dict, write_coco, monkeypatch, keys):
+def test_plain_records_take_the_fast_path_whatever_section_follows(many_coco_dict, write_coco, checked_calls, keys):
     """The last cut candidates of a window can lie in the next section; the reader must still find the array's end
     (checked through the builder: only RLE and extra-key records may take the checked path)."""
     source = many_coco_dict(num_images=60)
@@ -508,14 +515,6 @@ def test_plain_records_take_the_fast_path_whatever_section_follows(many_coco_dic
     for annotation in source["annotations"]:
         annotation.pop("notes", None)
     source = reorder(source, keys)
-    checked_calls = []
-    original = DatasetBuilder.add_annotation
-
-    def counting_add_annotation(self, index, record):
-        checked_calls.append(index)
-        return original(self, index, record)
-
-    monkeypatch.setattr(DatasetBuilder, "add_annotation", counting_add_annotation)
     dataset = load_coco(write_coco(source))
     must_check = [i for i, a in enumerate(source["annotations"]) if isinstance(a["segmentation"], dict)]
     assert checked_calls == must_check
