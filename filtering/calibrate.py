@@ -79,9 +79,10 @@ def embedding_alone(features: dict[str, np.ndarray], is_duplicate: np.ndarray, t
 
 
 #: The weights :func:`calibrate_copy_weights` tries (:data:`filtering.signals.QUALITY_WEIGHTS`,
-#: :data:`filtering.dedup.COVERAGE_WEIGHT` and :data:`filtering.dedup.ORIENTATION_WEIGHT`).
+#: :data:`filtering.dedup.COVERAGE_WEIGHT`, :data:`filtering.dedup.ORIENTATION_WEIGHT` and
+#: :data:`filtering.dedup.AGREEMENT_WEIGHT`).
 COPY_WEIGHT_GRID = {"detail": (0.0, 0.5, 1.0), "dark_border": (0.0, 2.0, 4.0), "periodicity": (0.0, 0.5, 1.0),
-                    "coverage": (0.0, 0.5, 1.0, 2.0), "orientation": (0.0, 1.0)}
+                    "coverage": (0.0, 0.5, 1.0, 2.0), "orientation": (0.0, 1.0), "agreement": (0.0, 0.5, 1.0, 2.0)}
 
 
 def calibrate_copy_weights(config: FilterRunConfig) -> dict:
@@ -93,9 +94,10 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
 
     from amateur_drawings.images.load import load_image
     from filtering import pipeline
+    from filtering.dedup import copy_group_terms
     from filtering.extract import load_embeddings
     from filtering.layout import Paths
-    from filtering.signals import analysis_size, copy_terms, image_statistics, verified_homography
+    from filtering.signals import analysis_size, copy_terms, image_statistics
 
     _, manifest = load_embeddings(Paths(config.work_dir).features)
     truth = _truth(config)
@@ -110,14 +112,12 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
         terms = []
         for row in rows:
             rgb = load_image(Path(config.input.images_dir) / manifest["entries"][row]["file_name"])
-            homographies = [h for h in (verified_homography(signals, row, other)[1] for other in rows if other != row)
-                            if h is not None]
-            scales = [float(np.log(max(abs(np.linalg.det(h[:2, :2])), 1e-6))) for h in homographies]
-            facing = sum(abs(float(np.degrees(np.arctan2(h[1, 0], h[0, 0])))) < 45 for h in homographies)
             terms.append({"base": image_statistics(analysis_size(rgb), rgb.shape[1], rgb.shape[0])[1],
-                          **copy_terms(rgb), "coverage": float(np.mean(scales)) if scales else 0.0,
-                          "orientation": facing / max(1, len(rows) - 1),
+                          **copy_terms(rgb), **copy_group_terms(signals, row, [o for o in rows if o != row]),
                           "original": labels[row]["kind"] != "near_duplicate" or labels[row]["transform"] == "exact"})
+        most = max(t["matches"] for t in terms)
+        for t in terms:
+            t["agreement"] = t["matches"] / most if most > 0 else 0.0
         members_terms.append(terms)
 
     def share(weights: dict) -> float:
@@ -125,7 +125,8 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
         for terms in members_terms:
             scores = [t["base"] + weights["detail"] * t["detail"] - weights["dark_border"] * t["dark_border"]
                       - weights["periodicity"] * t["periodicity"] + weights["coverage"] * t["coverage"]
-                      + weights["orientation"] * t["orientation"] for t in terms]
+                      + weights["orientation"] * t["orientation"] + weights["agreement"] * t["agreement"]
+                      for t in terms]
             hits += terms[int(np.argmax(scores))]["original"]
         return round(hits / max(1, len(members_terms)), 4)
 
@@ -135,13 +136,14 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
         value = share(weights)
         if best is None or value > best[0]:
             best = (value, weights)
-    from filtering.dedup import COVERAGE_WEIGHT, ORIENTATION_WEIGHT
+    from filtering.dedup import AGREEMENT_WEIGHT, COVERAGE_WEIGHT, ORIENTATION_WEIGHT
     from filtering.signals import QUALITY_WEIGHTS
 
     shipped = {**{k: QUALITY_WEIGHTS[k] for k in ("detail", "dark_border", "periodicity")},
-               "coverage": COVERAGE_WEIGHT, "orientation": ORIENTATION_WEIGHT}
+               "coverage": COVERAGE_WEIGHT, "orientation": ORIENTATION_WEIGHT, "agreement": AGREEMENT_WEIGHT}
     return {"groups": len(members_terms), "share_resolution_and_sharpness": share(dict.fromkeys(COPY_WEIGHT_GRID, 0.0)),
             "share_shipped": share(shipped), "share_shipped_without_orientation": share({**shipped, "orientation": 0.0}),
+            "share_shipped_without_agreement": share({**shipped, "agreement": 0.0}),
             "share_best": best[0], "weights": best[1]}
 
 

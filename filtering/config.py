@@ -257,8 +257,12 @@ class ImageReviewConfig(StrictModel):
     #: In-domain score below which an image of a kept cluster is disputed (and at or above which one of a
     #: discarded cluster is).
     threshold: float = Field(default=0.5, gt=0.0, lt=1.0)
-    #: At most this share of the embedded rows goes on the image page (the reviewer's extra work).
+    #: At most this share of the embedded rows goes on the image page (the reviewer's extra work) ...
     max_fraction: float = Field(default=0.15, gt=0.0, le=1.0)
+    #: ... or this many, when that is more: one review page's worth (``review.batch_size``'s 200). A small folder's
+    #: 15% is a handful of images (17 of 115) and leaves most members of its mixed clusters undecided, to reach
+    #: the review pages, where every image is looked at anyway.
+    min_count: int = Field(default=200, ge=0)
     thumbnail_px: int = Field(default=96, ge=16)
     #: Clusters marked mixed are re-clustered (k-means on the classifier's features) into sub-clusters of about
     #: this many members; the page shows ``sub_cluster_shown`` of each, grouped by sub-cluster, and the members not

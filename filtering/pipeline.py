@@ -227,7 +227,7 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
 
     with atomic_path(paths.image_review / "scores.npy") as tmp:
         np.save(tmp, scores)
-    max_count = max(1, int(np.ceil(review.max_fraction * num_rows)))
+    max_count = max(1, review.min_count, int(np.ceil(review.max_fraction * num_rows)))
     mixed_rows = np.flatnonzero(mixed)
     always = mixed_rows[np.argsort(scores[mixed_rows], kind="stable")]
     sub, representatives = np.full(num_rows, -1, np.int64), []
@@ -254,6 +254,7 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
               "uri": _tile(config.input.images_dir, manifest["entries"][r], review.thumbnail_px)} for r in rows]
     write_image_page(paths.image_review / "images.html", page_id, items, budget={
         "shown": len(rows), "candidates": len(candidates), "max_count": max_count, "max_fraction": review.max_fraction,
+        "min_count": review.min_count,
         "num_rows": num_rows, "not_shown": not_shown})
     files = list(decisions_files or [])
     if not files and config.cluster_review.source == "simulated":
@@ -310,13 +311,14 @@ def _dedup_by_signals(config: FilterRunConfig, embeddings: np.ndarray, manifest:
     candidates, features, scales = dedup_pair_features(config, embeddings, manifest, rows, record, signals)
     scale = scales["embedding"]
     is_duplicate = duplicates.rule_matches(config.dedup.rule, features)
+    verified = np.concatenate([candidates[is_duplicate].astype(np.float64),
+                               features["matches"][is_duplicate, None].astype(np.float64)], axis=1) \
+        if len(candidates) else np.zeros((0, 3), np.float64)
     groups = duplicates.best_copies(duplicates.leader_groups(candidates[is_duplicate], signals["quality"]),
-                                    candidates[is_duplicate], signals)
+                                    verified, signals)
     kept = np.array([k for k, _ in groups], np.int64)
     removed = np.sort(np.concatenate([m[m != k] for k, m in groups])) if groups else np.zeros(0, np.int64)
-    pairs = np.concatenate([candidates[is_duplicate].astype(np.float64),
-                            features["matches"][is_duplicate, None].astype(np.float64)], axis=1) \
-        if len(candidates) else np.zeros((0, 3), np.float64)
+    pairs = verified
     nearest_hash = np.full(len(rows), np.inf, np.float32)
     position = {int(r): i for i, r in enumerate(rows)}
     for (i, j), distance in zip(candidates, features["phash"]):

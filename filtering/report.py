@@ -25,7 +25,7 @@ def funnel(config: FilterRunConfig) -> dict:
         images = read_json(paths.image_review / "retained.json", "image review")
         unshown = sum(images.get("not_shown", {}).values())
         never = (f"; {unshown} of {images['num_candidates']} images to decide never shown: the page's budget is "
-                 f"{images['budget']} (image_review.max_fraction)") if unshown else ""
+                 f"{images['budget']} (image_review.max_fraction, min_count)") if unshown else ""
         stages.append((f"after the image page ({images['shown']} shown, {images['rescued']} rescued, "
                        f"{images['removed']} removed, {images['pending']} pending{never})", images["num_rows"]))
     if (paths.dedup / "retained.json").exists():

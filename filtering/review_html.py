@@ -89,11 +89,14 @@ NOT_SHOWN_FATE = {"rescue_candidates": "likely drawings of discarded clusters, w
 
 def budget_html(budget: dict) -> str:
     """The page's budget and what it left unshown (``budget``: ``shown``, ``candidates``, ``max_count``,
-    ``max_fraction``, ``num_rows`` and ``not_shown``, a count per section of :data:`NOT_SHOWN_FATE`)."""
+    ``max_fraction``, ``min_count`` (optional), ``num_rows`` and ``not_shown``, a count per section of
+    :data:`NOT_SHOWN_FATE`)."""
     left = budget["candidates"] - budget["shown"]
+    floor = budget.get("min_count", 0)
+    why = (f"at least {floor} (image_review.min_count)" if budget["max_count"] == floor and floor else
+           f"{budget['max_fraction']:.0%} of the {budget['num_rows']} uploads (image_review.max_fraction)")
     text = (f"This page shows {budget['shown']} of the {budget['candidates']} images to decide one by one: its "
-            f"budget is {budget['max_count']} images, {budget['max_fraction']:.0%} of the {budget['num_rows']} "
-            f"uploads (image_review.max_fraction).")
+            f"budget is {budget['max_count']} images, {why}.")
     if left:
         parts = [f"{count} {NOT_SHOWN_FATE[name]}" for name, count in budget["not_shown"].items() if count]
         text += (f" Not shown: {left} ({'; '.join(parts)}). Raise image_review.max_fraction and run again to see "

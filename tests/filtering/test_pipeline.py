@@ -96,7 +96,8 @@ def test_filter_run_end_to_end_reports_funnel_and_scores(tiny_stream, tmp_path, 
     assert groups and all(g["kept_file"] == entries[g["kept"]]["file_name"] and g["kept_file"] in g["member_files"]
                           and g["member_files"] == [entries[r]["file_name"] for r in g["members"]] for g in groups)
     # a page budget smaller than what there is to decide: the page says what it left unshown, and so does the funnel
-    small = load_config(config_path, FilterRunConfig, ["image_review.max_fraction=0.05"]).model
+    small = load_config(config_path, FilterRunConfig, ["image_review.max_fraction=0.05",
+                                                       "image_review.min_count=0"]).model
     images = pipeline.stage_image_review(small)
     assert images["shown"] == images["budget"] == 2 and images["num_candidates"] > 2
     assert sum(images["not_shown"].values()) == images["num_candidates"] - 2

@@ -142,6 +142,13 @@ def test_image_page_shows_its_budget_and_what_it_left_unshown(tmp_path, browser_
                            "of the 12 uploads (image_review.max_fraction).")
     assert ("Not shown: 7 (1 likely drawings of discarded clusters, which stay discarded; 6 members of mixed "
             "clusters, which stay kept)") in text
+    floored = write_image_page(tmp_path / "floor.html", "page0000aaaabbbb", items,
+                               budget={**budget, "max_count": 200, "min_count": 200})
+    browser_page.goto(floored.as_uri())
+    assert browser_page.locator("#budget").inner_text().startswith(
+        "This page shows 2 of the 9 images to decide one by one: its budget is 200 images, at least 200 "
+        "(image_review.min_count).")
+    browser_page.goto(page.as_uri())
     # the image page's keys move on like the gallery's: k on the first card, then the second is current
     browser_page.keyboard.press("k")
     assert browser_page.locator(".card.current").get_attribute("data-key") == "8"

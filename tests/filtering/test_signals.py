@@ -207,6 +207,30 @@ def test_best_copy_is_the_uncropped_original_and_always_a_duplicate_of_every_mem
     assert best_copies(group, np.array([[0, 1], [0, 2]]), {**signals, "quality": quality})[0][0] == 0
 
 
+def test_kept_copy_is_the_original_that_agrees_with_every_copy_not_a_sharper_edited_one(copies_folder, tmp_path,
+                                                                                          sample_data_dir):
+    # char1, three of its re-uploads, and four_legs: char1 with two legs drawn on (an edited copy, more strokes)
+    from filtering.dedup import best_copies, copy_group_terms
+
+    folder, _, _, _ = copies_folder
+    names = ["char1.jpg", "char1_rotate.jpg", "char1_crop.jpg", "char1_screen_photo.jpg", "four_legs.jpg"]
+    for name in names[:4]:
+        (tmp_path / name).write_bytes((folder / name).read_bytes())
+    edited, _ = real_drawing(sample_data_dir / "reference_configs" / "characters" / "four_legs" / "texture.png", 224)
+    (tmp_path / "four_legs.jpg").write_bytes(encode_jpeg(edited))
+    compute_signals(tmp_path, [{"file_name": n} for n in names], tmp_path / "signals", progress=False)
+    _, signals = load_signals(tmp_path / "signals")
+    pairs = np.array([[i, j, verified_matches(signals, i, j)] for i in range(5) for j in range(i + 1, 5)], np.float64)
+    assert (pairs[:, 2] > 0).all()
+    # a pair counts the same for both its members, with or without the rule's counts
+    assert copy_group_terms(signals, 4, [0])["matches"] == copy_group_terms(signals, 0, [4])["matches"] == pairs[3, 2]
+    quality = signals["quality"].copy()
+    quality[4] = quality[:4].max() + 0.5  # the edited copy scores sharper than every copy of the original
+    group = [(4, np.arange(5))]
+    assert best_copies(group, pairs, {**signals, "quality": quality})[0][0] == 0
+    assert best_copies(group, pairs, {**signals, "quality": quality}, agreement_weight=0.0)[0][0] == 4
+
+
 def test_embedding_alone_is_the_best_recall_of_one_bound_at_the_target_precision():
     from filtering.calibrate import embedding_alone
 
