@@ -48,9 +48,9 @@ def figure_mask(keypoints: np.ndarray, shape=(300, 200)) -> np.ndarray:
 
 
 def test_shared_characters_load(sample_data_dir):
-    for folder in sorted((sample_data_dir / "characters").iterdir()):
-        if not folder.is_dir():
-            continue
+    folders = sorted(folder for folder in (sample_data_dir / "characters").iterdir() if folder.is_dir())
+    assert [folder.name for folder in folders] == ["char1", "char2", "char3"]  # an empty folder must not pass
+    for folder in folders:
         character = load_character(folder)
         config = yaml.safe_load((folder / "char_cfg.yaml").read_text())
         assert (character.width, character.height) == (config["width"], config["height"])
