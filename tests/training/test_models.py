@@ -321,7 +321,9 @@ def test_train_configs_take_their_model_from_one_fragment_and_sizes_live_only_th
     import yaml
 
     configs = Path(__file__).resolve().parents[2] / "configs"
-    for path in sorted((configs / "train").glob("*.yaml")):
+    train_configs = sorted((configs / "train").glob("*.yaml"))
+    assert len(train_configs) >= 5  # a moved folder must not leave nothing to check
+    for path in train_configs:
         model = yaml.safe_load(path.read_text())["task"]["model"]
         assert (path.parent / model["_base_"]).resolve().parent == (configs / "_base_" / "models").resolve(), path
 

@@ -95,7 +95,9 @@ def test_sweep_through_the_cli_trains_the_pose_model(tmp_path, synthetic_data, c
 
 
 def test_sweep_configs_in_the_repository_load():
-    for path in sorted((REPO / "configs/sweep").glob("*.yaml")):
+    paths = sorted((REPO / "configs/sweep").glob("*.yaml"))
+    assert len(paths) >= 3  # a moved folder must not leave nothing to check
+    for path in paths:
         config = load_config(path, SweepConfig).model
         for task in config.tasks.values():
             assert (REPO / task.config).is_file(), task.config
