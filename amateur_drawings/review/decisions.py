@@ -40,6 +40,8 @@ def read_export(path: str | os.PathLike, kind: str, run_id: str, what: str) -> d
             export = json.load(handle)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise DecisionError(f"{path}: cannot read decisions: {error}") from None
+    except RecursionError:
+        raise DecisionError(f"{path}: cannot read decisions: values nested too deeply") from None
     if not isinstance(export, dict) or export.get("kind") != f"{kind}_decisions":
         raise DecisionError(f"{path}: not a {kind} decisions export (kind {export.get('kind')!r})"
                             if isinstance(export, dict) else f"{path}: not a decisions export")
@@ -83,6 +85,8 @@ def read_log_records(log_path: str | os.PathLike) -> tuple[list[dict], bool]:
             record = json.loads(line)
             if not isinstance(record, dict):
                 raise ValueError(f"a JSON {type(record).__name__}, not an object")
+        except RecursionError:
+            raise DecisionError(f"{path}:{number}: values nested too deeply") from None
         except ValueError as error:  # json.JSONDecodeError is a ValueError
             if number == len(lines) and not text.endswith("\n"):
                 logger.warning("%s:%d: torn last line (a writer was killed mid-line); left out, and dropped from "

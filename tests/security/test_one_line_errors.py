@@ -196,3 +196,17 @@ def test_json_nested_thousands_deep(tmp_path, capsys, args, text):
     code = main([a.format(f=tmp_path / "deep.json", o=tmp_path / "out.json") for a in args])
     err = capsys.readouterr().err
     assert code == 1 and err.startswith("error: ") and "deep.json" in err and "nested too deeply" in err, err
+
+
+def test_a_decisions_export_or_log_nested_thousands_deep_is_named(tmp_path):
+    """A review page's export (a downloaded, untrusted file) and the decision log it is appended to: a RecursionError
+    in either becomes a one-line error naming the file (and the log's line), not the CLI's catch-all."""
+    from amateur_drawings.review.decisions import DecisionError, read_export, read_log_records
+
+    deep = "[" * 100000 + "]" * 100000
+    (tmp_path / "export.json").write_text(deep)
+    with pytest.raises(DecisionError, match=r"export\.json: cannot read decisions: values nested too deeply"):
+        read_export(tmp_path / "export.json", "clean", "run", "the review")
+    (tmp_path / "decisions.jsonl").write_text('{"a": 1}\n' + deep + "\n")
+    with pytest.raises(DecisionError, match=r"decisions\.jsonl:2: values nested too deeply"):
+        read_log_records(tmp_path / "decisions.jsonl")
