@@ -9,14 +9,15 @@ process so that its peak resident memory is its own (``os.wait4``'s ``ru_maxrss`
 - embedding extraction (box crops and whole images; the shipped config trains 0 steps), decode + signals (hashes,
   ORB, statistics), clustering (k-means), cluster gallery (a review page), cluster decisions + out-of-domain scores
   + image page, candidate search (:func:`filtering.dedup.candidate_pairs`, alone), pair verification + grouping
-  (``stage_dedup`` minus the candidate search it repeats), review pages, report.
+  (``stage_dedup`` on the image page's decisions, minus the candidate search it repeats), review pages, report.
 
 Part 2, candidate search only (``--search-sizes``, default 10000,30000,100000): the largest part-1 run's stored
 embeddings (box crop and whole image, 2048-d each) and hashes, with distractor rows added up to N (each a random
 stored row moved far from it: Gaussian noise of twice the rows' median nearest-neighbour distance on the
 embeddings, 20 of 64 bits flipped in every hash), so that the true pairs are the stream's. For each N: the exact
-(flat) search and IVF at several ``probes``; recall = the share of the exact search's true candidate pairs (pairs
-of one drawing's uploads) that IVF also finds. Exact's time at large N is measured on a sample of queries and
+(flat) search and approximate ones (``--plans``: IVF at several probes, with and without PCA, HNSW at several
+``ef_search``); recall = the share of the exact search's true candidate pairs (pairs
+of one drawing's uploads) that the approximate search also finds. Exact's time at large N is measured on a sample of queries and
 scaled by the number of queries (a flat search costs the same per query).
 
 Part 3: a fit of ``time = a * N^b`` per stage and the projection to 1.7M uploads on these 2 cores and on 64 (the
@@ -65,6 +66,7 @@ def run_stage(name: str, config) -> dict:
     from filtering import dedup as duplicates
     from filtering import pipeline
     from filtering.extract import load_embeddings
+    from filtering.layout import read_json
     from filtering.report import write_report
 
     paths = pipeline.Paths(config.work_dir)
@@ -86,17 +88,12 @@ def run_stage(name: str, config) -> dict:
         embeddings, manifest = load_embeddings(paths.features)
         rows = np.array(json.loads((paths.image_review / "retained.json").read_text())["rows"], np.int64)
         record, signals = pipeline.image_signals(config)
-        whole = pipeline.whole_image_embeddings(config, embeddings, manifest)
-        search = config.dedup.candidate_search
-        plan = duplicates.candidate_search_plan(len(rows), search.method, search.ivf_from_rows, search.lists,
-                                                search.probes, search.seed)
-        pipeline.relative_scale(embeddings, rows, plan)
-        pipeline.relative_scale(whole, rows, plan)
-        pairs = duplicates.candidate_pairs(signals, record["sha256"], rows, config.dedup.candidate_neighbours,
-                                           embeddings, whole, plan)
+        pairs, scales = pipeline.dedup_candidates(config, embeddings, manifest, rows, record, signals)
+        plan = scales["candidate_search"]
         return {"candidates": int(len(pairs)), "search": plan["method"]}
     elif name == "pair verification":
-        retained = pipeline.stage_dedup(config)
+        kept = read_json(paths.image_review / "retained.json", "image review") if config.image_review.enabled else None
+        retained = pipeline.stage_dedup(config, kept)  # the image page's decisions as the stage before left them
         return {"candidates": retained["num_candidates"], "groups": retained["num_groups"]}
     elif name == "review pages":
         pipeline.stage_review_export(config)
@@ -233,7 +230,16 @@ def _search(data: dict, plan: dict, query_rows: np.ndarray | None = None) -> tup
     return pairs, time.perf_counter() - start, time.process_time() - cpu
 
 
-def search_curve(stored: dict, sizes: list[int], probes: list[int], seed: int, exact_queries: int) -> list[dict]:
+def parse_plans(text: str) -> list[dict]:
+    """``ivf:probes=32;hnsw:ef_search=128,pca_dims=0`` -> the keyword arguments of each plan."""
+    plans = []
+    for item in (t for t in text.split(";") if t.strip()):
+        method, _, rest = item.strip().partition(":")
+        plans.append({"method": method, **{k: int(v) for k, v in (kv.split("=") for kv in rest.split(",") if kv)}})
+    return plans
+
+
+def search_curve(stored: dict, sizes: list[int], plans: list[dict], seed: int, exact_queries: int) -> list[dict]:
     from filtering import dedup as duplicates
 
     rows_real = np.arange(len(stored["groups"]))
@@ -248,17 +254,30 @@ def search_curve(stored: dict, sizes: list[int], probes: list[int], seed: int, e
         _, wall, cpu = _search(data, {"method": "exact"}, timed)
         row = {"size": size, "true_pairs_exact": len(truth),
                "exact": {"wall_s": wall * size / len(timed), "cpu_s": cpu * size / len(timed),
-                         "timed_queries": int(len(timed))}, "ivf": []}
-        for probe in probes:
-            plan = duplicates.candidate_search_plan(size, "ivf", 1, None, probe, seed)
+                         "timed_queries": int(len(timed))}, "approximate": []}
+        for kwargs in plans:
+            kwargs = dict(kwargs)
+            method = kwargs.pop("method")
+            plan = duplicates.candidate_search_plan(size, method, 1, **{"seed": seed, **kwargs})
             pairs, wall, cpu = _search(data, plan)
             hit = len(truth & _true_pairs(pairs, data["groups"]))
-            row["ivf"].append({**plan, "wall_s": wall, "cpu_s": cpu, "recall_of_exact": hit / max(1, len(truth))})
-            print(f"  search n={size} probes={probe} lists={plan['lists']}: recall {row['ivf'][-1]['recall_of_exact']:.4f}"
-                  f" in {wall:.1f} s; exact {row['exact']['wall_s']:.1f} s (from {len(timed)} queries); "
-                  f"load {os.getloadavg()[0]:.1f}", flush=True)
+            row["approximate"].append({**plan, "wall_s": wall, "cpu_s": cpu, "recall_of_exact": hit / max(1, len(truth)),
+                               "candidate_pairs": int(len(pairs))})
+            print(f"  search n={size} {describe(plan)}: recall {row['approximate'][-1]['recall_of_exact']:.4f} in {cpu:.1f} "
+                  f"CPU s; exact {row['exact']['cpu_s']:.1f} CPU s (from {len(timed)} queries); load "
+                  f"{os.getloadavg()[0]:.1f}", flush=True)
         out.append(row)
     return out
+
+
+def describe(plan: dict) -> str:
+    """A plan in a few words: ``ivf 1265 lists, 64 probes, PCA 128`` or ``hnsw m 32, ef 128, no PCA``."""
+    pca = f"PCA {plan['pca_dims']}" if plan.get("pca_dims") else "no PCA"
+    if plan["method"] == "ivf":
+        return f"ivf {plan['lists']} lists, {plan['probes']} probes, {pca}"
+    if plan["method"] == "hnsw":
+        return f"hnsw m {plan['m']}, ef {plan['ef_search']}, {pca}"
+    return plan["method"]
 
 
 # --- part 3: fit, projection, plot ----------------------------------------------------------------------------
@@ -283,7 +302,7 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
         peaks = [next(s for s in r["stages"] if s["stage"] == name)["peak_rss_mb"] for r in runs]
         a, b = fit_power(sizes, cpus)
         if name == "candidate search" and curve:  # the measured IVF curve at larger N
-            best = [min((i for i in c["ivf"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"],
+            best = [min((i for i in c["approximate"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"],
                         default=None) for c in curve]
             points = [(c["size"], i["cpu_s"]) for c, i in zip(curve, best) if i is not None]
             if points:
@@ -308,7 +327,7 @@ def plot(runs: list[dict], curve: list[dict], path: Path) -> None:
     image = np.full((height, width, 3), 255, np.uint8)
     sizes = [r["size"] for r in runs] + [c["size"] for c in curve]
     values = [s["cpu_s"] for r in runs for s in r["stages"]] + \
-        [c["exact"]["cpu_s"] for c in curve] + [i["cpu_s"] for c in curve for i in c["ivf"]]
+        [c["exact"]["cpu_s"] for c in curve] + [i["cpu_s"] for c in curve for i in c["approximate"]]
     to_px = draw_log_size_axes(image, (left, top, width - right, height - bottom), sizes, max(values),
                                y_log_min=max(min(values), 1e-2))
     colours = [tuple(int(c) for c in cv2.applyColorMap(np.uint8([[i * 255 // max(1, len(STAGES) + 1)]]),
@@ -316,7 +335,7 @@ def plot(runs: list[dict], curve: list[dict], path: Path) -> None:
     series = [(name, [(r["size"], next(s for s in r["stages"] if s["stage"] == name)["cpu_s"]) for r in runs])
               for name in STAGES]
     series.append(("search, exact (stored)", [(c["size"], c["exact"]["cpu_s"]) for c in curve]))
-    series.append(("search, IVF >= 0.99", [(c["size"], min((i["cpu_s"] for i in c["ivf"]
+    series.append(("search, ANN >= 0.99", [(c["size"], min((i["cpu_s"] for i in c["approximate"]
                                                              if i["recall_of_exact"] >= 0.99), default=np.nan))
                                            for c in curve]))
     for number, (name, points) in enumerate(series):
@@ -337,7 +356,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="1000,3000")
     parser.add_argument("--search-sizes", default="10000,30000,100000")
-    parser.add_argument("--probes", default="4,8,16,32")
+    parser.add_argument("--plans", default="ivf:probes=32;ivf:probes=64;ivf:probes=128;ivf:probes=64,pca_dims=0;"
+                        "hnsw:ef_search=64;hnsw:ef_search=128;hnsw:ef_search=256",
+                        help="the approximate searches measured against exact (METHOD:KEY=VALUE,...; ...)")
     parser.add_argument("--exact-queries", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
@@ -378,8 +399,7 @@ def main() -> None:
         stored = _stored(Path(work), Path(stream))
         print(f"candidate search on {len(stored['groups'])} stored in-domain rows of {work} plus distractors",
               flush=True)
-        curve = search_curve(stored, search_sizes, [int(p) for p in args.probes.split(",")], args.seed,
-                             args.exact_queries)
+        curve = search_curve(stored, search_sizes, parse_plans(args.plans), args.seed, args.exact_queries)
         (out / "search.json").write_text(json.dumps(curve, indent=1))
     else:
         curve = json.loads((out / "search.json").read_text()) if (out / "search.json").exists() else []
@@ -404,11 +424,12 @@ def main() -> None:
           + f" | {(totals[-1] / sizes[-1]) / (totals[0] / sizes[0]):.2f} |")
     print("\ncandidate search on stored arrays (the last run's in-domain rows plus distractors):")
     for c in curve:
-        best = min((i for i in c["ivf"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["wall_s"], default=None)
-        line = ", ".join(f"probes {i['probes']}: recall {i['recall_of_exact']:.4f} {i['wall_s']:.1f} s" for i in c["ivf"])
-        print(f"  N={c['size']:,}: exact {c['exact']['wall_s']:.1f} s ({c['true_pairs_exact']} true pairs); IVF "
-              f"{line}" + (f"; ratio exact / IVF at recall >= 0.99: {c['exact']['wall_s'] / best['wall_s']:.1f}x"
-                           if best else "; no probes reached 0.99"))
+        best = min((i for i in c["approximate"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"], default=None)
+        line = "; ".join(f"{describe(i)}: recall {i['recall_of_exact']:.4f} {i['cpu_s']:.1f} CPU s"
+                         for i in c["approximate"])
+        print(f"  N={c['size']:,}: exact {c['exact']['cpu_s']:.1f} CPU s ({c['true_pairs_exact']} true pairs); {line}"
+              + (f"; the cheapest at recall >= 0.99: {describe(best)}, exact / it {c['exact']['cpu_s'] / best['cpu_s']:.1f}x"
+                 if best else "; none reached 0.99"))
     print(f"\nprojection to {PAPER_UPLOADS:,} uploads (CPU time = a N^b per stage over the sizes run, the candidate "
           "search over the IVF curve; hours = CPU time / cores for the per-shard and threaded stages, not the pages):")
     for row in projected:

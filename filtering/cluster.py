@@ -80,11 +80,20 @@ def neighbour_clusters(centroids: np.ndarray, count: int) -> np.ndarray:
     return out
 
 
+def members_by_cluster(assignments: np.ndarray, num_clusters: int) -> list[np.ndarray]:
+    """Each cluster's rows (ascending), from one sort of the assignments (not a pass over them per cluster)."""
+    assignments = np.asarray(assignments)
+    order = np.argsort(assignments, kind="stable")
+    bounds = np.searchsorted(assignments[order], np.arange(num_clusters + 1))
+    return [order[bounds[c]:bounds[c + 1]] for c in range(num_clusters)]
+
+
 def gallery_members(assignments: np.ndarray, distances: np.ndarray, cluster: int, nearest: int, median: int,
-                    farthest: int) -> dict[str, list[int]]:
+                    farthest: int, rows: np.ndarray | None = None) -> dict[str, list[int]]:
     """Rows shown for ``cluster``: the ``nearest`` to its centroid, ``median`` around the median distance and the
-    ``farthest`` (disjoint, each sorted by distance)."""
-    rows = np.flatnonzero(assignments == cluster)
+    ``farthest`` (disjoint, each sorted by distance). ``rows``: the cluster's rows when known
+    (:func:`members_by_cluster`), else found in ``assignments``."""
+    rows = np.flatnonzero(assignments == cluster) if rows is None else np.sort(np.asarray(rows, np.int64))
     rows = rows[np.argsort(distances[rows], kind="stable")]
     near = rows[:nearest]
     far = rows[len(near):][-farthest:] if farthest else rows[:0]
@@ -92,6 +101,66 @@ def gallery_members(assignments: np.ndarray, distances: np.ndarray, cluster: int
     mid_start = max(0, len(middle_pool) // 2 - median // 2)
     middle = middle_pool[mid_start:mid_start + median]
     return {"nearest": near.tolist(), "median": middle.tolist(), "farthest": far.tolist()}
+
+
+def split_cells(points, cell_rows: int, branching: int = 16, points_per_part: int = 64, iterations: int = 10,
+                seed: int = 0, batch_size: int = 8192) -> list[np.ndarray]:
+    """The rows of ``points`` (an array, a memory map or :class:`filtering.ood.ImageFeatures`) split into cells of
+    at most ``cell_rows`` rows by a k-means tree: a node of more rows is split into ``min(branching,
+    ceil(rows / cell_rows))`` parts by k-means trained on ``points_per_part`` of its rows a part, every row of it
+    assigned to its nearest part, ``batch_size`` at a time; the parts are split in turn. Cells in depth-first
+    order, each an ascending row array. A node no split separates (identical points) stays one cell."""
+    rng = np.random.default_rng(seed)
+    cells: list[np.ndarray] = []
+    stack = [np.arange(len(points))]
+    while stack:
+        node = stack.pop()
+        if len(node) <= cell_rows:
+            cells.append(node)
+            continue
+        parts = min(branching, -(-len(node) // cell_rows))
+        size = min(len(node), parts * points_per_part)
+        sample = node if size == len(node) else np.sort(rng.choice(node, size, replace=False))
+        centroids, _ = train_kmeans(np.ascontiguousarray(points[sample], np.float32), parts, iterations,
+                                    points_per_part, seed)
+        labels = np.concatenate([assign(points[node[start:start + batch_size]], centroids, batch_size)[0]
+                                 for start in range(0, len(node), batch_size)])
+        children = [node[labels == part] for part in range(parts)]
+        if max(len(child) for child in children) == len(node):
+            cells.append(node)
+            continue
+        stack.extend(child for child in reversed(children) if len(child))
+    return cells
+
+
+def cluster_in_cells(points, config: ClusterConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """k-means with ``k`` growing with the rows (``images_per_cluster``) at a cost per row and a memory that do not:
+    the rows split into cells of at most ``cell_rows`` (:func:`split_cells`), each cell clustered on its own into
+    ``round(rows / images_per_cluster)`` clusters (its rows alone in memory), the clusters numbered cell after cell.
+    A flat k-means of ``N / images_per_cluster`` clusters costs ``N^2 / images_per_cluster`` distance evaluations
+    a pass; this costs ``N * cell_rows / images_per_cluster`` plus the tree's ``N * branching`` a level. Returns
+    centroids, assignments, distances (to the row's own centroid) and the facts of the fit."""
+    cells = split_cells(points, config.cell_rows, config.cell_branching, config.cell_points_per_part,
+                        config.iterations, config.seed, config.assign_batch_size)
+    labels = np.empty(len(points), np.int64)
+    distances = np.empty(len(points), np.float32)
+    centroids, train_points, objective = [], 0, 0.0
+    for cell in cells:
+        cell_points = np.ascontiguousarray(points[cell], np.float32)
+        count = min(len(cell), max(1, int(round(len(cell) / config.images_per_cluster))))
+        cell_centroids, fit = train_kmeans(cell_points, count, config.iterations, config.max_points_per_centroid,
+                                           config.seed, config.redo)
+        cell_labels, cell_distances = assign(cell_points, cell_centroids, config.assign_batch_size)
+        labels[cell] = cell_labels + sum(len(c) for c in centroids)
+        distances[cell] = cell_distances
+        centroids.append(cell_centroids)
+        train_points += fit["train_points"]
+        objective += fit["objective"] if np.isfinite(fit["objective"]) else 0.0
+    sizes = [len(cell) for cell in cells]
+    return np.concatenate(centroids), labels, distances, {
+        "train_points": int(train_points), "objective": float(objective),
+        "cells": {"count": len(cells), "cell_rows": config.cell_rows, "branching": config.cell_branching,
+                  "smallest": int(min(sizes)), "largest": int(max(sizes))}}
 
 
 def cluster_embeddings(embeddings: np.ndarray, embedding_manifest: dict, out_dir: str | os.PathLike,
@@ -116,9 +185,13 @@ def cluster_embeddings(embeddings: np.ndarray, embedding_manifest: dict, out_dir
     num_clusters = min(wanted, len(embeddings))
     if num_clusters < wanted:
         logger.warning("only %d points: using k = %d instead of %d", len(embeddings), num_clusters, wanted)
-    centroids, fit = train_kmeans(embeddings, num_clusters, config.iterations, config.max_points_per_centroid,
-                                  config.seed, config.redo)
-    labels, distances = assign(embeddings, centroids, config.assign_batch_size)
+    if config.images_per_cluster is not None and config.cell_rows is not None and len(embeddings) > config.cell_rows:
+        centroids, labels, distances, fit = cluster_in_cells(embeddings, config)
+        num_clusters = len(centroids)
+    else:
+        centroids, fit = train_kmeans(embeddings, num_clusters, config.iterations, config.max_points_per_centroid,
+                                      config.seed, config.redo)
+        labels, distances = assign(embeddings, centroids, config.assign_batch_size)
     neighbours = neighbour_clusters(centroids, config.neighbour_clusters)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name, array in (("centroids", centroids), ("assignments", labels), ("distances", distances),

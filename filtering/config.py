@@ -159,7 +159,16 @@ class ClusterConfig(StrictModel):
     max_points_per_centroid: int = Field(default=256, ge=1)
     redo: int = Field(default=1, ge=1)
     seed: int = 0
-    assign_batch_size: int = Field(default=65536, ge=1)
+    #: With ``images_per_cluster`` (k grows with N) a flat k-means costs N x k distances a pass: quadratic in N.
+    #: Past ``cell_rows`` rows the rows are first split into cells of at most ``cell_rows`` by a k-means tree (at
+    #: most ``cell_branching`` parts a node, each trained on ``cell_points_per_part`` points a part), and each cell
+    #: is clustered on its own (k = its rows / images_per_cluster): cost per row and memory (one cell's features)
+    #: stay flat in N (:func:`filtering.cluster.cluster_in_cells`). None: always one flat k-means.
+    cell_rows: int | None = Field(default=1024, ge=2)
+    cell_branching: int = Field(default=16, ge=2)
+    cell_points_per_part: int = Field(default=64, ge=1)
+    #: Rows assigned to their nearest centroid at a time (memory: this many rows of features).
+    assign_batch_size: int = Field(default=8192, ge=1)
     #: For each cluster, how many nearest other clusters (by centroid) dedup searches across.
     neighbour_clusters: int = Field(default=3, ge=0)
     gallery: ClusterGalleryConfig = ClusterGalleryConfig()

@@ -313,15 +313,25 @@ PAIR_FEATURES = ("same_file", "phash", "ink_phash", "matches", "embedding", "who
 
 def candidate_search_plan(num_rows: int, method: str, from_rows: int,
                           lists: int | None = None, probes: int = 32, seed: int = 0, pca_dims: int = 128,
-                          train_per_list: int = 64, iterations: int = 10) -> dict:
+                          train_per_list: int = 64, iterations: int = 10, auto: str = "ivf", m: int = 32,
+                          ef_search: int = 128, ef_construction: int = 64) -> dict:
     """The index parameters :func:`candidate_pairs` uses for ``num_rows`` rows (recorded in the run), by
     :class:`filtering.config.CandidateSearchConfig`: ``{"method": "exact"}`` (``method`` exact, or auto below
-    ``from_rows``), or ``ivf`` with its ``lists`` (default ``4 * sqrt(N)``, at most ``N / 39``), ``probes``, ``seed``, the PCA
-    the embeddings are searched in (``pca_dims``; hashes are searched as they are) and the quantizer's training
-    (``train_per_list`` points a list, ``iterations`` of k-means): see :func:`ivf_index`."""
+    ``from_rows``); ``ivf`` with its ``lists`` (default ``4 * sqrt(N)``, at most ``N / 39``), ``probes``, ``seed``,
+    the PCA the embeddings are searched in (``pca_dims``, 0: none; hashes are searched as they are) and the
+    quantizer's training (``train_per_list`` points a list, ``iterations`` of k-means): see :func:`ivf_index`; or
+    ``hnsw`` (faiss's HNSW graph, ``m`` links a node, ``ef_search`` / ``ef_construction`` candidates a search / an
+    insertion, the embeddings in the same PCA): see :func:`hnsw_index`. ``method`` auto past ``from_rows`` is
+    ``auto``."""
     if method == "exact" or (method == "auto" and num_rows < from_rows):
         return {"method": "exact", "rows": int(num_rows), "ivf_from_rows": int(from_rows)}
-    if method not in ("auto", "ivf"):
+    if method == "auto":
+        method = auto
+    if method == "hnsw":
+        return {"method": "hnsw", "rows": int(num_rows), "ivf_from_rows": int(from_rows), "m": int(m),
+                "ef_search": int(ef_search), "ef_construction": int(ef_construction), "pca_dims": int(pca_dims),
+                "seed": int(seed), "pca_train_points": PCA_TRAIN_POINTS}
+    if method != "ivf":
         raise ValueError(f"unknown candidate search {method!r}")
     # 4 sqrt(N) lists, at least 39 points each (fewer and faiss's k-means warns)
     lists = lists or max(1, min(int(round(4 * np.sqrt(num_rows))), num_rows // 39))
@@ -331,11 +341,39 @@ def candidate_search_plan(num_rows: int, method: str, from_rows: int,
             "kmeans_iterations": int(iterations)}
 
 
-def nearest(base: np.ndarray, queries: np.ndarray, k: int, plan: dict, binary: bool,
-            batch_size: int = 16384) -> tuple[np.ndarray, np.ndarray]:
-    """``(Q, k)`` distances (Hamming, or squared L2 as faiss gives them) and int64 positions in ``base`` of each
-    query's ``k`` nearest (-1 where fewer), by Hamming distance (``binary``: uint8 codes) or L2; flat or IVF by
-    ``plan``. Base and queries are read ``batch_size`` rows at a time (they may be memory-mapped)."""
+#: The rows a PCA in front of an HNSW graph is trained on (drawn with the plan's seed).
+PCA_TRAIN_POINTS = 16384
+
+
+def hnsw_index(points: np.ndarray, m: int, ef_search: int, ef_construction: int, pca_dims: int | None = None,
+               seed: int = 0) -> faiss.Index:
+    """An empty L2 HNSW graph (``IndexHNSWFlat``, ``m`` links a node); with ``pca_dims`` below the points'
+    dimension the vectors first go through a PCA trained on :data:`PCA_TRAIN_POINTS` of them."""
+    dim = points.shape[1]
+    reduced = pca_dims if pca_dims and pca_dims < dim else None
+    graph = faiss.IndexHNSWFlat(reduced or dim, m)
+    graph.hnsw.efConstruction = ef_construction
+    graph.hnsw.efSearch = ef_search
+    if not reduced:
+        return graph
+    index = faiss.IndexPreTransform(faiss.PCAMatrix(dim, reduced), graph)
+    sample = _ivf_sample(len(points), 1, seed, PCA_TRAIN_POINTS)
+    index.train(np.ascontiguousarray(points[sample], dtype=np.float32))
+    return index
+
+
+def binary_hnsw_index(codes: np.ndarray, m: int, ef_search: int, ef_construction: int) -> faiss.Index:
+    """The same graph for ``(N, bytes)`` uint8 codes (Hamming distance, ``IndexBinaryHNSW``)."""
+    index = faiss.IndexBinaryHNSW(codes.shape[1] * 8, m)
+    index.hnsw.efConstruction = ef_construction
+    index.hnsw.efSearch = ef_search
+    return index
+
+
+def build_index(base: np.ndarray, plan: dict, binary: bool, batch_size: int = 16384):
+    """A faiss index holding ``base`` (uint8 codes for Hamming distance when ``binary``, else float32 vectors for
+    L2), flat or IVF by ``plan`` (:func:`candidate_search_plan`), added ``batch_size`` rows at a time (``base`` may
+    be memory-mapped or a :class:`RowsView`)."""
     if plan["method"] == "ivf":
         if binary:
             index = binary_ivf_index(base, plan["lists"], plan["probes"], plan["seed"], plan["train_per_list"],
@@ -343,35 +381,87 @@ def nearest(base: np.ndarray, queries: np.ndarray, k: int, plan: dict, binary: b
         else:
             index = ivf_index(base, plan["lists"], plan["probes"], plan["seed"], plan["pca_dims"],
                               plan["train_per_list"], plan["kmeans_iterations"])
+    elif plan["method"] == "hnsw":
+        index = binary_hnsw_index(base, plan["m"], plan["ef_search"], plan["ef_construction"]) if binary else \
+            hnsw_index(base, plan["m"], plan["ef_search"], plan["ef_construction"], plan["pca_dims"], plan["seed"])
     else:
         index = faiss.IndexBinaryFlat(base.shape[1] * 8) if binary else faiss.IndexFlatL2(base.shape[1])
-    cast = (lambda a: np.ascontiguousarray(a)) if binary else (lambda a: np.ascontiguousarray(a, dtype=np.float32))
     for start in range(0, len(base), batch_size):
-        index.add(cast(base[start:start + batch_size]))
-    found = [index.search(cast(queries[start:start + batch_size]), k) for start in range(0, len(queries), batch_size)]
+        index.add(_cast(base[start:start + batch_size], binary))
+    return index
+
+
+def _cast(array: np.ndarray, binary: bool) -> np.ndarray:
+    return np.ascontiguousarray(array) if binary else np.ascontiguousarray(array, dtype=np.float32)
+
+
+def search_index(index, queries: np.ndarray, k: int, binary: bool,
+                 batch_size: int = 16384) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q, k)`` distances and int64 ids of each query's ``k`` nearest in ``index`` (-1 where fewer), the queries
+    read ``batch_size`` at a time."""
+    found = [index.search(_cast(queries[start:start + batch_size], binary), k)
+             for start in range(0, len(queries), batch_size)]
     if not found:
         return np.zeros((0, k), np.float32), np.zeros((0, k), np.int64)
     return (np.concatenate([d for d, _ in found]).astype(np.float32),
             np.concatenate([i for _, i in found]).astype(np.int64))
 
 
-def rows_of(array: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """``array[rows]``, without a copy when ``rows`` is every row in order (a memory-mapped array stays on disk)."""
+def nearest(base: np.ndarray, queries: np.ndarray, k: int, plan: dict, binary: bool,
+            batch_size: int = 16384) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q, k)`` distances (Hamming, or squared L2 as faiss gives them) and int64 positions in ``base`` of each
+    query's ``k`` nearest (-1 where fewer), by Hamming distance (``binary``: uint8 codes) or L2; flat or IVF by
+    ``plan``. Base and queries are read ``batch_size`` rows at a time (they may be memory-mapped)."""
+    return search_index(build_index(base, plan, binary, batch_size), queries, k, binary, batch_size)
+
+
+class RowsView:
+    """``array[rows]`` without the copy: ``len``, ``shape`` and indexing (a slice or row positions) read just the rows
+    asked for from ``array`` (which may be memory-mapped)."""
+
+    def __init__(self, array: np.ndarray, rows: np.ndarray):
+        self.array, self.rows = array, np.asarray(rows, np.int64)
+        self.shape = (len(self.rows), *array.shape[1:])
+        self.dtype = array.dtype
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, index) -> np.ndarray:
+        return np.asarray(self.array[self.rows[index]])
+
+
+def rows_of(array: np.ndarray, rows: np.ndarray):
+    """``array[rows]`` as a :class:`RowsView` (nothing read yet), or ``array`` itself when ``rows`` is every row in
+    order (a memory-mapped array stays on disk)."""
     if len(rows) == len(array) and np.array_equal(rows, np.arange(len(array))):
         return array
-    return array[rows]
+    return RowsView(array, rows)
 
 
 def candidate_pairs(signals: dict[str, np.ndarray], sha256: list[str | None], rows: np.ndarray, neighbours: int,
                     embeddings: np.ndarray | None = None, whole_embeddings: np.ndarray | None = None,
-                    plan: dict | None = None) -> np.ndarray:
+                    plan: dict | None = None, embedding_ids: list[np.ndarray] | None = None,
+                    chunk_rows: int = 16384) -> np.ndarray:
     """``(P, 2)`` int64 row pairs (``i < j``) worth verifying among ``rows``: identical files, and each row's
     ``neighbours`` nearest by tolerant pHash, by tolerant ink pHash (faiss binary indexes, queried with each
-    image's hash and its rotated/cropped variants) and, when given, by box-crop and by whole-image embedding
-    (L2 indexes); the indexes flat (exact) or IVF by ``plan`` (:func:`candidate_search_plan`; default exact)."""
+    image's hash and its rotated, cropped and right-angle variants) and, when given, by box-crop and by whole-image
+    embedding (L2 indexes; ``embedding_ids``: those searches' ``(len(rows), >= neighbours + 1)`` positions in
+    ``rows`` when already made); the indexes flat (exact) or IVF by ``plan`` (:func:`candidate_search_plan`;
+    default exact). Queries run ``chunk_rows`` rows at a time and the pairs are kept as one int64 key each: memory
+    is the indexes, one chunk's neighbours and 8 bytes a pair, whatever the rows."""
     rows = np.sort(np.asarray(rows, np.int64))
     plan = plan or {"method": "exact"}
-    found = []
+    width = int(rows.max()) + 1 if len(rows) else 1
+    merged, pending = np.zeros(0, np.int64), []
+
+    def keep(first: np.ndarray, second: np.ndarray) -> None:
+        nonlocal merged, pending
+        low, high = np.minimum(first, second), np.maximum(first, second)
+        pending.append(np.unique((low * width + high)[low != high]))
+        if sum(len(p) for p in pending) > max(len(merged), 1 << 16):
+            merged, pending = np.unique(np.concatenate([merged, *pending])), []
+
     by_hash: dict[str, list[int]] = {}
     for row in rows:
         if sha256[row] is not None:
@@ -380,45 +470,57 @@ def candidate_pairs(signals: dict[str, np.ndarray], sha256: list[str | None], ro
         members = np.array(members)
         if len(members) > 1:
             i, j = np.triu_indices(len(members), 1)
-            found.append(np.stack([members[i], members[j]], 1))
+            keep(members[i], members[j])
     k = min(neighbours + 1, len(rows))
     for base, variants in (("phash", "phash_variants"), ("ink_phash", "ink_variants")):
-        codes = np.asarray(signals[base][rows])
-        queries = np.concatenate([codes[:, None], np.asarray(signals[variants][rows])], axis=1)
-        per_query = queries.shape[1]
-        _, ids = nearest(codes, queries.reshape(-1, codes.shape[1]), k, plan, binary=True)
-        owner = np.repeat(rows, per_query * k)
-        found.append(np.stack([owner, rows[np.maximum(ids.reshape(-1), 0)]], 1)[ids.reshape(-1) >= 0])
-    for space in (e for e in (embeddings, whole_embeddings) if e is not None):
-        points = rows_of(space, rows)
-        _, ids = nearest(points, points, k, plan, binary=False)
-        owner = np.repeat(rows, k)
-        found.append(np.stack([owner, rows[np.maximum(ids.reshape(-1), 0)]], 1)[ids.reshape(-1) >= 0])
-    pairs = np.concatenate(found) if found else np.zeros((0, 2), np.int64)
-    pairs = np.sort(pairs, axis=1)
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    return np.unique(pairs, axis=0) if len(pairs) else pairs
+        index = build_index(rows_of(signals[base], rows), plan, binary=True)
+        for start in range(0, len(rows), chunk_rows):
+            chunk = rows[start:start + chunk_rows]
+            queries = np.concatenate([np.asarray(signals[base][chunk])[:, None], np.asarray(signals[variants][chunk])],
+                                     axis=1)
+            per_query = queries.shape[1]
+            _, ids = search_index(index, queries.reshape(-1, queries.shape[2]), k, binary=True)
+            ids = ids.reshape(len(chunk), per_query, k)
+            found = ids >= 0
+            owner = np.broadcast_to(chunk[:, None, None], ids.shape)
+            keep(owner[found], rows[ids[found]])
+        del index
+    spaces = [e for e in (embeddings, whole_embeddings) if e is not None]
+    for number, space in enumerate(spaces):
+        if embedding_ids is not None:
+            ids = embedding_ids[number][:, :k]
+        else:
+            points = rows_of(space, rows)
+            _, ids = search_index(build_index(points, plan, binary=False), points, k, binary=False)
+        found = ids >= 0
+        keep(np.broadcast_to(rows[:, None], ids.shape)[found], rows[ids[found]])
+    keys = np.unique(np.concatenate([merged, *pending]))
+    return np.stack([keys // width, keys % width], axis=1)
 
 
 def pair_features(signals: dict[str, np.ndarray], sha256: list[str | None], pairs: np.ndarray,
                   embeddings: np.ndarray | None = None, embedding_scale: float | None = None,
                   whole_embeddings: np.ndarray | None = None,
-                  whole_scale: float | None = None) -> dict[str, np.ndarray]:
-    """:data:`PAIR_FEATURES` of each row pair (arrays aligned with ``pairs``)."""
+                  whole_scale: float | None = None, chunk_pairs: int = 4096) -> dict[str, np.ndarray]:
+    """:data:`PAIR_FEATURES` of each row pair (arrays aligned with ``pairs``), ``chunk_pairs`` pairs at a time:
+    besides the result (24 bytes a pair), memory holds one chunk's hashes and embedding rows (the signals and
+    embeddings may be memory-mapped)."""
     from filtering.signals import tolerant_distance, verified_matches
 
-    first, second = pairs[:, 0], pairs[:, 1]
-    features = {"same_file": np.array([sha256[i] is not None and sha256[i] == sha256[j] for i, j in pairs], np.float32),
-                "phash": tolerant_distance(signals, first, second, "phash").astype(np.float32),
-                "ink_phash": tolerant_distance(signals, first, second, "ink_phash").astype(np.float32),
-                "matches": np.array([verified_matches(signals, int(i), int(j)) for i, j in pairs], np.float32)}
-    for name, space, scale in (("embedding", embeddings, embedding_scale),
-                               ("whole_embedding", whole_embeddings, whole_scale)):
-        if space is not None and scale:
-            distance = np.linalg.norm(space[first] - space[second], axis=1)
-            features[name] = (distance / scale).astype(np.float32)
-        else:
-            features[name] = np.full(len(pairs), np.inf, np.float32)
+    pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+    features = {name: np.full(len(pairs), np.inf, np.float32) for name in PAIR_FEATURES}
+    spaces = (("embedding", embeddings, embedding_scale), ("whole_embedding", whole_embeddings, whole_scale))
+    for start in range(0, len(pairs), chunk_pairs):
+        part = slice(start, start + chunk_pairs)
+        first, second = pairs[part, 0], pairs[part, 1]
+        features["same_file"][part] = [sha256[i] is not None and sha256[i] == sha256[j] for i, j in pairs[part]]
+        for name in ("phash", "ink_phash"):
+            features[name][part] = tolerant_distance(signals, first, second, name)
+        features["matches"][part] = [verified_matches(signals, int(i), int(j)) for i, j in pairs[part]]
+        for name, space, scale in spaces:
+            if space is not None and scale:
+                distance = np.linalg.norm(np.asarray(space[first]) - np.asarray(space[second]), axis=1)
+                features[name][part] = distance / scale
     return features
 
 

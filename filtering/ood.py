@@ -21,38 +21,110 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 
+#: Rows a feature block is made of at a time (:class:`ImageFeatures`): memory for features is this many rows
+#: of ``F`` float64 values (about 17 MB at the stream configs' 2,080 features), whatever the number of rows.
+FEATURE_CHUNK_ROWS = 1024
+#: At most this many labelled rows train each fold's classifier (:func:`out_of_fold_scores`; drawn with its
+#: ``seed``): its memory (rows x features x 8 bytes, 166 MB at 2,080 features) and its time stay bounded at any N;
+#: below it every labelled row trains, as before.
+MAX_TRAIN_ROWS = 10_000
+
+
+def _column_moments(array: np.ndarray, chunk_rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per column: the count of non-NaN values, their mean and their (population) variance, read ``chunk_rows``
+    rows at a time (Chan's pairwise combination of the chunks' moments, float64)."""
+    count = mean = m2 = None
+    for start in range(0, len(array), chunk_rows):
+        chunk = np.asarray(array[start:start + chunk_rows], np.float64)
+        n = np.sum(~np.isnan(chunk), axis=0).astype(np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mu = np.where(n > 0, np.nansum(chunk, axis=0) / np.maximum(n, 1), 0.0)
+        q = np.nansum((chunk - mu) ** 2, axis=0)
+        if count is None:
+            count, mean, m2 = n, mu, q
+            continue
+        total = count + n
+        delta = mu - mean
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(total > 0, mean + delta * n / np.maximum(total, 1), 0.0)
+            m2 = m2 + q + delta ** 2 * count * n / np.maximum(total, 1)
+        count = total
+    with np.errstate(invalid="ignore", divide="ignore"):
+        variance = np.where(count > 0, m2 / np.maximum(count, 1), np.nan)
+    mean = np.where(count > 0, mean, np.nan)
+    return count, mean, variance
+
+
+class ImageFeatures:
+    """The ``(N, F)`` float32 classifier and clustering features of :func:`image_features`, made on demand: the
+    column statistics are gathered in one pass over the rows (``chunk_rows`` at a time), then ``features[rows]``
+    (an index, slice or row array) computes just those rows from the (memory-mapped) statistics and embeddings.
+    Memory is a chunk, not the rows: the features of all rows are never held at once."""
+
+    def __init__(self, statistics: np.ndarray, embeddings: np.ndarray | None, embedding_weight: float = 1.0,
+                 chunk_rows: int = FEATURE_CHUNK_ROWS):
+        self.statistics = statistics
+        self.embeddings = embeddings if embeddings is not None and embedding_weight > 0 else None
+        self.weight = embedding_weight
+        self.chunk_rows = chunk_rows
+        _, self.mean, variance = _column_moments(statistics, chunk_rows)
+        std = np.sqrt(variance)
+        self.std = np.where(std > 1e-9, std, 1.0)
+        dim = statistics.shape[1]
+        if self.embeddings is not None:
+            _, self.embedding_mean, embedding_variance = _column_moments(self.embeddings, chunk_rows)
+            # the centred block's overall standard deviation: its columns have mean 0, so it is the root of the
+            # columns' mean variance
+            spread = float(np.sqrt(np.mean(embedding_variance)))
+            self.embedding_scale = np.sqrt(dim / max(1, self.embeddings.shape[1])) / max(1e-9, spread) * \
+                embedding_weight
+            dim += self.embeddings.shape[1]
+        self.shape = (len(statistics), dim)
+        self.dtype = np.dtype(np.float32)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, rows) -> np.ndarray:
+        if isinstance(rows, (int, np.integer)):
+            return self[np.array([rows])][0]
+        statistics = np.asarray(self.statistics[rows], np.float64)
+        blocks = [np.nan_to_num((statistics - self.mean) / self.std)]
+        if self.embeddings is not None:
+            embeddings = np.asarray(self.embeddings[rows], np.float64)
+            blocks.append((embeddings - self.embedding_mean) * self.embedding_scale)
+        return np.concatenate(blocks, axis=1).astype(np.float32)
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        out = np.empty(self.shape, np.float32)
+        for start in range(0, len(self), self.chunk_rows):
+            out[start:start + self.chunk_rows] = self[start:start + self.chunk_rows]
+        return out if dtype is None else out.astype(dtype)
+
+
 def image_features(statistics: np.ndarray, embeddings: np.ndarray | None, embedding_weight: float = 1.0) -> np.ndarray:
     """``(N, F)`` float32: the statistics standardised over the rows (NaN rows, unreadable files, as zeros),
     followed by the embedding times ``embedding_weight`` times sqrt(F_statistics / D) so that neither block
-    outweighs the other by its dimension alone."""
-    statistics = np.asarray(statistics, np.float64)
-    mean = np.nanmean(statistics, axis=0)
-    std = np.nanstd(statistics, axis=0)
-    standard = np.nan_to_num((statistics - mean) / np.where(std > 1e-9, std, 1.0))
-    blocks = [standard]
-    if embeddings is not None and embedding_weight > 0:
-        embeddings = np.asarray(embeddings, np.float64)
-        centred = embeddings - embeddings.mean(axis=0)
-        scale = np.sqrt(statistics.shape[1] / max(1, embeddings.shape[1])) / max(1e-9, float(centred.std()))
-        blocks.append(centred * scale * embedding_weight)
-    return np.concatenate(blocks, axis=1).astype(np.float32)
+    outweighs the other by its dimension alone (all rows at once: :class:`ImageFeatures` makes them on demand)."""
+    return np.asarray(ImageFeatures(np.asarray(statistics, np.float64), embeddings, embedding_weight))
 
 
 def out_of_fold_scores(features: np.ndarray, labels: np.ndarray, clusters: np.ndarray, train: np.ndarray,
-                       folds: int = 5, regularization: float = 1.0, seed: int = 0) -> np.ndarray:
+                       folds: int = 5, regularization: float = 1.0, seed: int = 0,
+                       max_train_rows: int = MAX_TRAIN_ROWS, chunk_rows: int = FEATURE_CHUNK_ROWS) -> np.ndarray:
     """``(N,)`` float32 in-domain probability of every row. ``labels``: 1 for rows of kept clusters, 0 for
     discarded; ``train``: the rows with a label to learn from (members of decided clusters). Clusters are dealt
     into ``folds`` groups at random (``seed``); every row is scored by the model fitted on the other groups' train
-    rows. A fold whose training rows hold one class only scores that class's rows' share."""
+    rows (at most ``max_train_rows`` of them, drawn with ``seed``). A fold whose training rows hold one class only
+    scores that class's rows' share. ``features``: an array or :class:`ImageFeatures`, read ``chunk_rows`` rows at
+    a time for scoring."""
     from sklearn.linear_model import LogisticRegression
 
-    features = np.asarray(features, np.float64)
     labels = np.asarray(labels, np.int64)
     train = np.asarray(train, bool)
     rng = np.random.default_rng(seed)
-    unique = np.unique(clusters)
-    fold_of_cluster = dict(zip(unique.tolist(), (rng.permutation(len(unique)) % max(1, folds)).tolist()))
-    fold = np.array([fold_of_cluster[int(c)] for c in clusters])
+    unique, inverse = np.unique(np.asarray(clusters), return_inverse=True)
+    fold = (rng.permutation(len(unique)) % max(1, folds))[inverse.reshape(-1)]
     scores = np.zeros(len(features), np.float32)
     for k in range(max(1, folds)):
         held = fold == k
@@ -63,9 +135,16 @@ def out_of_fold_scores(features: np.ndarray, labels: np.ndarray, clusters: np.nd
         if len(classes) < 2:
             scores[held] = float(classes[0]) if len(classes) else 0.5
             continue
+        fit_rows = np.flatnonzero(fit)
+        if len(fit_rows) > max_train_rows:
+            fit_rows = np.sort(np.random.default_rng([seed, k]).choice(fit_rows, max_train_rows, replace=False))
         model = LogisticRegression(C=regularization, max_iter=2000, class_weight="balanced")
-        model.fit(features[fit], labels[fit])
-        scores[held] = model.predict_proba(features[held])[:, list(model.classes_).index(1)]
+        model.fit(np.asarray(features[fit_rows], np.float64), labels[fit_rows])
+        column = list(model.classes_).index(1)
+        held_rows = np.flatnonzero(held)
+        for start in range(0, len(held_rows), chunk_rows):
+            chunk = held_rows[start:start + chunk_rows]
+            scores[chunk] = model.predict_proba(np.asarray(features[chunk], np.float64))[:, column]
     return scores
 
 
@@ -95,7 +174,6 @@ def sub_clusters(features: np.ndarray, assignments: np.ndarray, clusters, size: 
     distance; all of them when it has no more than ``shown``)."""
     from filtering.cluster import assign, train_kmeans
 
-    features = np.ascontiguousarray(features, np.float32)
     sub = np.full(len(assignments), -1, np.int64)
     representatives: list[np.ndarray] = []
     for cluster in sorted(int(c) for c in clusters):
@@ -103,12 +181,13 @@ def sub_clusters(features: np.ndarray, assignments: np.ndarray, clusters, size: 
         if not len(rows):
             continue
         count = max(1, int(np.ceil(len(rows) / size)))
+        points = np.ascontiguousarray(features[rows], np.float32)  # one mixed cluster's rows (features on demand)
         if count == 1:
             labels = np.zeros(len(rows), np.int64)
-            distances = np.linalg.norm(features[rows] - features[rows].mean(axis=0), axis=1)
+            distances = np.linalg.norm(points - points.mean(axis=0), axis=1)
         else:
-            centroids, _ = train_kmeans(features[rows], count, seed=seed)
-            labels, distances = assign(features[rows], centroids)
+            centroids, _ = train_kmeans(points, count, seed=seed)
+            labels, distances = assign(points, centroids)
         for label in range(count):
             members = rows[labels == label]
             if not len(members):

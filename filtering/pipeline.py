@@ -89,31 +89,54 @@ def whole_image_embeddings(config: FilterRunConfig, embeddings: np.ndarray, mani
     return whole
 
 
-def relative_scale(embeddings: np.ndarray | None, rows: np.ndarray, plan: dict | None = None) -> float | None:
+def embedding_search(space: np.ndarray, rows: np.ndarray, k: int, plan: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Each of ``rows``' ``k`` nearest among ``rows`` in an embedding space (squared distances, positions in
+    ``rows``), searched as the candidate search searches (``plan``), the rows read from ``space`` as needed."""
+    points = duplicates.rows_of(space, np.asarray(rows, np.int64))
+    return duplicates.nearest(points, points, k, plan, binary=False)
+
+
+def relative_scale(embeddings: np.ndarray | None, rows: np.ndarray, plan: dict | None = None,
+                   searched: tuple[np.ndarray, np.ndarray] | None = None) -> float | None:
     """Otsu's split of the nearest-neighbour distances among ``rows``: the unit of an embedding pair feature (the
-    neighbours found as the candidate search finds them, ``plan``)."""
+    neighbours found as the candidate search finds them, ``plan``; ``searched``: that search's result when made)."""
     if embeddings is None or len(rows) <= 2:
         return None
-    points = duplicates.rows_of(embeddings, np.asarray(rows, np.int64))
-    squared, _ = duplicates.nearest(points, points, 2, plan or {"method": "exact"}, binary=False)
+    squared = (searched or embedding_search(embeddings, rows, 2, plan or {"method": "exact"}))[0]
     nearest = np.sqrt(np.maximum(squared[:, 1], 0))
     nearest = nearest[np.isfinite(nearest) & (nearest > 0)]
     return duplicates.otsu_threshold(nearest) if len(nearest) >= 2 else None
 
 
-def dedup_pair_features(config: FilterRunConfig, embeddings: np.ndarray, manifest: dict, rows: np.ndarray,
-                        record: dict, signals: dict[str, np.ndarray]) -> tuple[np.ndarray, dict, dict]:
-    """Candidate pairs among ``rows``, their joined features and the embedding scales and candidate search used."""
+def dedup_candidates(config: FilterRunConfig, embeddings: np.ndarray, manifest: dict, rows: np.ndarray,
+                     record: dict, signals: dict[str, np.ndarray]) -> tuple[np.ndarray, dict]:
+    """Candidate pairs among ``rows`` and the embedding scales and candidate search used (each embedding space
+    searched once: for its scale and for its candidates)."""
+    rows = np.sort(np.asarray(rows, np.int64))
     whole = whole_image_embeddings(config, embeddings, manifest)
     search = config.dedup.candidate_search
     plan = duplicates.candidate_search_plan(len(rows), search.method, search.ivf_from_rows, search.lists,
                                             search.probes, search.seed)
-    scales = {"embedding": relative_scale(embeddings, rows, plan), "whole_embedding": relative_scale(whole, rows, plan),
-              "candidate_search": plan}
+    spaces = {"embedding": embeddings, "whole_embedding": whole}
+    k = min(config.dedup.candidate_neighbours + 1, len(rows))
+    searched = {name: embedding_search(space, rows, k, plan) if space is not None and len(rows) > 2 else None
+                for name, space in spaces.items()}
+    scales = {name: relative_scale(space, rows, plan, searched[name]) for name, space in spaces.items()}
+    scales["candidate_search"] = plan
+    ids = None if len(rows) <= 2 else [searched[name][1] for name, space in spaces.items() if space is not None]
     candidates = duplicates.candidate_pairs(signals, record["sha256"], rows, config.dedup.candidate_neighbours,
-                                            embeddings, whole, plan)
+                                            embeddings, whole, plan, ids)
+    return candidates, scales
+
+
+def dedup_pair_features(config: FilterRunConfig, embeddings: np.ndarray, manifest: dict, rows: np.ndarray,
+                        record: dict, signals: dict[str, np.ndarray]) -> tuple[np.ndarray, dict, dict]:
+    """Candidate pairs among ``rows`` (:func:`dedup_candidates`), their joined features and the embedding scales
+    and candidate search used."""
+    candidates, scales = dedup_candidates(config, embeddings, manifest, rows, record, signals)
     features = duplicates.pair_features(signals, record["sha256"], candidates, embeddings, scales["embedding"],
-                                        whole, scales["whole_embedding"])
+                                        whole_image_embeddings(config, embeddings, manifest),
+                                        scales["whole_embedding"])
     return candidates, features, scales
 
 
@@ -126,28 +149,30 @@ def stage_cluster(config: FilterRunConfig, progress: bool = True) -> dict:
     arrays = clustering.load_cluster_arrays(paths.cluster)
     gallery = config.cluster.gallery
     cards = []
+    by_cluster = clustering.members_by_cluster(arrays["assignments"], record["num_clusters"])
     for cluster in progress_bar(range(record["num_clusters"]), desc="cluster gallery", unit="cluster", disable=not progress):
+        rows = by_cluster[cluster]
         members = clustering.gallery_members(arrays["assignments"], arrays["distances"], cluster, gallery.nearest,
-                                             gallery.median, gallery.farthest)
-        rows = arrays["assignments"] == cluster
+                                             gallery.median, gallery.farthest, rows)
         groups = {name: [(f"row {r} · d={arrays['distances'][r]:.3f} · {manifest['entries'][r]['file_name']}",
                           _tile(config.input.images_dir, manifest["entries"][r], gallery.thumbnail_px))
                          for r in member_rows] for name, member_rows in members.items()}
-        cards.append({"cluster": cluster, "size": int(rows.sum()),
-                      "mean_distance": float(arrays["distances"][rows].mean()) if rows.any() else 0.0,
+        cards.append({"cluster": cluster, "size": int(len(rows)),
+                      "mean_distance": float(arrays["distances"][rows].mean()) if len(rows) else 0.0,
                       "groups": groups})
     write_cluster_gallery(paths.cluster / "gallery.html", record["clustering_id"], cards)
     return record
 
 
-def _cluster_features(config: FilterRunConfig, embeddings: np.ndarray) -> np.ndarray:
-    """What k-means sees (``cluster.features``)."""
+def _cluster_features(config: FilterRunConfig, embeddings: np.ndarray):
+    """What k-means sees (``cluster.features``): the (memory-mapped) embeddings, or their features beside the
+    statistics made on demand (:class:`filtering.ood.ImageFeatures`)."""
     if config.cluster.features == "embedding":
         return embeddings
-    from filtering.ood import image_features
+    from filtering.ood import ImageFeatures
 
     _, signals = image_signals(config)
-    return image_features(signals["statistics"], embeddings)
+    return ImageFeatures(signals["statistics"], embeddings)
 
 
 def stage_apply_clusters(config: FilterRunConfig, decisions_files: list[str] | None = None) -> dict:
@@ -204,7 +229,7 @@ def image_signals(config: FilterRunConfig) -> tuple[dict, dict[str, np.ndarray]]
 def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | None = None) -> dict:
     """Per-image in-domain scores learnt from the cluster decisions, the image page (``image_review/images.html``)
     and its decisions on top of the clusters' (``image_review/retained.json``)."""
-    from filtering.ood import disputed_rows, follow_sub_clusters, image_features, out_of_fold_scores, sub_clusters
+    from filtering.ood import ImageFeatures, disputed_rows, follow_sub_clusters, out_of_fold_scores, sub_clusters
 
     paths = Paths(config.work_dir)
     review = config.image_review
@@ -218,8 +243,8 @@ def stage_image_review(config: FilterRunConfig, decisions_files: list[str] | Non
     mixed = np.isin(assignments, cluster_kept.get("mixed_clusters", []))
     decided = ~mixed & ~np.isin(assignments, cluster_kept.get("undecided_clusters", []))
     _, signals = image_signals(config)
-    features = image_features(signals["statistics"], embeddings if review.embedding_weight > 0 else None,
-                              review.embedding_weight)
+    features = ImageFeatures(signals["statistics"], embeddings if review.embedding_weight > 0 else None,
+                             review.embedding_weight)
     scores = out_of_fold_scores(features, kept.astype(np.int64), assignments, decided, review.folds,
                                 review.regularization, review.seed)
     paths.image_review.mkdir(parents=True, exist_ok=True)
@@ -320,26 +345,27 @@ def _dedup_by_signals(config: FilterRunConfig, embeddings: np.ndarray, manifest:
     removed = np.sort(np.concatenate([m[m != k] for k, m in groups])) if groups else np.zeros(0, np.int64)
     pairs = verified
     nearest_hash = np.full(len(rows), np.inf, np.float32)
-    position = {int(r): i for i, r in enumerate(rows)}
-    for (i, j), distance in zip(candidates, features["phash"]):
-        for r in (i, j):
-            nearest_hash[position[int(r)]] = min(nearest_hash[position[int(r)]], distance)
+    if len(candidates):  # each row's smallest pHash distance among its candidate pairs
+        order = np.argsort(rows, kind="stable")
+        for side in (0, 1):
+            np.minimum.at(nearest_hash, order[np.searchsorted(rows, candidates[:, side], sorter=order)],
+                          features["phash"])
     return {"pairs": pairs, "groups": [m for _, m in groups], "kept": kept, "removed": removed,
             "retained": np.setdiff1d(rows, removed), "nearest": nearest_hash, "embedding_scale": scale,
             "whole_embedding_scale": scales["whole_embedding"], "candidate_search": scales["candidate_search"],
             "num_candidates": int(len(candidates)), "candidates": candidates, "features": features}
 
 
-def stage_dedup(config: FilterRunConfig) -> dict:
+def stage_dedup(config: FilterRunConfig, kept_drawings: dict | None = None) -> dict:
     """Near-duplicates among the rows kept as drawings (after the image review, or the cluster review when it is
-    off); writes ``dedup/``."""
+    off; ``kept_drawings``: that stage's manifest when it was just made); writes ``dedup/``."""
     paths = Paths(config.work_dir)
     embeddings, manifest = load_embeddings(paths.features)
     record = clustering.load_clustering(paths.cluster)
     cluster_kept = read_json(paths.cluster / "retained.json", "cluster decisions applied")
     if cluster_kept["clustering_id"] != record["clustering_id"]:
         raise DecisionError(f"{paths.cluster / 'retained.json'}: made for another clustering; run `filter apply`")
-    kept_drawings = _domain_retained(config)
+    kept_drawings = kept_drawings or _domain_retained(config)
     arrays = clustering.load_cluster_arrays(paths.cluster)
     sizes = np.array([[e["width"], e["height"]] for e in manifest["entries"]], np.int64).reshape(-1, 2)
     if config.dedup.threads:

@@ -34,9 +34,10 @@ def simulated_cluster_decisions(config: FilterRunConfig, out_path: Path) -> Path
     arrays = clustering.load_cluster_arrays(paths.cluster)
     gallery = config.cluster.gallery
     decisions = []
+    by_cluster = clustering.members_by_cluster(arrays["assignments"], record["num_clusters"])
     for cluster in range(record["num_clusters"]):
         members = clustering.gallery_members(arrays["assignments"], arrays["distances"], cluster, gallery.nearest,
-                                             gallery.median, gallery.farthest)
+                                             gallery.median, gallery.farthest, by_cluster[cluster])
         shown = [r for group in members.values() for r in group]
         if not shown:
             continue

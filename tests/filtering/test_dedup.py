@@ -114,7 +114,10 @@ def test_ivf_candidate_search_finds_the_exact_search_pairs_and_says_how():
     plan = candidate_search_plan(count, "auto", 1_000, probes=8)
     assert exact["method"] == "exact" and plan["method"] == "ivf" and plan["lists"] == min(253, count // 39)
     assert plan["probes"] == 8 and plan["pca_dims"] == 128
+    graph = candidate_search_plan(count, "auto", 1_000, auto="hnsw", ef_search=64)
+    assert graph["method"] == "hnsw" and graph["ef_search"] == 64 and graph["m"] == 32
     found = {name: {tuple(p) for p in candidate_pairs(signals, [None] * count, rows, 2, embeddings, None, p).tolist()}
-             for name, p in (("exact", exact), ("ivf", plan))}
+             for name, p in (("exact", exact), ("ivf", plan), ("hnsw", graph))}
     assert planted <= found["exact"]
     assert len(planted & found["ivf"]) >= 0.99 * len(planted)
+    assert len(planted & found["hnsw"]) >= 0.99 * len(planted)

@@ -54,3 +54,29 @@ def test_mixed_clusters_split_into_sub_clusters_whose_unshown_members_follow_the
     followed, counts = follow_sub_clusters(sub, shown, split, scores, 0.5)
     assert counts["disagreed"] == 1 and counts["by_score"] == 10 and all(followed.values())
     assert all(int(sub[r]) == int(sub[first[0]]) for r in followed)
+
+
+def test_image_features_made_on_demand_equal_the_features_of_all_rows_at_once():
+    """ImageFeatures gathers its column statistics chunk by chunk and makes only the rows asked for: the same
+    features as the whole array (rows with NaN statistics included), and the classifier trained on a capped sample
+    of its rows still tells the two kinds apart."""
+    from filtering.ood import ImageFeatures
+
+    rng = np.random.default_rng(1)
+    statistics = rng.normal(3.0, 2.0, (50, 4))
+    statistics[[4, 31]] = np.nan
+    embeddings = rng.normal(0.5, 1.0, (50, 12)).astype(np.float32)
+    lazy = ImageFeatures(statistics, embeddings, 0.7, chunk_rows=7)
+    whole = ImageFeatures(statistics, embeddings, 0.7, chunk_rows=50)
+    assert lazy.shape == (50, 16)
+    np.testing.assert_allclose(lazy[np.arange(50)], whole[np.arange(50)], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(lazy)[[3, 9, 31]], lazy[np.array([3, 9, 31])])
+    np.testing.assert_allclose(np.asarray(lazy)[:, :4].mean(axis=0), 0, atol=1e-6)  # NaN rows standardised as 0
+    drawings, photos = rng.normal(1.0, 0.3, (200, 6)), rng.normal(-1.0, 0.3, (200, 6))
+    features, clusters = np.concatenate([drawings, photos]), np.repeat(np.arange(40), 10)
+    kept = (clusters < 20).astype(np.int64)
+    capped = out_of_fold_scores(features, kept, clusters, np.ones(400, bool), folds=4, max_train_rows=40,
+                                chunk_rows=9)
+    assert (capped[:200] > 0.5).mean() > 0.95 and (capped[200:] < 0.5).mean() > 0.95
+    full = out_of_fold_scores(features, kept, clusters, np.ones(400, bool), folds=4, chunk_rows=9)
+    np.testing.assert_array_equal(full, out_of_fold_scores(features, kept, clusters, np.ones(400, bool), folds=4))

@@ -149,6 +149,8 @@ def test_whole_image_embedding_is_a_pair_feature_and_a_candidate_source(copies_f
     assert features["whole_embedding"][at] < 0.05 < features["embedding"][at]
     assert rule_matches([{"whole_embedding_max": 0.1}], features).sum() >= 1
     assert np.isinf(pair_features(signals, record["sha256"], pairs)["whole_embedding"]).all()
+    chunked = pair_features(signals, record["sha256"], pairs, boxes, 1.0, whole, 0.5, chunk_pairs=3)
+    assert all(np.array_equal(chunked[name], features[name]) for name in features)  # chunks change nothing
 
 
 def test_copy_quality_prefers_the_original_to_an_upscaled_or_screen_copy(copies_folder):
