@@ -153,8 +153,10 @@ def _read_ids(path: str) -> list[int]:
 
     try:
         record = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as error:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise SplitError(f"{path}: cannot read image ids ({error})") from error
+    except RecursionError:
+        raise SplitError(f"{path}: cannot read image ids (values nested too deeply)") from None
     ids = record.get("image_ids") if isinstance(record, dict) else record
     if not isinstance(ids, list) or not all(isinstance(i, int) for i in ids):
         raise SplitError(f"{path}: expected a JSON list of image ids or a split manifest with image_ids")

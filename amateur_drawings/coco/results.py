@@ -138,6 +138,8 @@ def read_results_json(path: str | os.PathLike, error: type[AmateurDrawingsError]
         raise error(f"{path}: results file not found") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as problem:
         raise error(f"{path}: not a JSON results file: {problem}") from None
+    except RecursionError:
+        raise error(f"{path}: not a JSON results file: values nested too deeply") from None
 
 
 def load_result_records(path: str | os.PathLike, dataset: CocoDataset) -> list[dict]:

@@ -157,6 +157,8 @@ def load_split(path: str | os.PathLike, dataset_image_ids: Sequence[int] | None 
         raise SplitError(f"{path}: split file not found") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise SplitError(f"{path}: not a JSON split manifest ({error})") from error
+    except RecursionError:
+        raise SplitError(f"{path}: not a JSON split manifest (values nested too deeply)") from None
     if not isinstance(record, dict) or record.get("format") != SPLIT_FORMAT:
         raise SplitError(f"{path}: format: expected {SPLIT_FORMAT!r}, got {record.get('format') if isinstance(record, dict) else record!r}")
     ids = record.get("image_ids")

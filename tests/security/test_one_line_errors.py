@@ -210,3 +210,20 @@ def test_a_decisions_export_or_log_nested_thousands_deep_is_named(tmp_path):
     (tmp_path / "decisions.jsonl").write_text('{"a": 1}\n' + deep + "\n")
     with pytest.raises(DecisionError, match=r"decisions\.jsonl:2: values nested too deeply"):
         read_log_records(tmp_path / "decisions.jsonl")
+
+
+def test_results_split_and_ids_files_nested_thousands_deep_are_named(tmp_path, tiny_coco_dict, capsys):
+    """A COCO results file, a split manifest and an --ids file come from elsewhere: nested 100,000 deep, each is a
+    one-line error naming the file."""
+    from amateur_drawings.coco.results import read_results_json
+    from amateur_drawings.dataset_tools.splits import load_split
+
+    (tmp_path / "deep.json").write_text("[" * 100000 + "]" * 100000)
+    for read in (read_results_json, load_split):
+        with pytest.raises(AmateurDrawingsError, match=r"deep\.json: .*nested too deeply"):
+            read(tmp_path / "deep.json")
+    (tmp_path / "ann.json").write_text(json.dumps(tiny_coco_dict()))
+    code = main(["data", "split", str(tmp_path / "ann.json"), "--out", str(tmp_path / "splits"), "--clean-ids",
+                 str(tmp_path / "deep.json")])
+    err = capsys.readouterr().err
+    assert code == 1 and err.startswith("error: ") and "deep.json" in err and "nested too deeply" in err, err
