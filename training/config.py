@@ -114,6 +114,10 @@ class DetectorTaskConfig(StrictModel):
     #: full-size masks to Mask R-CNN's resize), so the input size is set in one place, the model.
     model: DetectorConfig
     flip_prob: float = Field(0.5, ge=0, le=1)
+    #: Train on the images without any figure too (the generator's blank and scenery pages, issue 20): they are
+    #: the only examples that a sheet, a house or a sun is not a figure. Off, such images are left out
+    #: (mmdetection's ``filter_empty_gt``).
+    train_on_empty_images: bool = False
 
 
 class PoseTaskConfig(StrictModel):

@@ -88,8 +88,9 @@ def character_from_photo(
     (:mod:`amateur_drawings.inference.figure`), segment (the image-processing method; the detector's mask with
     ``"maskrcnn"``; the per-image selector :func:`select_mask` with ``"auto"``), estimate the pose on the refined
     box, rig. ``figure``: take the candidate of that rank instead of the rule's choice (0 = the rule's).
-    Raises :class:`ImageLoadError` for a tiny or blank photo, :class:`SegmentationError` / :class:`AnimationError`
-    with the reason when a step fails; each message starts with ``source`` (the photo's path; ``name`` when not
+    Raises :class:`ImageLoadError` for a tiny or blank photo, :class:`SegmentationError` when the detector finds no
+    figure (the whole photo is never taken for one) and, with the reason, when a later step fails,
+    :class:`AnimationError` when rigging fails; each message starts with ``source`` (the photo's path; ``name`` when not
     given). ``timings_s``, when given, receives each step's wall seconds ("detect", "segment", "pose",
     "character")."""
     from amateur_drawings.inference.figure import choose_figure, figure_detector_mask, refine_box, segment_figure
@@ -109,6 +110,12 @@ def character_from_photo(
         raise AnimationError(f"{source}: {error}") from None
     timings["detect"] = time.perf_counter() - start
     logger.debug("photo: %d detections, figure %d, box %s", len(detections), choice.index, choice.box_xywh)
+    if choice.index < 0:
+        # No detection, no figure (amateur_drawings/inference/figure.py): segmenting the whole photo instead took
+        # the sheet, the table or a drawn house for the figure on every blank or scenery page tried.
+        threshold = getattr(detector, "score_threshold", None)
+        raise SegmentationError(f"{source}: the detector found no figure"
+                                + ("" if threshold is None else f" (no detection scored {threshold:g} or more)"))
     start = time.perf_counter()
     region = choice.members_box_xywh
     own_mask = figure_detector_mask(detections, choice, region)

@@ -25,6 +25,13 @@ every path that turns a photo into a character (``animate PHOTO``, ``eval real``
    (``animate PHOTO --figure RANK``; beside a saved character, ``candidates.json`` is a COCO file of them that the
    editor opens).
 
+   **No detection, no figure**: the page is never taken for the figure. With nothing detected (a blank page, a
+   page of scenery only: the generator's hard negatives, ``synth.page.blank_page_prob`` / ``scenery_page_prob``,
+   which the default models are trained on) the photo path stops with "the detector found no figure"; it used to
+   segment the whole photo, which on 16 of 16 such generator pages (seed 1) made a "figure" of the sheet, the table
+   or a drawn house. A drawn object is kept from the figure by the detector, trained on those pages, and by the
+   ranking above (the figure score), never by a rule about what objects look like.
+
 2. :func:`segment_figure` and :func:`refine_box`: the box the pose model and the character's crop use is the
    **figure mask's** box, not the detector's. The mask is segmented inside the search box, keeping the region the
    chosen detection's mask meets most (one connected region). The search box is not grown in advance (a grown crop

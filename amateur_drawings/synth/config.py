@@ -219,6 +219,30 @@ class PageConfig(StrictModel):
     #: Other drawn things as large as the figure beside it (a ball, a house, a tree, an animal, a scribble, a
     #: name in big letters), often in other colours (issue 20); 1-3 of them, 0.5-1.1 times the figure's height.
     objects_prob: float = _probability(0.4)
+    #: Hard negatives (issue 20: the page must never be taken for the figure): pages with no figure at all, either
+    #: blank (the paper alone, with its rules, eraser marks and smudges) or of scenery only (a scene and 1-3 drawn
+    #: objects as large as a figure would be, anywhere on the sheet). Decided by a random stream of their own
+    #: (``[seed, index, 2]``), so turning them on replaces some pages and leaves every other page as it was. Off by
+    #: default (the generator's other users expect a figure on every page); ``models build`` turns them on
+    #: (``configs/models_build/default.yaml``).
+    blank_page_prob: float = _probability(0.0)
+    scenery_page_prob: float = _probability(0.0)
+
+    @model_validator(mode="after")
+    def _negatives_fit(self) -> "PageConfig":
+        if self.blank_page_prob + self.scenery_page_prob > 1.0:
+            raise ValueError(f"blank_page_prob + scenery_page_prob must be at most 1, got "
+                             f"{self.blank_page_prob} + {self.scenery_page_prob}")
+        return self
+
+    def negative_kind(self, rng: np.random.Generator) -> str | None:
+        """``"blank"``, ``"scenery"`` or None (a page with figures), drawn from ``rng`` only when negatives are on."""
+        if self.blank_page_prob + self.scenery_page_prob <= 0.0:
+            return None
+        draw = rng.random()
+        if draw < self.blank_page_prob:
+            return "blank"
+        return "scenery" if draw < self.blank_page_prob + self.scenery_page_prob else None
 
 
 class PhotoConfig(StrictModel):

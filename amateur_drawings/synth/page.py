@@ -309,14 +309,18 @@ def _plan_fitted(rng, config: SynthConfig, schema: str, style: str, area: np.nda
     return plan
 
 
-def render_page(rng: np.random.Generator, config: SynthConfig, page_width: int, page_height: int) -> PageRender:
-    """Draw a whole page; figures first so that the scene can keep clear of them."""
+def render_page(rng: np.random.Generator, config: SynthConfig, page_width: int, page_height: int,
+                negative: str | None = None) -> PageRender:
+    """Draw a whole page; figures first so that the scene can keep clear of them. ``negative`` (``"blank"`` or
+    ``"scenery"``, :meth:`PageConfig.negative_kind`) draws a page without any figure instead."""
     shape = (page_height, page_width)
     unit = max(page_width, page_height) / 512.0
     page_cfg, figure_cfg = config.page, config.figure
     paper = page_cfg.paper_weights.sample(rng)
     rgb, grain = paper_texture(rng, paper, shape, unit)
     canvas = InkCanvas(shape, unit)
+    if negative is not None:
+        return _render_negative(rng, config, canvas, rgb, grain, paper, negative)
 
     num_figures = 2 if rng.random() < figure_cfg.second_figure_prob else 1
     margin = 0.03 * min(shape)
@@ -363,8 +367,43 @@ def render_page(rng: np.random.Generator, config: SynthConfig, page_width: int, 
     if eraser or smudge:
         _erasing_and_smudges(rng, rgb, boxes, unit, eraser, smudge, grain)
     attributes = {"paper": paper, "scene": scene, "eraser_marks": eraser, "smudges": smudge,
-                  "faint_strokes": strength < 1.0}
+                  "faint_strokes": strength < 1.0, "page_kind": "figure"}
     return PageRender(rgb=rgb, figures=figures, attributes=attributes, unit=unit)
+
+
+def _render_negative(rng: np.random.Generator, config: SynthConfig, canvas: InkCanvas, rgb: np.ndarray,
+                     grain: np.ndarray, paper: str, kind: str) -> PageRender:
+    """A hard negative: a page without a figure. ``"blank"``: the paper alone (its rules, eraser marks, smudges).
+    ``"scenery"``: a scene (ground, sun, clouds, house, tree, words: every element at its usual probability) and,
+    on 3 pages in 4, 1-3 drawn objects as large as a figure would be (:func:`_draw_objects`), anywhere on the
+    sheet, the middle included: nothing on it may be taken for the figure."""
+    shape = rgb.shape[:2]
+    height, width = shape
+    page_cfg, figure_cfg = config.page, config.figure
+    medium = config.strokes.medium_weights.sample(rng)
+    fraction = figure_cfg.small_height_fraction if rng.random() < figure_cfg.small_figure_prob \
+        else figure_cfg.large_height_fraction
+    figure_height = rng.uniform(*fraction) * height
+    # Where a figure would have stood: the marks of erasing and smudging gather there.
+    centre = np.array([rng.uniform(0.35, 0.65) * width, rng.uniform(0.4, 0.6) * height])
+    half = np.array([0.3 * figure_height, 0.5 * figure_height])
+    stand_in = np.concatenate([centre - half, centre + half]).clip(0, [width, height, width, height])
+    scene: list[str] = []
+    if kind == "scenery":
+        scene = _draw_scene(canvas, rng, config, shape, [], medium, paper)
+        if rng.random() < 0.75 or not scene:
+            scene += _draw_objects(canvas, rng, config, shape, [], figure_height, medium)
+    strength = 1.0
+    if medium in ("pencil", "pen") and rng.random() < config.strokes.faint_prob:
+        strength = float(rng.uniform(*config.strokes.faint_strength))
+    rgb = canvas.composite(rgb, grain, strength)
+    eraser = rng.random() < page_cfg.eraser_marks_prob
+    smudge = rng.random() < page_cfg.smudge_prob
+    if eraser or smudge:
+        _erasing_and_smudges(rng, rgb, [stand_in], canvas.unit, eraser, smudge, grain)
+    attributes = {"paper": paper, "scene": scene, "eraser_marks": eraser, "smudges": smudge,
+                  "faint_strokes": strength < 1.0, "page_kind": kind, "medium": medium}
+    return PageRender(rgb=rgb, figures=[], attributes=attributes, unit=canvas.unit)
 
 
 def _draw_scene(canvas: InkCanvas, rng: np.random.Generator, config: SynthConfig, shape: tuple[int, int],
@@ -376,8 +415,11 @@ def _draw_scene(canvas: InkCanvas, rng: np.random.Generator, config: SynthConfig
     pad = 0.03 * min(shape)
     reserved = [box + [-pad, -pad, pad, pad] for box in figure_boxes]
     drawn: list[str] = []
-    feet_y = max(box[3] for box in figure_boxes)
-    touches = rng.random() < page_cfg.scene_touches_figure_prob
+    if figure_boxes:
+        feet_y = max(box[3] for box in figure_boxes)
+        touches = rng.random() < page_cfg.scene_touches_figure_prob
+    else:  # a page of scenery only: the ground line where feet would stand
+        feet_y, touches = rng.uniform(0.7, 0.9) * height, False
     ground_y = feet_y - rng.uniform(0.0, 0.02) * height if touches else \
         min(height - pad, feet_y + rng.uniform(0.02, 0.08) * height)
     if rng.random() < page_cfg.grass_prob:

@@ -69,14 +69,19 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
     out_size = output_size(rng, photo_cfg, portrait_photo)
     framing = photo_cfg.framing_weights.sample(rng)
     page_size = _page_size(rng, out_size, framing, landscape)
-    page = render_page(rng, config, *page_size)
+    # Hard negatives come from a stream of their own, so turning them on leaves every other page as it was.
+    negative = config.page.negative_kind(np.random.default_rng([seed, index, 2]))
+    page = render_page(rng, config, *page_size, negative=negative)
 
     boxes = []
     for figure in page.figures:
         x, y, w, h = cv2.boundingRect(figure.footprint)
         boxes.append([x, y, x + w, y + h])
-    boxes = np.array(boxes, dtype=np.float64)
-    union = np.concatenate([boxes[:, :2].min(0), boxes[:, 2:].max(0)])
+    if boxes:
+        boxes = np.array(boxes, dtype=np.float64)
+        union = np.concatenate([boxes[:, :2].min(0), boxes[:, 2:].max(0)])
+    else:  # a page without a figure: the camera frames its middle as it would a figure there
+        union = np.array([0.25, 0.25, 0.75, 0.75]) * np.tile(page_size, 2)
     homography, camera = choose_homography(rng, photo_cfg, page_size, out_size, framing, union)
     image, photo = photograph(rng, photo_cfg, page.rgb, homography, out_size,
                               table_kind="white" if framing == "card_on_desk" else None)
@@ -99,10 +104,12 @@ def generate_sample(index: int, seed: int, config: SynthConfig = SynthConfig()) 
     for drawn in page.figures:
         figures.append(_ground_truth(drawn, homography, out_size, page.unit, scale))
     failure_modes = {name: any(f.attributes["failure_modes"][name] for f in figures)
-                     for name in figures[0].attributes["failure_modes"]}
-    first = figures[0].attributes
+                     for name in (figures[0].attributes["failure_modes"] if figures else ())}
+    first = figures[0].attributes if figures else \
+        {"schema": "none", "style": "none", "medium": page.attributes["medium"]}
     attributes = {
         "schema": first["schema"], "style": first["style"], "medium": first["medium"],
+        "page_kind": page.attributes["page_kind"],
         "paper": page.attributes["paper"], "scene": page.attributes["scene"], "table": photo["table"],
         "framing": framing_name, "rotation_deg": rotation_deg, "jpeg_quality": quality,
         "nuisances": nuisances, "failure_modes": failure_modes, "num_figures": len(figures),

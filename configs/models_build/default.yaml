@@ -20,9 +20,14 @@ data:
   synth:
     photo:
       image_long_side_px: 384
+    # Hard negatives (issue 20): 4% blank pages, 8% pages of scenery only; the detector trains on them
+    # (task.train_on_empty_images), so the page and a drawn house are not taken for the figure.
+    page:
+      blank_page_prob: 0.04
+      scenery_page_prob: 0.08
 detector:
   config: configs/train/maskrcnn_r18w16_sweep_cpu.yaml
-  overrides: ["task.model.min_size=224", "task.model.max_size=288",
+  overrides: ["task.model.min_size=224", "task.model.max_size=288", "task.train_on_empty_images=true",
               "schedule.max_iterations=1800", "schedule.warmup_iterations=100", "schedule.step_iterations=[1500]",
               "evaluation.interval_iterations=300", "checkpoint.interval_iterations=100", "early_stopping.patience=3",
               "data.val_batch_size=4"]

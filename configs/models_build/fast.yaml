@@ -9,7 +9,7 @@ data:
   val_images: 40
 detector:
   config: configs/train/maskrcnn_r18w16_sweep_cpu.yaml
-  overrides: ["task.model.min_size=224", "task.model.max_size=288",
+  overrides: ["task.model.min_size=224", "task.model.max_size=288", "task.train_on_empty_images=true",
               "schedule.max_iterations=800", "schedule.warmup_iterations=60", "schedule.step_iterations=[650]",
               "evaluation.interval_iterations=200", "checkpoint.interval_iterations=50", "early_stopping.patience=3",
               "data.val_batch_size=4"]

@@ -81,3 +81,40 @@ def test_several_figures_and_stick_figures_are_in_the_default_mix():
     assert config.figure.second_figure_prob >= 0.2 and config.figure.style_weights.stick >= 0.15
     counts = [len(generate_sample(index, 1, _config()).figures) for index in range(20)]
     assert 2 in counts
+
+
+def test_hard_negatives_are_pages_without_a_figure_and_leave_every_other_page_as_it_was(tmp_path):
+    """Blank pages and pages of scenery only (issue 20, part 2): no annotation, ink on scenery pages, nothing on
+    blank ones but the paper's own marks; turning them on changes no page that keeps its figure; models build's
+    recipe turns them on and trains the detector on them."""
+    import json
+
+    from amateur_drawings.config import load_config
+    from amateur_drawings.synth import write_dataset
+    from training.models_build import DEFAULT_CONFIG, ModelsBuildConfig
+
+    negatives = _config(page={"blank_page_prob": 0.3, "scenery_page_prob": 0.4})
+    plain = _config()
+    kinds = {}
+    for index in range(10):
+        sample, same = generate_sample(index, 2, negatives), generate_sample(index, 2, plain)
+        kind = kinds.setdefault(sample.attributes["page_kind"], [])
+        kind.append(index)
+        if sample.attributes["page_kind"] == "figure":
+            np.testing.assert_array_equal(sample.image, same.image)
+            assert len(sample.figures) == len(same.figures) >= 1
+            continue
+        assert sample.figures == () and sample.attributes["num_figures"] == 0
+        scene = sample.attributes["scene"]
+        assert (scene == []) == (sample.attributes["page_kind"] == "blank")
+    assert set(kinds) == {"figure", "blank", "scenery"}, kinds
+    annotations = write_dataset(tmp_path / "data", 10, seed=2, config=negatives, progress=False)
+    coco = json.loads(annotations.read_text())
+    annotated = {record["image_id"] for record in coco["annotations"]}
+    kind_of = {image["id"]: image["attributes"]["page_kind"] for image in coco["images"]}
+    assert {kind_of[i] for i in annotated} == {"figure"} and len(coco["images"]) == 10
+    assert sum(kind != "figure" for kind in kind_of.values()) == len(kinds["blank"]) + len(kinds["scenery"])
+    recipe = load_config(DEFAULT_CONFIG, ModelsBuildConfig).model
+    page = recipe.data.synth_config().page
+    assert page.blank_page_prob > 0 and page.scenery_page_prob > 0
+    assert "task.train_on_empty_images=true" in recipe.detector.overrides

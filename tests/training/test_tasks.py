@@ -143,3 +143,28 @@ def test_detector_training_through_the_cli(data_overrides, tmp_path):
     from training.models import load_model_from_checkpoint
 
     assert load_model_from_checkpoint(work_dir / "best.pth")[0] == "detector"
+
+
+def test_images_without_a_figure_train_the_detector_as_negatives(data_overrides, synthetic_data, tmp_path):
+    """``task.train_on_empty_images`` (models build's recipe) keeps the generator's blank and scenery pages: the
+    detector sees a page without a figure and its losses stay finite (torchvision's negative samples)."""
+    coco = json.loads(Path(synthetic_data["annotations"]).read_text())
+    first, second = json.loads((synthetic_data["splits_dir"] / "train_2.json").read_text())["image_ids"]
+    coco["annotations"] = [a for a in coco["annotations"] if a["image_id"] != first]
+    one_empty = tmp_path / "one_empty.json"
+    one_empty.write_text(json.dumps(coco))
+    overrides = [*data_overrides, f"data.annotations={one_empty}", "task.train_on_empty_images=true",
+                 "task.model.min_size=64", "task.model.max_size=96"]
+    task = DetectionTask(_config(DETECTOR, overrides))
+    assert task.train_ids == (first, second)
+    dataset = task.train_dataset()
+    empty = dataset[task.train_ids.index(first)]
+    assert empty[1]["boxes"].shape == (0, 4) and empty[1]["masks"].shape[0] == 0
+    torch.manual_seed(0)
+    model = task.build_model().train()
+    for batch in ([empty], [empty, dataset[task.train_ids.index(second)]]):
+        losses = task.loss(model, task.collate(batch), torch.device("cpu"))
+        assert all(torch.isfinite(value) for value in losses.values())
+    # Only the classifier and the RPN's objectness learn from a page without a figure: no box or mask loss there.
+    losses = task.loss(model, task.collate([empty]), torch.device("cpu"))
+    assert float(losses["loss_mask"].detach()) == 0.0 and float(losses["loss_classifier"].detach()) > 0.0

@@ -1,6 +1,7 @@
 """The detector task (paper, "Figure Detection"): Mask R-CNN losses on the training split, bbox and segm mAP on val.
 
-Images without annotations are left out of training, as mmdetection's ``filter_empty_gt`` does. Validation runs
+Images without annotations are left out of training, as mmdetection's ``filter_empty_gt`` does, unless
+``task.train_on_empty_images`` keeps them as negatives (the generator's blank and scenery pages). Validation runs
 the model through :class:`amateur_drawings.inference.DetectorPredictor` (the predictor ``eval success`` and
 ``animate`` use: a photo above 1,000 px is detected on a resized copy), so the predictions are in the coordinates
 of the ground truth; masks at the model's mask threshold, RLE-encoded for ``COCOeval``.
@@ -34,8 +35,13 @@ class DetectionTask:
         self.config = config
         self.section = config.task
         self.data = load_task_data(config.data)
-        self.train_ids = annotated_image_ids(self.data.train, self.data.train_ids, "detector training split")
-        if not self.train_ids:
+        if self.section.train_on_empty_images:
+            self.train_ids = tuple(self.data.train_ids)
+            annotated = [i for i in self.train_ids if len(self.data.train.annotation_rows(i))]
+        else:
+            self.train_ids = annotated = annotated_image_ids(self.data.train, self.data.train_ids,
+                                                             "detector training split")
+        if not annotated:
             raise TrainingError(f"{config.data.annotations}: no training image has an annotation")
         self._ground_truth = None
 

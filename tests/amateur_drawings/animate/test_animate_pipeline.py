@@ -101,26 +101,32 @@ def test_a_figure_found_in_two_halves_gets_its_mask_box_and_the_rig_follows_the_
     assert (crop_mask & mask).sum() / (crop_mask | mask).sum() > 0.99
 
 
-def test_no_detection_uses_the_whole_image_and_a_blank_photo_fails_clearly(photo, tmp_path):
-    image, mask, keypoints, _ = photo
+def test_no_detection_is_no_figure_the_page_is_never_taken_for_one(photo, tmp_path):
+    """Nothing detected: the photo path stops; it used to segment the whole photo and rig the sheet, the table or a
+    drawn house. Checked on the generator's hard negatives (blank pages, pages of scenery only) of a seed no model
+    build trains on (seed 1)."""
+    from amateur_drawings.synth import SynthConfig, generate_sample
+
+    image, _, keypoints, _ = photo
     detector = load_detector(detector_model(tmp_path / "none.onnx", np.zeros((0, 4)), np.zeros(0), np.zeros((0, *PHOTO_HW))))
-    whole = [0, 0, PHOTO_HW[1], PHOTO_HW[0]]
-    pose = load_pose(pose_model(tmp_path / "pose.onnx", keypoints, whole))
-    result = character_from_photo(image, detector, pose)
-    # Nothing detected: the whole photo is segmented, and the pose model gets the mask's box.
-    np.testing.assert_allclose(result.detected_box_xywh, whole)
-    assert result.box_source == "mask" and result.candidates == ()
-    segmented = np.zeros(PHOTO_HW, bool)
-    x, y = np.floor(result.bbox_xywh[:2]).astype(int)
-    segmented[y:y + result.character.height, x:x + result.character.width] = result.character.mask
-    np.testing.assert_allclose(result.bbox_xywh, figure_box(segmented) - [0, 0, x, y], atol=1)
-    pose = load_pose(pose_model(tmp_path / "pose_refined.onnx", keypoints, result.bbox_xywh))
-    assert np.abs(character_from_photo(image, detector, pose).keypoints[:, :2] - keypoints).max() < 12.0
+    pose = load_pose(pose_model(tmp_path / "pose.onnx", keypoints, [0, 0, PHOTO_HW[1], PHOTO_HW[0]]))
+    for segmentation in ("image", "maskrcnn", "auto"):
+        with pytest.raises(SegmentationError, match=r"^photo\.png: the detector found no figure \(no detection "
+                                                    r"scored 0\.5 or more\)$"):
+            character_from_photo(image, detector, pose, segmentation=segmentation, source="photo.png")
+    config = SynthConfig.model_validate({"page": {"blank_page_prob": 0.5, "scenery_page_prob": 0.5},
+                                         "photo": {"image_long_side_px": 256}})
+    kinds = set()
+    for index in range(4):
+        sample = generate_sample(index, 1, config)
+        kinds.add(sample.attributes["page_kind"])
+        assert sample.figures == ()
+        with pytest.raises(SegmentationError, match="found no figure"):
+            character_from_photo(sample.image, detector, pose, source=f"negative{index}.png")
+    assert kinds == {"blank", "scenery"}
     blank = np.full_like(image, 255)
     with pytest.raises(ImageLoadError, match=r"^blank\.png: photo is blank"):
         character_from_photo(blank, detector, pose, source="blank.png")
-    with pytest.raises(SegmentationError, match=r"^photo\.png: maskrcnn segmentation: the detector found no figure"):
-        character_from_photo(image, detector, pose, segmentation="maskrcnn", source="photo.png")
 
 
 def test_wrong_model_role_is_refused(photo, tmp_path):
