@@ -27,7 +27,7 @@ import numpy as np
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.native import native
 from amateur_drawings.animate.output.ffmpeg import feed_writer, ffmpeg_sink, start_writer
-from amateur_drawings.animate.output.gif_palette import DEFAULT_COLOURS, GifPalette, gif_palette
+from amateur_drawings.animate.output.gif_palette import GifPalette, gif_palette
 from amateur_drawings.animate.output.sink import FrameSink
 from amateur_drawings.util.fileio import atomic_path
 
@@ -55,36 +55,56 @@ def gif_image(box: tuple[int, int, int, int], data: bytes, delay_cs: int) -> byt
                                                                                                 0) + data
 
 
-def _encoder(path: str | os.PathLike, size_wh: tuple[int, int], lookup: np.ndarray, delay_cs: int):
+def _encoder(path: str | os.PathLike, size_wh: tuple[int, int], palette, delay_cs: int):
     width, height = size_wh
 
-    def encode(numbered: tuple[int, np.ndarray]) -> bytes:
+    def encode(numbered: tuple[int, np.ndarray]) -> tuple[tuple[int, int, int, int], bytes]:
         number, frame = numbered
         if frame.shape != (height, width, 4) or frame.dtype != np.uint8:
             raise AnimationError(f"{path}: frame {number} is {frame.shape[1]}x{frame.shape[0]}"
                                  f"{'' if frame.ndim == 3 and frame.shape[2] == 4 else ' (not RGBA)'}, the clip "
                                  f"{width}x{height}")
-        x, y, w, h, data = native.gif_frame(np.ascontiguousarray(frame), width, height, lookup)
-        return gif_image((x, y, w, h), data, delay_cs)
+        x, y, w, h, data = native.gif_frame(np.ascontiguousarray(frame), width, height, palette.lookup, palette.near)
+        return (x, y, w, h), data
 
     return encode
 
 
-def _write_file(out, size_wh: tuple[int, int], palette, images: Iterable[bytes]) -> None:
-    """A whole GIF into the open binary file ``out``: header, the encoded frames, trailer."""
+#: Most centiseconds one GIF frame is shown for (the delay field is 16 bits).
+GIF_MAX_DELAY_CS = 65535
+
+
+def merged_images(encoded: Iterable[tuple[tuple[int, int, int, int], bytes]], delay_cs: int) -> Iterable[bytes]:
+    """The GIF images of encoded frames (``(box, LZW data)``), a frame identical to the one before it (the same
+    box and data: the same palette indices) merged into it as a longer delay: a clip resampled above its capture
+    rate repeats poses (a 30 frames/s capture at the GIF's 33.3 repeats every tenth), and a repeat is only time."""
+    held, delay = None, 0
+    for image in encoded:
+        if held is not None and image == held and delay + delay_cs <= GIF_MAX_DELAY_CS:
+            delay += delay_cs
+            continue
+        if held is not None:
+            yield gif_image(held[0], held[1], delay)
+        held, delay = image, delay_cs
+    if held is not None:
+        yield gif_image(held[0], held[1], delay)
+
+
+def _write_file(out, size_wh: tuple[int, int], palette, encoded, delay_cs: int) -> None:
+    """A whole GIF into the open binary file ``out``: header, the encoded frames (repeats merged), trailer."""
     out.write(gif_header(size_wh, palette.colours))
-    out.writelines(images)
+    out.writelines(merged_images(encoded, delay_cs))
     out.write(b";")
 
 
 def gif_consumer(path: str | os.PathLike, tmp: Path, size_wh: tuple[int, int], delay_cs: int, palette):
     """A :class:`~amateur_drawings.animate.output.sink.FrameSink` consumer: ``consume(frames)`` writes ``tmp`` as the
     GIF of the frames, each encoded as it arrives."""
-    encode = _encoder(path, size_wh, palette.lookup, delay_cs)
+    encode = _encoder(path, size_wh, palette, delay_cs)
 
     def consume(frames: Iterable[np.ndarray]) -> None:
         with open(tmp, "wb") as out:
-            _write_file(out, size_wh, palette, map(encode, enumerate(frames)))
+            _write_file(out, size_wh, palette, map(encode, enumerate(frames)), delay_cs)
 
     return consume
 
@@ -108,13 +128,13 @@ def write_native_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], dela
     if native is None:
         raise AnimationError(f"{path}: the animation's C extension is not built (see native.py)")
     height, width = frames[0].shape[:2]
-    encode = _encoder(path, (width, height), palette.lookup, delay_cs)
+    encode = _encoder(path, (width, height), palette, delay_cs)
     with atomic_path(path, suffix=".gif") as tmp, open(tmp, "wb") as out:
         if threads > 1:
             with ThreadPoolExecutor(threads) as pool:
-                _write_file(out, (width, height), palette, pool.map(encode, enumerate(frames)))
+                _write_file(out, (width, height), palette, pool.map(encode, enumerate(frames)), delay_cs)
         else:
-            _write_file(out, (width, height), palette, map(encode, enumerate(frames)))
+            _write_file(out, (width, height), palette, map(encode, enumerate(frames)), delay_cs)
     return Path(path)
 
 
@@ -124,14 +144,14 @@ def gif_fps(requested_fps: float) -> float:
     return 100.0 / delay_cs
 
 
-def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float, colours: int = DEFAULT_COLOURS,
+def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float, colours: int | None = None,
               palette: GifPalette | None = None, parts: int | None = None) -> Path:
     """Write RGBA frames as a looping GIF with a transparent background (alpha < 128 is transparent).
 
     ``fps`` must be one :func:`gif_fps` returns; resample the motion to it first, so the clip plays at its speed.
-    ``colours`` (at most 255; one index is transparency) sets the shared palette (:func:`gif_palette`, computed
-    once from a few frames, or ``palette`` when given): :data:`DEFAULT_COLOURS` keeps a drawing's ink and paper
-    and lets LZW compress paper grain, several times smaller than 255 colours. Each frame is quantised by one table lookup and
+    ``colours`` (at most 255; one index is transparency; None: chosen for the clip, :func:`~amateur_drawings.
+    animate.output.gif_palette.clip_colours`) sets the shared palette (:func:`gif_palette`, computed once from a few
+    frames, or ``palette`` when given, with its lossy LZW tolerance). Each frame is quantised by one table lookup and
     LZW-encoded by the C extension on ``parts`` threads (:func:`write_native_gif`), or,
     without it, by the ffmpeg that ``imageio-ffmpeg`` ships (``pal8`` frames in, GIF out: the indices are kept
     exactly, and ffmpeg crops each frame to its figure), a long clip cut into ``parts`` consecutive runs of frames
@@ -139,7 +159,7 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float,
     ``parts`` defaults to 2 where a second core is idle and each part has at least :data:`GIF_FRAMES_PER_PART`
     frames, else 1.
     """
-    if not 2 <= colours <= 255:
+    if colours is not None and not 2 <= colours <= 255:
         raise AnimationError(f"{path}: a GIF palette has 2 to 255 colours besides transparency, got {colours}")
     if len(frames) == 0:
         raise AnimationError(f"{path}: no frames to write")

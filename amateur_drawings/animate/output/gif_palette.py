@@ -17,10 +17,13 @@ class GifPalette:
 
     ``colours``: ``(n, 3)`` uint8, indices 0..n-1; index 255 is transparency. ``lookup``: ``(65536,)`` uint8
     palette index per 16-bit key ``opaque << 15 | r5 << 10 | g5 << 5 | b5`` (the nearest colour to each 5-5-5 RGB
-    cell's centre; 255 for every key whose alpha is under 128)."""
+    cell's centre; 255 for every key whose alpha is under 128). ``near``: the lossy LZW's table
+    (:func:`near_table`, for ``tolerance``), or None: exact."""
 
     colours: np.ndarray
     lookup: np.ndarray
+    near: np.ndarray | None = None
+    tolerance: float = 0.0
 
     @property
     def ffmpeg_palette(self) -> bytes:
@@ -48,14 +51,41 @@ class GifPalette:
         return out
 
 
-#: Colours of a clip's palette by default: with the k-means steps, 32 colours quantise the shipped drawings about as
-#: closely as 64 median-cut colours did, in a GIF 11-21% smaller (``bench/bench_gif_size.py``).
+#: Colours of a clip's palette when it is not chosen for the clip (:func:`clip_colours`): with the k-means steps, 32
+#: colours quantise the shipped drawings about as closely as 64 median-cut colours did.
 DEFAULT_COLOURS = 32
+#: The palette sizes :func:`clip_colours` tries, and the quantisation error (mean squared, per opaque pixel) a
+#: doubling of the colours must remove per extra bit per opaque pixel of LZW data to be taken.
+COLOUR_LADDER = (16, 32, 64)
+MSE_PER_BIT = 60.0
 
 #: Per channel (R, G, B, A) of an 8-bit value, its lane of the 16-bit GIF key (see :class:`GifPalette`).
 _KEY_LUT = np.stack([(np.arange(256, dtype=np.uint16) >> 3) << 10, (np.arange(256, dtype=np.uint16) >> 3) << 5,
                      np.arange(256, dtype=np.uint16) >> 3,
                      (np.arange(256) >= 128).astype(np.uint16) << 15], axis=-1)[None]
+
+
+#: Lossy LZW by default: a string may take a pixel whose own palette colour is within this RGB distance of the
+#: colour the string gives it (``bench/bench_gif_size.py`` measured the size against PSNR and SSIM).
+DEFAULT_TOLERANCE = 7.0
+#: Candidates per index in :func:`near_table` (``_native_gif.c``'s NEAR_CANDIDATES).
+NEAR_CANDIDATES = 8
+
+
+def near_table(colours: np.ndarray, tolerance: float) -> np.ndarray | None:
+    """The lossy LZW's table (``_native.gif_frame``'s ``near``): ``(256, NEAR_CANDIDATES)`` uint8, row ``i`` the
+    other palette indices whose colours lie within ``tolerance`` (Euclidean RGB) of colour ``i``, nearest first,
+    255 after the last; None when ``tolerance`` is 0 (exact)."""
+    if tolerance <= 0:
+        return None
+    table = np.full((256, NEAR_CANDIDATES), 255, np.uint8)
+    rgb = colours.astype(np.float64)
+    distance = np.sqrt(((rgb[:, None] - rgb[None]) ** 2).sum(axis=-1))
+    for index in range(len(rgb)):
+        order = np.argsort(distance[index], kind="stable")
+        picked = [j for j in order if j != index and distance[index, j] <= tolerance][:NEAR_CANDIDATES]
+        table[index, :len(picked)] = picked
+    return table
 
 
 def gif_palette_samples(frames: int, samples: int = 8) -> list[int]:
@@ -64,31 +94,80 @@ def gif_palette_samples(frames: int, samples: int = 8) -> list[int]:
     return [int(i) for i in np.linspace(0, frames - 1, min(samples, frames)).astype(int)]
 
 
-def gif_palette(frames: Sequence[np.ndarray], colours: int = DEFAULT_COLOURS, samples: int = 8,
-                max_pixels: int = 1 << 16, refine_steps: int = 6) -> GifPalette:
+def clip_colours(frames: Sequence[np.ndarray], opaque: np.ndarray, tolerance: float = DEFAULT_TOLERANCE,
+                 max_pixels: int = 1 << 14) -> int:
+    """How many colours a clip's palette gets (``frames``: the palette's sample frames, ``opaque``: their opaque
+    pixels): starting from the first size of :data:`COLOUR_LADDER`, the colours are doubled while the doubling buys
+    at least :data:`MSE_PER_BIT` of quantisation error (mean squared, per opaque pixel) per extra bit per opaque
+    pixel of the sample frames' LZW data (encoded as the GIF will be, lossy included). A rate-distortion rule: a
+    drawing in a few inks on grainy paper (char1) stays at 16, since more colours go on the grain, which costs
+    LZW far more than it removes; a crayon drawing (char3) goes to 64 (``bench/bench_gif_size.py``)."""
+    from amateur_drawings.animate.native import native
+
+    if native is None or len(opaque) < 2:
+        return DEFAULT_COLOURS
+    fewer = opaque[:: max(1, -(-len(opaque) // max_pixels))]
+    pixels = fewer.astype(np.float32)
+
+    def cost(count: int) -> tuple[float, float]:
+        palette = _refined(_median_cut(fewer, count), pixels, 2)
+        lookup = _lookup(palette)
+        near = near_table(palette, tolerance)
+        bits = sum(len(native.gif_frame(np.ascontiguousarray(f), f.shape[1], f.shape[0], lookup, near)[4])
+                   for f in frames) * 8.0
+        error = pixels - palette.astype(np.float32)[_nearest(palette.astype(np.float32), pixels)]
+        return bits / len(opaque), float((error ** 2).sum(axis=1).mean())
+
+    chosen, (bits, error) = COLOUR_LADDER[0], cost(COLOUR_LADDER[0])
+    for count in COLOUR_LADDER[1:]:
+        more_bits, less_error = cost(count)
+        if more_bits <= bits or (error - less_error) / (more_bits - bits) < MSE_PER_BIT:
+            break
+        chosen, bits, error = count, more_bits, less_error
+    return chosen
+
+
+def _median_cut(pixels: np.ndarray, colours: int) -> np.ndarray:
+    """Pillow's median cut of ``(N, 3)`` uint8 pixels into at most ``colours`` colours (``(n, 3)`` uint8)."""
+    strip = Image.fromarray(np.ascontiguousarray(pixels[None, :, :]))
+    quantized = strip.quantize(colors=colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    return np.array(quantized.getpalette()[: colours * 3], dtype=np.uint8).reshape(-1, 3)
+
+
+def gif_palette(frames: Sequence[np.ndarray], colours: int | None = None, samples: int = 8,
+                max_pixels: int = 1 << 16, refine_steps: int = 6, tolerance: float = DEFAULT_TOLERANCE) -> GifPalette:
     """One palette for the whole clip (a character's colours do not change): median cut of the opaque pixels of
     ``samples`` frames spread over the clip (every k-th pixel, at most ``max_pixels``), refined by up to
     ``refine_steps`` k-means (Lloyd) steps on a quarter of them, and each 5-5-5 RGB cell's nearest palette colour.
 
     Median cut alone splits boxes by population, so the paper's grain gets many near-white colours and a
     drawing's few saturated ones too few; the k-means steps move the colours to the means of the pixels they
-    take, which lowers the quantisation error at the same number of colours (``bench/bench_gif_size.py``)."""
+    take, which lowers the quantisation error at the same number of colours (``bench/bench_gif_size.py``).
+    ``colours``: at most 255; None: :func:`clip_colours` of those pixels. ``tolerance``: the lossy LZW's
+    (:func:`near_table`; 0: exact)."""
     picked = [frames[i] for i in gif_palette_samples(len(frames), samples)]
     opaque = np.concatenate([f[..., :3][f[..., 3] >= 128] for f in picked])
     if len(opaque) == 0:
         opaque = np.zeros((1, 3), np.uint8)
+    colours = clip_colours(picked, opaque, tolerance) if colours is None else colours
     opaque = opaque[:: max(1, -(-len(opaque) // max_pixels))]
-    strip = Image.fromarray(np.ascontiguousarray(opaque[None, :, :]))
-    quantized = strip.quantize(colors=colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-    palette = np.array(quantized.getpalette()[: colours * 3], dtype=np.uint8).reshape(-1, 3)
+    palette = _median_cut(opaque, colours)
     # Lloyd steps on a quarter of those pixels at most: as close a palette, in a quarter of the time.
     fewer = opaque[:: max(1, -(-len(opaque) // (max_pixels // 4)))]
     palette = _refined(palette, fewer.astype(np.float32), refine_steps)
-    cells = (np.stack(np.meshgrid(np.arange(32), np.arange(32), np.arange(32), indexing="ij"), -1).reshape(-1, 3)
-             * 8 + 4).astype(np.float32)
+    return GifPalette(colours=palette, lookup=_lookup(palette), near=near_table(palette, tolerance), tolerance=float(tolerance))
+
+
+#: The centre of each 5-5-5 RGB cell, in key order (r5 << 10 | g5 << 5 | b5).
+_CELLS = (np.stack(np.meshgrid(np.arange(32), np.arange(32), np.arange(32), indexing="ij"), -1).reshape(-1, 3)
+          * 8 + 4).astype(np.float32)
+
+
+def _lookup(palette: np.ndarray) -> np.ndarray:
+    """:attr:`GifPalette.lookup` of ``palette``: each 5-5-5 cell's nearest colour, 255 for the transparent keys."""
     lookup = np.full(1 << 16, 255, dtype=np.uint8)
-    lookup[1 << 15:] = _nearest(palette.astype(np.float32), cells)
-    return GifPalette(colours=palette, lookup=lookup)
+    lookup[1 << 15:] = _nearest(palette.astype(np.float32), _CELLS)
+    return lookup
 
 
 def _nearest(palette: np.ndarray, points: np.ndarray) -> np.ndarray:

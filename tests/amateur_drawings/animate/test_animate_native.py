@@ -151,7 +151,7 @@ def test_c_gif_decodes_to_the_quantised_frames_in_pillow_and_ffmpeg(tmp_path):
     import imageio_ffmpeg
 
     frames = _hard_frames()
-    palette = gif_palette(frames, colours=200)
+    palette = gif_palette(frames, colours=200, tolerance=0)  # exact LZW (the lossy one: test_lossy_gif_...)
     path = write_gif(tmp_path / "hard.gif", frames, 25.0, palette=palette, parts=1)
     expected = [_expected(palette, frame) for frame in frames]
     decoded = decode_gif(path)
@@ -174,7 +174,7 @@ def test_c_gif_decodes_to_the_quantised_frames_in_pillow_and_ffmpeg(tmp_path):
 def test_c_gif_of_a_clip_matches_ffmpegs_gif_of_it(tmp_path, monkeypatch):
     rigged = rig_character(load_character(sample_character("char3")))
     clip = animate(rigged, "jumping", fps=gif_fps(25.0), max_frames=30, max_size_px=300)
-    palette = gif_palette(clip.frames)
+    palette = gif_palette(clip.frames, tolerance=0)  # ffmpeg's GIFs are exact
     ours = write_gif(tmp_path / "ours.gif", clip.frames, clip.fps, palette=palette)
     threaded = write_gif(tmp_path / "threaded.gif", clip.frames, clip.fps, palette=palette, parts=2)
     assert ours.read_bytes() == threaded.read_bytes()
@@ -243,3 +243,61 @@ def test_a_writer_failing_mid_stream_with_reused_buffers_raises_and_leaves_nothi
     assert not worker.is_alive(), "animate_to hung after a writer failed"
     assert "bad.mp4" in outcome.get("error", "") and "stand-in failure" in outcome["error"]
     assert not list(tmp_path.iterdir())
+
+
+@needs_native
+def test_lossy_gif_keeps_every_pixel_within_the_tolerance_and_is_smaller(tmp_path):
+    from amateur_drawings.animate.output.gif_palette import near_table
+
+    rigged = rig_character(load_character(sample_character("char1")))
+    clip = animate(rigged, "dab", fps=gif_fps(25.0), max_frames=12, max_size_px=256)
+    exact = gif_palette(clip.frames, colours=16, tolerance=0)
+    lossy = gif_palette(clip.frames, colours=16, tolerance=7.0)
+    assert exact.near is None and np.array_equal(exact.colours, lossy.colours)
+    table = near_table(lossy.colours, 7.0)
+    rows = [row[row != 255] for row in table[:16]]
+    assert any(len(row) for row in rows) and (table[16:] == 255).all()
+    for index, row in enumerate(rows):  # nearest first, each within the tolerance, never itself
+        distance = np.linalg.norm(lossy.colours[row].astype(float) - lossy.colours[index], axis=1)
+        assert index not in row and (distance <= 7.0).all() and (np.diff(distance) >= 0).all()
+    exact_path = write_gif(tmp_path / "exact.gif", clip.frames, clip.fps, palette=exact, parts=1)
+    lossy_path = write_gif(tmp_path / "lossy.gif", clip.frames, clip.fps, palette=lossy, parts=1)
+    assert lossy_path.stat().st_size < 0.9 * exact_path.stat().st_size
+    changed = 0
+    for frame, got in zip(clip.frames, decode_gif(lossy_path), strict=True):
+        want = _expected(exact, frame)
+        opaque = want[..., 3] == 255
+        assert np.array_equal(got[..., 3] == 255, opaque)  # transparency is never lossy
+        error = np.linalg.norm(got[opaque, :3].astype(float) - want[opaque, :3], axis=1)
+        assert error.max() <= 7.0
+        changed += int((error > 0).sum())
+    assert changed > 0
+    with pytest.raises(ValueError, match="near: 16 bytes, expected 2048"):
+        native.gif_frame(clip.frames[0], clip.frames[0].shape[1], clip.frames[0].shape[0], lossy.lookup, bytes(16))
+
+
+@needs_native
+def test_a_repeated_frame_is_merged_into_a_longer_delay(tmp_path):
+    frames = _hard_frames()
+    repeated = [frames[0], frames[3], frames[3], frames[3], frames[4], frames[3]]
+    path = write_gif(tmp_path / "repeat.gif", repeated, 25.0, palette=gif_palette(frames, tolerance=0), parts=1)
+    with Image.open(path) as image:
+        durations = []
+        for index in range(image.n_frames):
+            image.seek(index)
+            durations.append(image.info["duration"])
+    assert durations == [40, 120, 40, 40]
+    assert len(decode_gif(path)) == 4
+
+
+@needs_native
+def test_the_palette_size_is_chosen_for_the_clip():
+    from amateur_drawings.animate.output.gif_palette import COLOUR_LADDER
+
+    sizes = {}
+    for name in ("char1", "char3"):
+        clip = animate(rig_character(load_character(sample_character(name))), "dab", fps=gif_fps(25.0),
+                       max_frames=60)
+        sizes[name] = len(gif_palette(clip.frames).colours)
+    # As measured (bench/bench_gif_size.py): grey paper and one ink take the fewest, the crayon drawing more.
+    assert sizes["char1"] == COLOUR_LADDER[0] < sizes["char3"], sizes
