@@ -7,7 +7,7 @@ for the whole job, extracted with ``git archive`` and run as its own process. Go
 * BVH parsing of zombie.bvh: at most 10 ms.
 * Drawing a 512-px frame (rasterising, plus GIF or MP4 encoding): at most 2 ms.
 * The whole char1 ``dab`` job to a GIF (``amateur-drawings animate --character char1 --motion dab --out x.gif``):
-  under 2.5 s process wall time, median of several runs.
+  under 2.5 s process wall time, median of several runs (issue 24: at most 1 s on 2 idle cores).
 
 Every figure is given as wall-clock time and CPU time (this process; ffmpeg's own CPU apart), as the median of
 several runs with the minimum beside it: other jobs share the machine, and when the load average exceeds the core
@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import io
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -265,18 +264,17 @@ def bench_job(runs: int) -> None:
     character = sample_character("char1")
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
-        archive = subprocess.run(["git", "archive", BASELINE_COMMIT, "amateur_drawings"], cwd=REPO_ROOT, check=True,
-                                 capture_output=True).stdout
+        archive = subprocess.run(["git", "archive", BASELINE_COMMIT, "amateur_drawings", "setup.py"], cwd=REPO_ROOT,
+                                 check=True, capture_output=True).stdout
         with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
             tar.extractall(folder / "baseline", filter="data")
-        # A baseline with today's C source runs with today's built extension (git archive has no build output).
-        animate_dir = folder / "baseline" / "amateur_drawings" / "animate"
-        built = sorted((REPO_ROOT / "amateur_drawings" / "animate").glob("_native*.so"))
-        source = animate_dir / "_native.c"
-        if built and source.exists() and source.read_bytes() == (REPO_ROOT / "amateur_drawings" / "animate" /
-                                                                  "_native.c").read_bytes():
-            shutil.copy2(built[0], animate_dir / built[0].name)
-            print(f"baseline {BASELINE_COMMIT}: same C source as today's, run with today's built extension")
+        # git archive has no build output: the baseline's C extensions are built from its own sources (as its
+        # install would), so it is timed as its users ran it.
+        built = subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace"], cwd=folder / "baseline",
+                               capture_output=True, text=True)
+        extensions = sorted(p.name for p in (folder / "baseline" / "amateur_drawings" / "animate").glob("_*.so"))
+        print(f"baseline {BASELINE_COMMIT}: its C extensions built: {', '.join(extensions) or 'none'}"
+              + ("" if built.returncode == 0 else f" (build failed: {built.stderr.strip().splitlines()[-1:]})"))
         # The baseline package shadows the editable install: its folder first on sys.path, the install's finder off.
         launcher = ("import sys, runpy; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in "
                     "repr(f).lower()]; sys.path.insert(0, sys.argv.pop(1)); "

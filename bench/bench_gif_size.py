@@ -1,18 +1,21 @@
-"""GIF size against quality: our encoder, the one before (median-cut 64-colour palette), the reference's
-writer and gifsicle, on the same rendered frames.
+"""GIF size against quality: our encoder, the one before, the reference's writer and gifsicle, on the same
+rendered frames, with the ratios.
 
     python bench/bench_gif_size.py [--max-frames N]
 
 Clips (the shipped real drawings): ``animate --character char1 --motion dab`` (its frames as the CLI draws them, 25
 frames/s) and the reference's example scene ``--scene .../mvc/export_gif_example.yaml`` (char3, dab, 500 x 500 at the
-scene's 33.3 frames/s). Encoders, one run each, this process's CPU time for each:
+scene's 33.3 frames/s; the reference renders the same 339 capture frames at 3 cs each and its GIF is 4.17 MB, as
+quoted in the issue: its OpenGL renderer is not run here). Encoders, one run each, this process's CPU time for each:
 
-- ``before``: the palette before issue 24's change (median cut, 64 colours, ``refine_steps=0``) through today's writer;
-- ``ours``: today's ``write_gif`` defaults (:data:`DEFAULT_COLOURS` colours, median cut refined by k-means);
+- ``32 colours, exact``: the palette and LZW before the rate-distortion palette size and lossy LZW (median cut +
+  k-means, 32 colours), through today's writer (repeated frames merged; before that change the scene was 5.361 MB);
+- ``ours``: today's ``write_gif`` defaults (the palette's size chosen for the clip, :func:`clip_colours`; lossy LZW
+  of :data:`DEFAULT_TOLERANCE`; repeated frames merged);
 - ``reference writer``: AnimatedDrawings' ``GIFWriter`` (``controller/video_render_controller.py``): Pillow's
   ``save(save_all=True, disposal=2, loop=0)`` of the RGBA frames (one adaptive palette per frame);
-- ``gifsicle -O3`` of ``before`` and of ``ours`` (lossless: frame differences, transparency for unchanged pixels),
-  where ``gifsicle`` is installed (``apt-get install gifsicle``).
+- ``gifsicle -O3`` of ``ours`` (lossless: frame differences, transparency for unchanged pixels), where ``gifsicle``
+  is installed (``apt-get install gifsicle``; ``.ci/run`` installs it).
 
 Quality: each GIF decoded by Pillow (disposal and transparency applied; a frame shown for several frame times counts
 for each) against the rendered RGBA frames, both over white, on the pixels either covers: PSNR of the RGB values,
@@ -39,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from amateur_drawings.animate.animation import animate, rig_character  # noqa: E402
 from amateur_drawings.animate.character import load_character  # noqa: E402
 from amateur_drawings.animate.output.gif import gif_fps, write_gif  # noqa: E402
-from amateur_drawings.animate.output.gif_palette import DEFAULT_COLOURS, gif_palette  # noqa: E402
+from amateur_drawings.animate.output.gif_palette import DEFAULT_TOLERANCE, gif_palette  # noqa: E402
 from amateur_drawings.animate.scene import load_scene, render_scene  # noqa: E402
 from amateur_drawings.sample_data import SAMPLE_DATA_DIR, sample_character  # noqa: E402
 
@@ -103,34 +106,49 @@ def reference_writer(path: Path, frames: list[np.ndarray], fps: float) -> None:
     images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000.0 / fps), disposal=2, loop=0)
 
 
+#: The reference's own GIF of ``export_gif_example`` (339 frames, 500 x 500), as the issue quotes it.
+REFERENCE_GIF_MB = 4.17
+
+
+def gif_images(path: Path) -> int:
+    with Image.open(path) as image:
+        return image.n_frames
+
+
 def bench_clip(name: str, frames: list[np.ndarray], fps: float, folder: Path) -> None:
     print(f"\n{name}: {len(frames)} frames of {frames[0].shape[1]}x{frames[0].shape[0]} at {fps:.2f} frames/s")
     rows = []
     before = folder / f"{name}_before.gif"
-    seconds = cpu(lambda: write_gif(before, frames, fps, palette=gif_palette(frames, 64, refine_steps=0), parts=1))
-    rows.append(("before: median cut, 64 colours", before, seconds))
+    seconds = cpu(lambda: write_gif(before, frames, fps, palette=gif_palette(frames, 32, tolerance=0), parts=1))
+    rows.append(("32 colours, exact LZW (repeats merged)", before, seconds))
     ours = folder / f"{name}_ours.gif"
-    seconds = cpu(lambda: write_gif(ours, frames, fps, parts=1))
-    rows.append((f"ours: median cut + k-means, {DEFAULT_COLOURS} colours", ours, seconds))
+    palette = gif_palette(frames)
+    seconds = cpu(lambda: write_gif(ours, frames, fps, palette=gif_palette(frames), parts=1))
+    rows.append((f"ours: {len(palette.colours)} colours, lossy {DEFAULT_TOLERANCE:g}", ours, seconds))
     reference = folder / f"{name}_reference.gif"
     rows.append(("reference writer (Pillow, disposal 2)", reference, cpu(lambda: reference_writer(reference,
                                                                                                  frames, fps))))
     if shutil.which("gifsicle"):
-        for label, source in (("before", before), ("ours", ours)):
-            out = folder / f"{name}_{label}_gifsicle.gif"
-            start = os.times()
-            subprocess.run(["gifsicle", "-O3", str(source), "-o", str(out)], check=True)
-            end = os.times()
-            rows.append((f"gifsicle -O3 of {label}", out, end.children_user - start.children_user
-                         + end.children_system - start.children_system))
+        out = folder / f"{name}_ours_gifsicle.gif"
+        start = os.times()
+        subprocess.run(["gifsicle", "-O3", str(ours), "-o", str(out)], check=True)
+        end = os.times()
+        rows.append(("gifsicle -O3 of ours", out, end.children_user - start.children_user
+                     + end.children_system - start.children_system))
     else:
-        print("gifsicle not installed: its rows are left out (apt-get install gifsicle)")
-    base_size = before.stat().st_size
-    print(f"{'encoder':<44} {'MB':>7} {'vs before':>9} {'PSNR dB':>8} {'SSIM':>7} {'CPU s':>6}")
+        print("gifsicle not installed: its row is left out (apt-get install gifsicle)")
+    print(f"{'encoder':<40} {'MB':>7} {'images':>6} {'PSNR dB':>8} {'SSIM':>7} {'CPU s':>6}")
+    sizes = {}
     for label, path, seconds in rows:
         psnr, similarity = quality(frames, path, fps)
-        size = path.stat().st_size
-        print(f"{label:<44} {size / 1e6:7.3f} {size / base_size:9.3f} {psnr:8.2f} {similarity:7.4f} {seconds:6.2f}")
+        sizes[label.split(":")[0].split(" (")[0]] = size = path.stat().st_size
+        print(f"{label:<40} {size / 1e6:7.3f} {gif_images(path):6d} {psnr:8.2f} {similarity:7.4f} {seconds:6.2f}")
+    ours_size = sizes["ours"]
+    print(f"ours / 32 colours exact {ours_size / sizes['32 colours, exact LZW']:.3f}; ours / reference writer "
+          f"{ours_size / sizes['reference writer']:.3f}; ours / the reference's own GIF of export_gif_example "
+          f"({REFERENCE_GIF_MB} MB, 339 frames) {ours_size / 1e6 / REFERENCE_GIF_MB:.3f}"
+          + (f"; gifsicle -O3 of ours / ours {sizes['gifsicle -O3 of ours'] / ours_size:.3f}"
+             if "gifsicle -O3 of ours" in sizes else ""))
 
 
 def main() -> None:
