@@ -18,7 +18,8 @@ Today's code is also timed without its C extension (``amateur_drawings/animate/_
 ffmpeg's GIF encoder it replaces, the fallback where no compiler is found), in the same run: render, GIF encoding,
 drawing a frame, and the whole job with ``AMATEUR_DRAWINGS_NATIVE=0``.
 
-Run: ``python bench/bench_animate_speed.py [--runs 5] [--job-runs 5] [--no-job | --job-only] [--baseline COMMIT]``
+Run: ``python bench/bench_animate_speed.py [--runs 5] [--job-runs 5] [--no-job | --job-only] [--stages]
+[--baseline COMMIT]`` (``--stages``: the job's stages in CPU seconds, today's code)
 (needs the git history; ``--baseline`` times another commit's code the same way, e.g. the one before a change).
 """
 
@@ -309,6 +310,52 @@ def bench_job(runs: int) -> None:
               f"{'met' if new_wall <= 1.0 else 'not met'} here at load {load()}")
 
 
+STAGES_SCRIPT = r"""
+import time
+t0 = time.process_time()
+import amateur_drawings.cli.animate, amateur_drawings.cli.main  # noqa: F401  (what the job imports)
+from amateur_drawings.animate.animation import pose, rig_character
+from amateur_drawings.animate.character import load_character
+from amateur_drawings.animate.native import native
+from amateur_drawings.animate.output.gif_palette import gif_palette, gif_palette_samples
+from amateur_drawings.animate.render import fit_canvas
+from amateur_drawings.sample_data import sample_character
+import numpy as np
+t1 = time.process_time()
+rigged = rig_character(load_character(sample_character("char1")))
+t2 = time.process_time()
+result = pose(rigged, "dab", fps=25.0)[0]
+vertices = rigged.deform(result.joint_positions)
+t3 = time.process_time()
+canvas = fit_canvas([vertices], max_size_px=512)
+samples = [rigged.renderer.render(vertices[f], result.draw_order[f], canvas) for f in gif_palette_samples(len(vertices))]
+palette = gif_palette(samples, samples=len(samples))
+t4 = time.process_time()
+out = np.zeros((canvas.height, canvas.width, 4), np.uint8)
+render = encode = 0.0
+for f in range(len(vertices)):
+    a = time.process_time()
+    out.fill(0)
+    rigged.renderer.render(vertices[f], result.draw_order[f], canvas, out=out)
+    b = time.process_time()
+    native.gif_frame(out, canvas.width, canvas.height, palette.lookup, palette.near)
+    render, encode = render + b - a, encode + time.process_time() - b
+print(f"imports {t1 - t0:.3f}, character + rig {t2 - t1:.3f}, retarget + ARAP {t3 - t2:.3f}, palette frames + "
+      f"palette {t4 - t3:.3f} ({len(palette.colours)} colours), render {render:.3f} and GIF encoding {encode:.3f} "
+      f"({len(vertices)} frames); serial {t4 - t0:.3f} + max(render, encoding) {max(render, encode):.3f} = "
+      f"{t4 - t0 + max(render, encode):.3f}")
+"""
+
+
+def bench_job_stages(runs: int) -> None:
+    """The job's stages, CPU seconds in one thread (today's code): a floor for its wall clock on two idle cores, where
+    encoding runs beside rendering (serial stages + the longer of the two, without process start and file writes)."""
+    for run in range(runs):
+        stages = subprocess.run([sys.executable, "-c", STAGES_SCRIPT], check=True, capture_output=True, text=True,
+                                env=dict(os.environ, OMP_NUM_THREADS="1"), cwd=REPO_ROOT).stdout.strip()
+        print(f"char1 dab job stages, CPU s (run {run + 1} of {runs}, load {load()}): {stages}")
+
+
 def main() -> None:
     global BASELINE_COMMIT
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -317,6 +364,7 @@ def main() -> None:
     parser.add_argument("--no-job", action="store_true", help="skip the whole-job processes")
     parser.add_argument("--job-only", action="store_true", help="only the whole-job processes (e.g. with --baseline "
                         "main, to time a change's start-up)")
+    parser.add_argument("--stages", action="store_true", help="also the job's stages, CPU seconds (today's code)")
     parser.add_argument("--baseline", default=BASELINE_COMMIT,
                         help=f"the commit to time against (default {BASELINE_COMMIT}, before issue 14's speed work)")
     args = parser.parse_args()
@@ -328,6 +376,8 @@ def main() -> None:
         bench_drawing(args.runs)
     if not args.no_job:
         bench_job(args.job_runs)
+    if args.stages:
+        bench_job_stages(args.job_runs)
     print(f"load average after: {load()}")
 
 

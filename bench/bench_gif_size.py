@@ -6,7 +6,8 @@ rendered frames, with the ratios.
 Clips (the shipped real drawings): ``animate --character char1 --motion dab`` (its frames as the CLI draws them, 25
 frames/s) and the reference's example scene ``--scene .../mvc/export_gif_example.yaml`` (char3, dab, 500 x 500 at the
 scene's 33.3 frames/s; the reference renders the same 339 capture frames at 3 cs each and its GIF is 4.17 MB, as
-quoted in the issue: its OpenGL renderer is not run here). Encoders, one run each, this process's CPU time for each:
+quoted in the issue: its OpenGL renderer is not run here), and char1's clip over a photo (``animate --background``,
+the reference's char5 photo: an opaque clip, which our writer encodes as frame differences). Encoders, one run each, this process's CPU time for each:
 
 - ``32 colours, exact``: the palette and LZW before the rate-distortion palette size and lossy LZW (median cut +
   k-means, 32 colours), through today's writer (repeated frames merged; before that change the scene was 5.361 MB);
@@ -43,7 +44,9 @@ from amateur_drawings.animate.animation import animate, rig_character  # noqa: E
 from amateur_drawings.animate.character import load_character  # noqa: E402
 from amateur_drawings.animate.output.gif import gif_fps, write_gif  # noqa: E402
 from amateur_drawings.animate.output.gif_palette import DEFAULT_TOLERANCE, gif_palette  # noqa: E402
+from amateur_drawings.animate.render import composite  # noqa: E402
 from amateur_drawings.animate.scene import load_scene, render_scene  # noqa: E402
+from amateur_drawings.images.load import load_image  # noqa: E402
 from amateur_drawings.sample_data import SAMPLE_DATA_DIR, sample_character  # noqa: E402
 
 
@@ -161,7 +164,13 @@ def main() -> None:
     clip = animate(rigged, "dab", fps=gif_fps(25.0), max_frames=args.max_frames)
     with tempfile.TemporaryDirectory() as folder:
         bench_clip("char1 dab (--character)", clip.frames, clip.fps, Path(folder))
+        # Over a photo (animate --background): an opaque clip, written as frame differences.
+        photo = load_image(SAMPLE_DATA_DIR / "reference_photos" / "char5" / "image.png", mode="RGB")
+        height, width = clip.frames[0].shape[:2]
+        over = [np.dstack([composite(frame, photo), np.full((height, width), 255, np.uint8)]) for frame in clip.frames]
         del clip
+        bench_clip("char1 dab over a photo (--background)", over, gif_fps(25.0), Path(folder))
+        del over
         scene = load_scene(SAMPLE_DATA_DIR / "reference_configs" / "mvc" / "export_gif_example.yaml")
         kept = render_scene(scene, for_gif=True, max_frames=args.max_frames)
         bench_clip("export_gif_example (--scene)", kept.frames, kept.fps, Path(folder))

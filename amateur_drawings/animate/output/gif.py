@@ -20,7 +20,7 @@ import struct
 from concurrent.futures import ThreadPoolExecutor
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -47,47 +47,93 @@ def gif_header(size_wh: tuple[int, int], colours: np.ndarray) -> bytes:
     return screen + table.tobytes() + b"\x21\xff\x0bNETSCAPE2.0\x03\x01\x00\x00\x00"
 
 
-def gif_image(box: tuple[int, int, int, int], data: bytes, delay_cs: int) -> bytes:
-    """One frame: its control extension (``delay_cs``, disposal 2: the box is cleared before the next frame, so
-    nothing of one frame shows in the next; index 255 transparent) and its image (``box`` = x, y, w, h, and
-    ``data``, the LZW data of ``_native.gif_frame``)."""
-    return struct.pack("<BBBBHBB", 0x21, 0xF9, 4, 0x09, delay_cs, TRANSPARENT, 0) + struct.pack("<BHHHHB", 0x2C, *box,
-                                                                                                0) + data
+def gif_image(box: tuple[int, int, int, int], data: bytes, delay_cs: int, disposal: int = 2) -> bytes:
+    """One frame: its control extension (``delay_cs``; disposal 2: the box is cleared before the next frame, so
+    nothing of one frame shows in the next; disposal 1: it stays, for a next frame that draws only what changed;
+    index 255 transparent) and its image (``box`` = x, y, w, h, and ``data``, the LZW data of ``_native.gif_frame``)."""
+    return struct.pack("<BBBBHBB", 0x21, 0xF9, 4, disposal << 2 | 1, delay_cs, TRANSPARENT, 0) + struct.pack(
+        "<BHHHHB", 0x2C, *box, 0) + data
 
 
-def _encoder(path: str | os.PathLike, size_wh: tuple[int, int], palette, delay_cs: int):
-    width, height = size_wh
+class _Encoded(NamedTuple):
+    """One frame as ``_native.gif_frame`` encoded it: its box and LZW data; ``delta``: only what changed since the
+    frame before (the rest transparent: shown as it was); ``empty``: nothing changed."""
 
-    def encode(numbered: tuple[int, np.ndarray]) -> tuple[tuple[int, int, int, int], bytes]:
+    box: tuple[int, int, int, int]
+    data: bytes
+    delta: bool = False
+    empty: bool = False
+
+
+class _FrameEncoder:
+    """Encodes a clip's frames in order (``encoder((number, frame))``, one thread). A transparent clip's frames are
+    each drawn whole: a pixel turning transparent can only be cleared by the previous frame's disposal, which clears
+    its whole box, and a moving figure's outline moves everywhere. An opaque clip (a GIF over a background: frame 0
+    has no transparent pixel) is encoded by frame differences: after the first, a frame holds only the rectangle of
+    the pixels whose palette index changed, the unchanged ones in it transparent (kept as shown, disposal 1 before
+    it), until a frame with a transparent pixel (drawn whole again). A pixel counts as unchanged while its palette
+    colour stays within the palette's tolerance of the colour shown (:meth:`GifPalette.close`): the paper's grain
+    flickering between neighbouring colours is not redrawn, and no pixel is ever shown farther than that from its
+    own colour."""
+
+    def __init__(self, path: str | os.PathLike, size_wh: tuple[int, int], palette):
+        self.path, self.size_wh, self.palette = path, size_wh, palette
+        self._opaque: bool | None = None
+        self._shown: np.ndarray | None = None  # the palette indices shown after the previous frame, while opaque
+        self._close = palette.close()
+
+    def __call__(self, numbered: tuple[int, np.ndarray]) -> _Encoded:
         number, frame = numbered
+        width, height = self.size_wh
         if frame.shape != (height, width, 4) or frame.dtype != np.uint8:
-            raise AnimationError(f"{path}: frame {number} is {frame.shape[1]}x{frame.shape[0]}"
+            raise AnimationError(f"{self.path}: frame {number} is {frame.shape[1]}x{frame.shape[0]}"
                                  f"{'' if frame.ndim == 3 and frame.shape[2] == 4 else ' (not RGBA)'}, the clip "
                                  f"{width}x{height}")
-        x, y, w, h, data = native.gif_frame(np.ascontiguousarray(frame), width, height, palette.lookup, palette.near)
-        return (x, y, w, h), data
+        frame = np.ascontiguousarray(frame)
+        if self._opaque is None:
+            self._opaque = bool(frame[..., 3].min() >= 128)
+        delta = empty = False
+        if self._opaque:
+            indices = self.palette.indices(frame)
+            self._opaque = bool((indices != TRANSPARENT).all())
+            if self._opaque and self._shown is not None:
+                unchanged = self._close[indices, self._shown]
+                empty, delta = bool(unchanged.all()), True
+                frame = frame.copy()
+                frame[..., 3][unchanged] = 0  # the transparent index: shown as it was
+                indices = np.where(unchanged, self._shown, indices)
+            self._shown = indices if self._opaque else None
+        x, y, w, h, data = native.gif_frame(frame, width, height, self.palette.lookup, self.palette.near)
+        return _Encoded((x, y, w, h), data, delta, empty)
 
-    return encode
+    def sequential(self, frames: Iterable[np.ndarray]) -> bool:
+        """Whether ``frames`` (a finished clip) must be encoded in order, by this encoder alone (an opaque clip)."""
+        first = next(iter(frames), None)
+        return first is not None and bool(first[..., 3].min() >= 128)
 
 
 #: Most centiseconds one GIF frame is shown for (the delay field is 16 bits).
 GIF_MAX_DELAY_CS = 65535
 
 
-def merged_images(encoded: Iterable[tuple[tuple[int, int, int, int], bytes]], delay_cs: int) -> Iterable[bytes]:
-    """The GIF images of encoded frames (``(box, LZW data)``), a frame identical to the one before it (the same
-    box and data: the same palette indices) merged into it as a longer delay: a clip resampled above its capture
-    rate repeats poses (a 30 frames/s capture at the GIF's 33.3 repeats every tenth), and a repeat is only time."""
+def merged_images(encoded: Iterable[_Encoded], delay_cs: int) -> Iterable[bytes]:
+    """The GIF images of encoded frames, a frame identical to the one before it (the same box and data: the same
+    palette indices; or a difference frame with nothing changed) merged into it as a longer delay: a clip resampled
+    above its capture rate repeats poses (a 30 frames/s capture at the GIF's 33.3 repeats every tenth), and a
+    repeat is only time. A frame followed by a difference frame keeps its pixels (disposal 1), any other is cleared
+    (disposal 2)."""
     held, delay = None, 0
     for image in encoded:
-        if held is not None and image == held and delay + delay_cs <= GIF_MAX_DELAY_CS:
+        repeat = image.empty or (not image.delta and held is not None and not held.delta
+                                 and (image.box, image.data) == (held.box, held.data))
+        if held is not None and repeat and delay + delay_cs <= GIF_MAX_DELAY_CS:
             delay += delay_cs
             continue
         if held is not None:
-            yield gif_image(held[0], held[1], delay)
+            yield gif_image(held.box, held.data, delay, 1 if image.delta else 2)
         held, delay = image, delay_cs
     if held is not None:
-        yield gif_image(held[0], held[1], delay)
+        yield gif_image(held.box, held.data, delay)
 
 
 def _write_file(out, size_wh: tuple[int, int], palette, encoded, delay_cs: int) -> None:
@@ -100,7 +146,7 @@ def _write_file(out, size_wh: tuple[int, int], palette, encoded, delay_cs: int) 
 def gif_consumer(path: str | os.PathLike, tmp: Path, size_wh: tuple[int, int], delay_cs: int, palette):
     """A :class:`~amateur_drawings.animate.output.sink.FrameSink` consumer: ``consume(frames)`` writes ``tmp`` as the
     GIF of the frames, each encoded as it arrives."""
-    encode = _encoder(path, size_wh, palette, delay_cs)
+    encode = _FrameEncoder(path, size_wh, palette)
 
     def consume(frames: Iterable[np.ndarray]) -> None:
         with open(tmp, "wb") as out:
@@ -128,9 +174,9 @@ def write_native_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], dela
     if native is None:
         raise AnimationError(f"{path}: the animation's C extension is not built (see native.py)")
     height, width = frames[0].shape[:2]
-    encode = _encoder(path, (width, height), palette, delay_cs)
+    encode = _FrameEncoder(path, (width, height), palette)
     with atomic_path(path, suffix=".gif") as tmp, open(tmp, "wb") as out:
-        if threads > 1:
+        if threads > 1 and not encode.sequential(frames):
             with ThreadPoolExecutor(threads) as pool:
                 _write_file(out, (width, height), palette, pool.map(encode, enumerate(frames)), delay_cs)
         else:

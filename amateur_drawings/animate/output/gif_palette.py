@@ -36,6 +36,16 @@ class GifPalette:
         argb[255] = 0
         return argb.tobytes()
 
+    def close(self) -> np.ndarray:
+        """``(256, 256)`` bool: which palette indices count as the same colour in a frame difference (an index and
+        itself; with a ``tolerance``, colours within it, Euclidean RGB; the transparent index only itself)."""
+        close = np.eye(256, dtype=bool)
+        if self.tolerance > 0:
+            rgb = self.colours.astype(np.float64)
+            count = len(rgb)
+            close[:count, :count] = np.sqrt(((rgb[:, None] - rgb[None]) ** 2).sum(axis=-1)) <= self.tolerance
+        return close
+
     def indices(self, frame: np.ndarray) -> np.ndarray:
         """``(H, W)`` uint8 palette indices of an ``(H, W, 4)`` RGBA frame (255 where alpha < 128)."""
         out = np.full(frame.shape[:2], 255, dtype=np.uint8)

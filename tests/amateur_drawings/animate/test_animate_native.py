@@ -301,3 +301,63 @@ def test_the_palette_size_is_chosen_for_the_clip():
         sizes[name] = len(gif_palette(clip.frames).colours)
     # As measured (bench/bench_gif_size.py): grey paper and one ink take the fewest, the crayon drawing more.
     assert sizes["char1"] == COLOUR_LADDER[0] < sizes["char3"], sizes
+
+
+@needs_native
+def test_an_opaque_clip_is_written_as_frame_differences(tmp_path):
+    from amateur_drawings.animate.render import composite
+
+    rigged = rig_character(load_character(sample_character("char1")))
+    clip = animate(rigged, "dab", fps=gif_fps(25.0), max_frames=16, max_size_px=256)
+    back = np.dstack([np.full(clip.frames[0].shape[:2] + (3,), (250, 240, 220), np.uint8)])
+    opaque = [np.dstack([composite(frame, back), np.full(frame.shape[:2], 255, np.uint8)]) for frame in clip.frames]
+    opaque.insert(5, opaque[4].copy())  # a repeat: merged into a longer delay
+    palette = gif_palette(opaque, colours=32, tolerance=0)
+    path = write_gif(tmp_path / "over.gif", opaque, clip.fps, palette=palette, parts=1)
+    decoded = decode_gif(path)
+    assert len(decoded) == len(opaque) - 1
+    shown = decoded[:5] + [decoded[4]] + decoded[5:]
+    for frame, got in zip(opaque, shown, strict=True):
+        assert np.array_equal(got, _expected(palette, frame))
+    with Image.open(path) as image:
+        sizes = []
+        for index in range(image.n_frames):
+            image.seek(index)
+            sizes.append(image.tile[0][1])  # each image's box: after the first, only what changed
+        image.seek(4)
+        assert image.info["duration"] == 80
+    assert sizes[0] == (0, 0, *opaque[0].shape[1::-1])
+    assert all((box[2] - box[0]) * (box[3] - box[1]) < opaque[0].shape[0] * opaque[0].shape[1] for box in sizes[1:])
+    # The same frames with one transparent pixel each are drawn whole: the differences are far smaller.
+    holed = [frame.copy() for frame in opaque]
+    for frame in holed:
+        frame[0, 0, 3] = 0
+    whole = write_gif(tmp_path / "whole.gif", holed, clip.fps, palette=palette, parts=1)
+    assert path.stat().st_size < 0.8 * whole.stat().st_size
+    streamed = tmp_path / "streamed.gif"
+    with open_gif(streamed, opaque[0].shape[1::-1], clip.fps, palette) as sink:
+        for frame in opaque:
+            sink.write(frame)
+    assert streamed.read_bytes() == path.read_bytes()
+
+
+@needs_native
+def test_an_opaque_clips_differences_keep_a_pixel_while_its_colour_stays_within_the_tolerance(tmp_path):
+    from amateur_drawings.animate.render import composite
+
+    rigged = rig_character(load_character(sample_character("char1")))
+    clip = animate(rigged, "dab", fps=gif_fps(25.0), max_frames=16, max_size_px=256)
+    back = np.full(clip.frames[0].shape[:2] + (3,), (250, 240, 220), np.uint8)
+    opaque = [np.dstack([composite(frame, back), np.full(frame.shape[:2], 255, np.uint8)]) for frame in clip.frames]
+    exact = gif_palette(opaque, colours=32, tolerance=0)
+    lossy = gif_palette(opaque, colours=32, tolerance=7.0)
+    close = lossy.close()
+    assert close[:32, :32].any() and not close[:32, 32:].any() and close[255, 255] and close[255].sum() == 1
+    exact_path = write_gif(tmp_path / "exact.gif", opaque, clip.fps, palette=exact, parts=1)
+    lossy_path = write_gif(tmp_path / "lossy.gif", opaque, clip.fps, palette=lossy, parts=1)
+    assert lossy_path.stat().st_size < 0.9 * exact_path.stat().st_size
+    for frame, got in zip(opaque, decode_gif(lossy_path), strict=True):
+        want = _expected(exact, frame)
+        assert (got[..., 3] == 255).all()
+        # Kept while within 7 levels of the shown colour, and that one within 7 of what the lossy LZW gave it.
+        assert np.linalg.norm(got[..., :3].astype(float) - want[..., :3], axis=-1).max() <= 14.0
