@@ -1,7 +1,7 @@
 """GIF size against quality: our encoder, the one before, the reference's writer and gifsicle, on the same
 rendered frames, with the ratios.
 
-    python bench/bench_gif_size.py [--max-frames N]
+    python bench/bench_gif_size.py [--max-frames N] [--clip character|photo|scene ...]
 
 Clips (the shipped real drawings): ``animate --character char1 --motion dab`` (its frames as the CLI draws them, 25
 frames/s) and the reference's example scene ``--scene .../mvc/export_gif_example.yaml`` (char3, dab, 500 x 500 at the
@@ -157,23 +157,29 @@ def bench_clip(name: str, frames: list[np.ndarray], fps: float, folder: Path) ->
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--max-frames", type=int, default=None, help="shorter clips (default: whole clips)")
+    parser.add_argument("--clip", action="append", choices=("character", "photo", "scene"),
+                        help="only these clips (repeatable; default: all three)")
     args = parser.parse_args()
+    clips = set(args.clip or ("character", "photo", "scene"))
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} on "
           f"{os.cpu_count()} cores")
     rigged = rig_character(load_character(sample_character("char1")))
     clip = animate(rigged, "dab", fps=gif_fps(25.0), max_frames=args.max_frames)
     with tempfile.TemporaryDirectory() as folder:
-        bench_clip("char1 dab (--character)", clip.frames, clip.fps, Path(folder))
+        if "character" in clips:
+            bench_clip("char1 dab (--character)", clip.frames, clip.fps, Path(folder))
         # Over a photo (animate --background): an opaque clip, written as frame differences.
         photo = load_image(SAMPLE_DATA_DIR / "reference_photos" / "char5" / "image.png", mode="RGB")
         height, width = clip.frames[0].shape[:2]
         over = [np.dstack([composite(frame, photo), np.full((height, width), 255, np.uint8)]) for frame in clip.frames]
         del clip
-        bench_clip("char1 dab over a photo (--background)", over, gif_fps(25.0), Path(folder))
+        if "photo" in clips:
+            bench_clip("char1 dab over a photo (--background)", over, gif_fps(25.0), Path(folder))
         del over
-        scene = load_scene(SAMPLE_DATA_DIR / "reference_configs" / "mvc" / "export_gif_example.yaml")
-        kept = render_scene(scene, for_gif=True, max_frames=args.max_frames)
-        bench_clip("export_gif_example (--scene)", kept.frames, kept.fps, Path(folder))
+        if "scene" in clips:
+            scene = load_scene(SAMPLE_DATA_DIR / "reference_configs" / "mvc" / "export_gif_example.yaml")
+            kept = render_scene(scene, for_gif=True, max_frames=args.max_frames)
+            bench_clip("export_gif_example (--scene)", kept.frames, kept.fps, Path(folder))
     print(f"\nload average {os.getloadavg()[0]:.2f} at the end")
 
 
