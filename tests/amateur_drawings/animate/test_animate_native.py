@@ -44,6 +44,19 @@ def test_the_extension_can_be_switched_off():
     assert out.strip() == "True"
 
 
+def test_the_job_without_the_extensions_writes_a_gif_pillow_plays(tmp_path):
+    """The fallbacks (numpy renderer, ffmpeg's exact GIF, SciPy's ARAP), as where no compiler built the extensions."""
+    code = ("import sys; from amateur_drawings.cli.main import main; "
+            f"assert main(['animate', '--character', 'char1', '--motion', 'dab', '--max-frames', '4', '--max-size', "
+            f"'96', '--out', {str(tmp_path / 'x.gif')!r}]) == 0; "
+            "from amateur_drawings.animate.native import native, solve; assert native is None and solve is None; "
+            "assert 'scipy' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], env=dict(os.environ, AMATEUR_DRAWINGS_NATIVE="0"), check=True)
+    decoded = decode_gif(tmp_path / "x.gif")
+    assert len(decoded) == 4 and all(frame.shape == decoded[0].shape for frame in decoded)
+    assert all((frame[..., 3] == 255).sum() > 100 for frame in decoded)  # the figure, drawn in every frame
+
+
 @pytest.fixture(scope="module")
 def clips():
     """Per real character: the rig, some frames' vertices and draw orders of ``dab``, and its canvas."""
