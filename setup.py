@@ -13,7 +13,7 @@ setup(
         Extension(
             "amateur_drawings.animate._native",
             sources=["amateur_drawings/animate/_native.c"],
-            depends=["amateur_drawings/animate/_native_gif.c"],  # included by _native.c
+            depends=["amateur_drawings/animate/_native_gif.c", "amateur_drawings/animate/_buffer.h"],  # included
             # -O3: 4-10% faster renders than -O2 in alternating A/B runs. No fused multiply-adds and no fast-math: the float32 steps must round as numpy's do.
             extra_compile_args=["-O3", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno"],
             optional=True,
@@ -21,6 +21,7 @@ setup(
         Extension(
             "amateur_drawings.animate._solve",
             sources=["amateur_drawings/animate/_solve.c"],
+            depends=["amateur_drawings/animate/_buffer.h"],
             extra_compile_args=["-O3", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno"],
             optional=True,
         ),

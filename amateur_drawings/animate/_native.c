@@ -18,6 +18,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include "_buffer.h"
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -274,15 +275,6 @@ PER_CPU static Py_ssize_t draw_triangle(const float X[3], const float Y[3], cons
     return covered;
 }
 
-static int get_buffer(PyObject *object, Py_buffer *view, int writable, Py_ssize_t length, const char *name) {
-    if (PyObject_GetBuffer(object, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS) < 0) return -1;
-    if (view->len != length) {
-        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, expected %zd", name, view->len, length);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
 
 PyDoc_STRVAR(render_mesh_doc,
              "render_mesh(frame, frame_width, frame_height, vertices, origin_x, origin_y, scale, corners, us, vs, "

@@ -13,19 +13,11 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include "_buffer.h"
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
 
-static int get_buffer(PyObject *object, Py_buffer *view, int writable, Py_ssize_t length, const char *name) {
-    if (PyObject_GetBuffer(object, view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS) < 0) return -1;
-    if (view->len != length) {
-        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, expected %zd", name, view->len, length);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
 
 /* The envelope's shape: first[i] in [0, i], offsets[0] = 0, offsets[i + 1] - offsets[i] = i - first[i] + 1 and
  * offsets[n] = entries. 0 when it holds, else -1 with a ValueError set. */
