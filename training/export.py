@@ -24,7 +24,8 @@ Pose (``export_pose``), opset 17, one file (no external ``.onnx.data``):
 Every export runs ``onnx.checker.check_model`` and a parity check of onnxruntime against torch on the given sample
 inputs, written beside the model as ``MODEL.onnx.parity.json``; export fails (:class:`ExportError`, the model file
 removed) when parity fails. Detector parity: the same number of detections per image and, matched one to one,
-boxes within 1 px, masks (at 0.5) with IoU > 0.99 and mask probabilities within 0.05. The IoU leaves out pixels
+boxes within 1 px, masks (at 0.5) with IoU > 0.99 and mask probabilities within 0.05 (masks of a box thinner than
+one pixel are not compared: ``THIN_BOX_PX``). The IoU leaves out pixels
 whose torch probability is within 0.01 of 0.5, where float rounding alone decides the side (random-weight mask
 heads put whole regions there); the strict IoU is reported too (``min_mask_iou``). An image whose detections all score
 within ``SCORE_TIE_TOLERANCE`` of each other (an untrained detector with saturated scores) is checked on its count,
@@ -80,6 +81,11 @@ MASK_IOU_MIN = 0.99
 #: ``MASK_PROB_TOLERANCE`` on the probabilities themselves still catches a misplaced paste.
 MASK_AMBIGUITY_BAND = 0.01
 MASK_PROB_TOLERANCE = 0.05
+#: A detection whose reference box is thinner than this (input pixels) has no mask comparison (its box, label and score
+#: still count; ``thin_boxes`` counts them): torchvision's and onnxruntime's RoIAlign sample such a sliver differently at
+#: the image edge (the paper-size detector from random weights put a 0.02-px-wide box on the right edge, x = W, and the
+#: two masks differed by 0.5 down the whole column). No figure fits in a box thinner than a pixel.
+THIN_BOX_PX = 1.0
 HEATMAP_TOLERANCE = 1e-4
 #: When every kept detection of an image scores within this of the others (an untrained detector whose scores have
 #: saturated, e.g. the paper's ResNet-50 from random initialisation), which boxes survive NMS and the top-k is decided
@@ -198,12 +204,13 @@ def compare_detections(reference: dict[str, np.ndarray], candidate: dict[str, np
 
     Returns counts, the worst box difference (px, max over coordinates), the worst and mean mask IoU at
     :data:`MASK_THRESHOLD` (and the worst over decisive pixels, see :data:`MASK_AMBIGUITY_BAND`), label
-    disagreements and the largest mask-probability difference of matched pairs.
+    disagreements and the largest mask-probability difference of matched pairs (masks of boxes thinner than
+    :data:`THIN_BOX_PX` left out, counted in ``thin_boxes``).
     """
     ref_boxes, cand_boxes = reference["boxes"], candidate["boxes"]
     report: dict[str, Any] = {"count_reference": int(len(ref_boxes)), "count_candidate": int(len(cand_boxes))}
     free = list(range(len(cand_boxes)))
-    box_diffs, ious, decisive_ious, mask_diffs, label_mismatches = [], [], [], [], 0
+    box_diffs, ious, decisive_ious, mask_diffs, label_mismatches, thin = [], [], [], [], 0, 0
     for i in range(len(ref_boxes)):
         if not free:
             break
@@ -211,6 +218,9 @@ def compare_detections(reference: dict[str, np.ndarray], candidate: dict[str, np
         j = free.pop(int(diffs.argmin()))
         box_diffs.append(float(diffs.min()))
         label_mismatches += int(reference["labels"][i] != candidate["labels"][j])
+        if min(ref_boxes[i][2] - ref_boxes[i][0], ref_boxes[i][3] - ref_boxes[i][1]) < THIN_BOX_PX:
+            thin += 1
+            continue
         ref_mask, cand_mask = reference["masks"][i, 0], candidate["masks"][j, 0]
         ref_in, cand_in = ref_mask > MASK_THRESHOLD, cand_mask > MASK_THRESHOLD
         ious.append(_mask_iou(ref_in, cand_in))
@@ -225,6 +235,7 @@ def compare_detections(reference: dict[str, np.ndarray], candidate: dict[str, np
         mean_mask_iou=float(np.mean(ious)) if ious else 1.0,
         min_decisive_mask_iou=min(decisive_ious, default=1.0),
         max_mask_prob_diff=max(mask_diffs, default=0.0),
+        thin_boxes=thin,
         label_mismatches=label_mismatches,
         max_score_diff=float(np.abs(np.sort(reference["scores"])[::-1][: len(box_diffs)]
                                     - np.sort(candidate["scores"])[::-1][: len(box_diffs)]).max())
@@ -275,7 +286,8 @@ def _check_detector(model: nn.Module, path: Path, sample_images: Sequence[Tensor
         "task": "detector", "passed": not failures, "failures": failures, "images": images,
         "total_detections": total,
         "tolerances": {"box_px": BOX_TOLERANCE_PX, "mask_iou_min": MASK_IOU_MIN, "mask_threshold": MASK_THRESHOLD,
-                       "mask_ambiguity_band": MASK_AMBIGUITY_BAND, "mask_prob_max_abs": MASK_PROB_TOLERANCE},
+                       "mask_ambiguity_band": MASK_AMBIGUITY_BAND, "mask_prob_max_abs": MASK_PROB_TOLERANCE,
+                       "thin_box_px": THIN_BOX_PX},
     }
     tied = [index for index, report in enumerate(images) if _scores_tied(report)]
     if total == 0:
