@@ -1,7 +1,8 @@
 """INT8 copies of exported models: static QDQ quantisation calibrated on generator images, and the accuracy gate
 that decides whether the copy is written.
 
-Method (onnxruntime's ``quantize_static``): per-channel symmetric int8 weights, per-tensor asymmetric uint8
+Method (onnxruntime's ``quantize_static``): per-channel symmetric int8 weights of 7 bits (``reduce_range``, see
+below), per-tensor asymmetric uint8
 activations whose ranges come from running the float model on calibration inputs (MinMax), in the QDQ format that
 onnxruntime fuses into ``QLinearConv`` / ``QGemm`` / ``QLinearAdd`` kernels. Dynamic quantisation (the toolkit's
 first INT8 path) quantises activations on every call and ran slower than float on this CPU.
@@ -12,6 +13,13 @@ deconvolution head. What stays float: the layers whose outputs are read as numbe
 objectness and box deltas, the box classifier and regressor, the mask logits and the pose heatmaps (small, and an
 int8 step there moves scores, boxes and argmaxes directly), and everything outside those groups (box decoding, NMS,
 the mask paste).
+
+Why 7-bit weights: onnxruntime's uint8 x int8 kernels on x86 without VNNI (this machine's AVX2) multiply with
+VPMADDUBSW, which adds the products in pairs into int16 and saturates past 32,767: 255 x 127 x 2 = 64,770 at 8 bits,
+255 x 63 x 2 = 32,130 at 7. The stem convolution reads the image, whose uint8 codes fill the whole range; with 8-bit
+weights a trained detector lost 17 box and 19 mask mAP points and a trained pose model 2.3 keypoint mAP points on
+the synthetic validation set, against none with 7-bit weights (the same kernels, so the same speed). onnxruntime's
+documentation gives ``reduce_range`` as the remedy for this saturation.
 
 Calibration inputs are generator images of a seed other than the ones the gate judges on. The gate
 (:func:`accuracy_change`) compares the float and the INT8 model on synthetic validation images with exact ground
@@ -86,7 +94,7 @@ def quantize_static_int8(float_path: str | Path, out_path: str | Path, task: str
             op_types_to_quantize=list(INT8_OP_TYPES), nodes_to_quantize=nodes, per_channel=True,
             activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
             calibrate_method=CalibrationMethod.MinMax,
-            extra_options={"ActivationSymmetric": False, "WeightSymmetric": True},
+            reduce_range=True, extra_options={"ActivationSymmetric": False, "WeightSymmetric": True},
         )
     quantized = onnx.load(str(out_path))
     del quantized.metadata_props[:]
