@@ -139,6 +139,22 @@ def test_detection_comparison_ignores_threshold_ties_but_not_a_misplaced_mask():
     assert any("mask IoU" in f for f in failures) and any("probabilities differ" in f for f in failures)
 
 
+def test_detection_comparison_leaves_out_the_masks_of_boxes_thinner_than_a_pixel():
+    """torchvision's and onnxruntime's RoIAlign sample a sliver at the image edge differently (the paper-size detector
+    from random weights: a 0.02-px-wide box at x = W, masks 0.5 apart down the column); its box still counts."""
+    masks = np.zeros((1, 1, 40, 40), np.float32)
+    masks[:, :, :, 39] = 0.5
+    other = masks.copy()
+    other[:, :, :, 39] = 0.001
+    sliver = {**_detections(masks), "boxes": np.array([[38.98, 1.0, 39.0, 40.0]], np.float32)}
+    report = compare_detections(sliver, {**_detections(other), "boxes": sliver["boxes"]})
+    assert report["thin_boxes"] == 1 and not export_module._detector_failures(0, report)
+    moved = compare_detections(sliver, {**_detections(other), "boxes": sliver["boxes"] + 2.0})
+    assert any("box differs" in f for f in export_module._detector_failures(0, moved))
+    wide = compare_detections(_detections(masks), _detections(other))  # a 20-px box: its masks are compared
+    assert wide["thin_boxes"] == 0 and any("probabilities differ" in f for f in export_module._detector_failures(0, wide))
+
+
 def test_export_cli_on_a_checkpoint(tmp_path, capsys):
     checkpoint = save_model_checkpoint(tmp_path / "pose.pt", build_pose_model(POSE), "pose", POSE, "beef")
     out = tmp_path / "exported" / "pose.onnx"
@@ -187,6 +203,14 @@ def test_int8_is_static_qdq_and_the_gate_refuses_a_copy_that_loses_too_much(tmp_
     assert set(kept["accuracy"]["loss_points"]) == {"keypoint_map", "pck_0.1"}
     op_types = {node.op_type for node in onnx.load(str(int8_path(out))).graph.node}
     assert {"QuantizeLinear", "DequantizeLinear"} <= op_types and "ConvInteger" not in op_types  # static, not dynamic
+    # 7-bit weights (reduce_range: AVX2's paired uint8 x int8 sums saturate at 8 bits on the stem's image input).
+    int8_graph = onnx.load(str(int8_path(out))).graph
+    initializers = {t.name: onnx.numpy_helper.to_array(t) for t in int8_graph.initializer}
+    dequantised = {node.output[0]: node.input[0] for node in int8_graph.node if node.op_type == "DequantizeLinear"}
+    weights = {node.name: initializers[dequantised[node.input[1]]] for node in int8_graph.node
+               if node.op_type == "Conv" and node.input[1] in dequantised}
+    assert "/backbone/conv1/Conv" in weights and "/backbone/layer1/layer1.0/conv1/Conv" in weights
+    assert all(w.dtype == np.int8 and 32 < np.abs(w).max() <= 64 for w in weights.values())
     # A limit no copy can meet (a gain of 1000 points): refused, and no INT8 file is left.
     refused = quantize_int8(out, "pose", pose_crops, validation=validation, max_loss_points=-1000.0)
     assert not refused["ok"] and refused["refused"] and "not written" in refused["error"]
