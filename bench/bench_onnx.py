@@ -23,8 +23,11 @@ here on the same threads (fp32: the better of onnxruntime's ``MatMul`` and torch
 ``MatMulInteger``, uint8 x int8, the kernel family its int8 convolutions use), so ``x limit`` is how far each
 runtime is from running every multiply-add at GEMM speed.
 
-Run: ``python bench/bench_onnx.py --threads 1 [--sizes sweep-cpu,r18,paper] [--repeats 3] [--profile]``;
-``--profile`` adds onnxruntime's per-op share (its profiler, wall time per node) for each fp32 and INT8 model.
+Run: ``python bench/bench_onnx.py --threads 1 [--sizes sweep-cpu,r18,paper] [--repeats 3] [--profile] [--levels]``;
+``--profile`` adds onnxruntime's per-op share (its profiler: each node's median wall time over five calls) for each
+fp32 and INT8 model;
+``--levels`` each fp32 model's session build and call CPU time at each graph optimisation level and from the graph
+onnxruntime saves after optimising (what an exported "optimised model" would be).
 """
 
 from __future__ import annotations
@@ -186,16 +189,51 @@ def _export_trunk(module: torch.nn.Module, example: torch.Tensor, path: Path, ca
 
 
 def _op_shares(path: Path, feed: dict, threads: int, scratch: Path, top: int = 8) -> str:
+    """Each op type's share of the per-node times onnxruntime's profiler records over ``runs`` calls. A node's time
+    is the median of its calls (a node that runs k times a call counts k medians), so a call preempted on a loaded
+    machine does not inflate the node it happened to be in."""
+    runs = 5
     session = onnx_session(path, threads=threads, profile_prefix=str(scratch / f"profile_{path.stem}"))
-    for _ in range(3):
+    for _ in range(runs):
         session.run(None, feed)
     events = json.loads(Path(session.end_profiling()).read_text())
-    totals: collections.Counter = collections.Counter()
+    durations: dict[tuple[str, str], list[float]] = collections.defaultdict(list)
     for event in events:
         if event.get("cat") == "Node" and event["name"].endswith("_kernel_time"):
-            totals[event["args"]["op_name"]] += event["dur"]
+            durations[(event["name"], event["args"]["op_name"])].append(event["dur"])
+    totals: collections.Counter = collections.Counter()
+    for (_, op), values in durations.items():
+        totals[op] += statistics.median(values) * len(values) / runs
     whole = sum(totals.values()) or 1
     return ", ".join(f"{op} {100 * value / whole:.0f}%" for op, value in totals.most_common(top))
+
+
+def _level_costs(path: Path, feed: dict, threads: int, scratch: Path, repeats: int) -> str:
+    """CPU ms to build a session and to run one call, per graph optimisation level, and for the graph onnxruntime
+    saves after optimising at every level (``optimized_model_filepath``) loaded with optimisation off."""
+    levels = onnxruntime.GraphOptimizationLevel
+
+    def session(model: Path, level, save: Path | None = None):
+        options = onnxruntime.SessionOptions()
+        options.log_severity_level = 3
+        options.graph_optimization_level = level
+        options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
+        options.execution_mode = onnxruntime.ExecutionMode.ORT_SEQUENTIAL
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        if save is not None:
+            options.optimized_model_filepath = str(save)
+        start = time.process_time()
+        built = onnxruntime.InferenceSession(str(model), sess_options=options, providers=["CPUExecutionProvider"])
+        return built, 1000 * (time.process_time() - start)
+
+    saved = scratch / f"{path.stem}.optimised.onnx"
+    session(path, levels.ORT_ENABLE_ALL, saved)
+    cases = {"all (ours)": (path, levels.ORT_ENABLE_ALL), "extended": (path, levels.ORT_ENABLE_EXTENDED),
+             "basic": (path, levels.ORT_ENABLE_BASIC), "none": (path, levels.ORT_DISABLE_ALL),
+             "saved all, loaded with none": (saved, levels.ORT_DISABLE_ALL)}
+    built = {name: session(model, level) for name, (model, level) in cases.items()}
+    timing = _timed({name: (lambda s=s: s.run(None, feed)) for name, (s, _) in built.items()}, repeats)
+    return ", ".join(f"{name} {built[name][1]:.0f} / {timing[name][0]:.1f}" for name in cases)
 
 
 def bench_size(size: str, args, threads: int, peaks: dict, scratch: Path) -> list[dict]:
@@ -254,6 +292,8 @@ def bench_size(size: str, args, threads: int, peaks: dict, scratch: Path) -> lis
             f"{runtime}_wall_ms": value[1] for runtime, value in timing.items()}}
         row["limit_fp32_ms"] = 1000 * flops / (1e9 * max(peaks["ort_fp32"], peaks["torch_fp32"]))
         row["limit_int8_ms"] = 1000 * flops / (1e9 * peaks["ort_int8"])
+        if args.levels:
+            row["levels_fp32"] = _level_costs(fp32_path, feed, threads, folder, args.repeats)
         if args.profile:
             row["profile_fp32"] = _op_shares(fp32_path, feed, threads, folder)
             if int8_file is not None:
@@ -288,6 +328,8 @@ def _print_row(row: dict) -> None:
     for key in ("profile_fp32", "profile_int8"):
         if key in row:
             print(f"    {key[8:]} ops: {row[key]}", flush=True)
+    if "levels_fp32" in row:
+        print(f"    fp32 by optimisation level, CPU ms to build the session / per call: {row['levels_fp32']}", flush=True)
 
 
 def main() -> None:
@@ -299,6 +341,9 @@ def main() -> None:
     parser.add_argument("--pose-batch", type=int, default=8)
     parser.add_argument("--calibration", type=int, default=4, help="generator images calibrating each INT8 detector")
     parser.add_argument("--profile", action="store_true", help="onnxruntime's per-op shares of each model")
+    parser.add_argument("--levels", action="store_true",
+                        help="each fp32 model's session build and call CPU time per graph optimisation level, and "
+                             "from a saved optimised graph")
     parser.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = parser.parse_args()
     sizes = [s.strip() for s in args.sizes.split(",") if s.strip()]
