@@ -137,3 +137,92 @@ def test_sanitized_extension_survives_fuzzed_renderer_inputs(tmp_path):
                          timeout=900)
     assert run.returncode == 0 and "clean" in run.stdout, (run.returncode, run.stderr[-4000:])
     assert "AddressSanitizer" not in run.stderr and "runtime error" not in run.stderr, run.stderr[-4000:]
+
+
+SOLVE_SOURCE = SOURCE.with_name("_solve.c")
+SOLVE_FUZZ = textwrap.dedent("""
+    import importlib.util, math, sys
+    import numpy as np
+    spec = importlib.util.spec_from_file_location("amateur_drawings.animate._solve", sys.argv[1])
+    sanitized = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sanitized)
+    import amateur_drawings.animate
+    sys.modules["amateur_drawings.animate._solve"] = sanitized
+    from amateur_drawings.animate.native import solve
+    assert solve is sanitized
+    from hypothesis import HealthCheck, given, settings, strategies as st
+    from amateur_drawings.animate import arap
+    from amateur_drawings.animate.character import load_character
+    from amateur_drawings.animate.mesh import build_mesh
+    from amateur_drawings.errors import AmateurDrawingsError
+    from amateur_drawings.sample_data import sample_character
+
+    character = load_character(sample_character("char2"))
+    mesh = build_mesh(character.mask, character.skeleton, target_vertices=300)
+    deformer = arap.ArapDeformer(mesh.vertices, mesh.triangles, character.skeleton.positions)
+    handles = character.skeleton.positions
+    examples = int(sys.argv[2])
+    counts = {"deforms": 0, "refused": 0}
+    WILD = [0.0, 1e300, -1e300, math.nan, math.inf, 3e9]
+
+    @settings(max_examples=examples, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(st.data())
+    def deforms(data):
+        moved = handles[None] + data.draw(st.floats(-200, 200)) * np.random.default_rng(
+            data.draw(st.integers(0, 2 ** 32 - 1))).normal(size=(data.draw(st.integers(1, 5)),) + handles.shape)
+        if data.draw(st.booleans()):
+            moved.flat[data.draw(st.integers(0, moved.size - 1))] = data.draw(st.sampled_from(WILD))
+        assert deformer.deform(moved).shape == (len(moved), len(mesh.vertices), 2)
+        counts["deforms"] += 1
+
+    @settings(max_examples=examples, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(st.data())
+    def raw_calls(data):
+        # Envelopes and sparse products whose shapes disagree with their buffers: refused, never read past.
+        n = data.draw(st.integers(1, 12))
+        first = np.array([data.draw(st.integers(-2, i + 2)) for i in range(n)], np.int64)
+        offsets = np.concatenate([[data.draw(st.integers(-1, 1))], np.cumsum(np.arange(n) - first + 1)]).astype(np.int64)
+        entries = max(int(offsets[-1]), 0) + data.draw(st.integers(-2, 2))
+        envelope = np.random.default_rng(n).normal(size=max(entries, 0)) + 4.0
+        columns = data.draw(st.integers(-1, 4))
+        try:
+            solve.envelope_factor(first, offsets, envelope)
+            solve.envelope_solve(first, offsets, envelope, np.ones(max(n * columns, 0)), columns)
+        except (ValueError, TypeError, OverflowError):
+            counts["refused"] += 1
+        rows = data.draw(st.integers(0, 6))
+        indptr = np.sort(np.random.default_rng(rows).integers(0, 8, rows + 1)).astype(np.int64)
+        indptr[0] = data.draw(st.sampled_from([0, 0, 1]))
+        indices = np.random.default_rng(rows + 1).integers(-1, 6, max(int(indptr[-1]), 0) + data.draw(
+            st.integers(-1, 1))).astype(np.int64)
+        try:
+            solve.csr_matmul(indptr, indices, np.ones(len(indices)), np.ones((5, 3)), 3, np.zeros((rows, 3)))
+        except (ValueError, TypeError, OverflowError):
+            counts["refused"] += 1
+
+    deforms()
+    raw_calls()
+    print("clean", counts)
+""")
+
+
+def test_sanitized_solver_survives_fuzzed_inputs(tmp_path):
+    runtime = subprocess.run([COMPILER, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    assert os.path.isabs(runtime) and Path(runtime).exists(), f"{COMPILER} has no AddressSanitizer runtime"
+    target = tmp_path / "_solve_sanitized.so"
+    command = [COMPILER, "-shared", "-fPIC", "-O1", "-g", "-fno-omit-frame-pointer", "-ffp-contract=off",
+               "-fno-math-errno", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+               f"-I{sysconfig.get_paths()['include']}", str(SOLVE_SOURCE), "-o", str(target)]
+    built = subprocess.run(command, capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr[-3000:]
+    env = {**os.environ, "LD_PRELOAD": runtime, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+           "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0:exitcode=23",
+           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1:exitcode=24", "OMP_NUM_THREADS": "1",
+           "OPENBLAS_NUM_THREADS": "1"}
+    run = subprocess.run([sys.executable, "-c", SOLVE_FUZZ, str(target), "40"], capture_output=True, text=True,
+                         env=env, timeout=600)
+    assert run.returncode == 0 and "clean" in run.stdout, (run.returncode, run.stderr[-4000:])
+    assert "AddressSanitizer" not in run.stderr and "runtime error" not in run.stderr, run.stderr[-4000:]
+    assert "'refused': 0" not in run.stdout  # the bad shapes were met and refused
