@@ -224,7 +224,23 @@ def target_labelstudio(data: st.DataObject) -> None:
     if data.draw(st.booleans(), label="drop side record"):
         for task in tasks:
             task["data"].pop("coco")
-    labelstudio.from_label_studio(json.loads(json.dumps(mutate_json(data, tasks))), "fuzz.json")
+    text = json.dumps(mutate_json(data, tasks), allow_nan=True).encode("utf-8")
+    # The file as the bounded reader (util.fileio.read_json_file) meets it: cut short, nested, a huge number,
+    # bytes that are not UTF-8.
+    damage = data.draw(st.sampled_from(["none", "cut", "nest", "digits", "bytes"]), label="damage")
+    at = data.draw(st.integers(0, len(text)), label="at")
+    if damage == "cut":
+        text = text[:at]
+    elif damage == "nest":
+        depth = data.draw(st.integers(1, 100_000), label="depth")
+        text = text[:at] + b"[" * depth + b"1" + b"]" * depth + text[at:]
+    elif damage == "digits":
+        text = text[:at] + b"9" * data.draw(st.integers(1, 20_000), label="digits") + text[at:]
+    elif damage == "bytes":
+        text = text[:at] + data.draw(st.binary(min_size=1, max_size=8), label="bytes") + text[at:]
+    path = FIXTURES.folder / "fuzz.json"
+    path.write_bytes(text)
+    labelstudio.read_label_studio(path)
 
 
 def target_coco(data: st.DataObject) -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_text, read_json_file
 from amateur_drawings.viz.overlays import make_gallery, save_png
 from amateur_drawings.viz.webpage import markdown_to_html, page_head
 from amateur_drawings.coco.evaluation import EvaluationError
@@ -53,10 +53,7 @@ def _success_runs(sweep_dir: Path) -> dict[str, list[Path]]:
 
 
 def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise EvaluationError(f"{path}: cannot read: {error}") from None
+    return read_json_file(path, "JSON file", EvaluationError)
 
 
 def _pct(value: float | None) -> str:

@@ -19,7 +19,7 @@ from amateur_drawings.annotate.records import AnnotateError, mask_to_runs, runs_
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.coco.schema import CATEGORY_NAME, KEYPOINT_NAMES, SKELETON
 from amateur_drawings.safety.limits import check_image_size
-from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_text, read_bounded_text
 
 SKELETON_LABEL = f"{CATEGORY_NAME} skeleton"
 #: What to do about the problems of the COCO data an import makes (it is checked before anything is written).
@@ -244,8 +244,4 @@ def from_cvat_xml(text: str, source: str = "<cvat>") -> CocoDataset:
 
 def read_cvat(path: str | os.PathLike) -> CocoDataset:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise AnnotateError(f"{path}: cannot read CVAT XML: {error}") from None
-    return from_cvat_xml(text, str(path))
+    return from_cvat_xml(read_bounded_text(path, "CVAT XML", AnnotateError), str(path))

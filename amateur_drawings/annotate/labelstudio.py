@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from amateur_drawings.annotate.records import AnnotateError
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.coco.schema import CATEGORY_NAME, KEYPOINT_NAMES
 from amateur_drawings.safety.limits import check_image_size
-from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text, read_json_file
 
 LS_RLE_SIZES = (3, 4, 8, 16)
 #: What to do about the problems of the COCO data an import makes (it is checked before anything is written).
@@ -311,10 +310,4 @@ def from_label_studio(tasks: object, source: str = "<label studio>") -> CocoData
 
 def read_label_studio(path: str | os.PathLike) -> CocoDataset:
     path = Path(path)
-    try:
-        tasks = json.loads(path.read_text(encoding="utf-8"))
-    except RecursionError:
-        raise AnnotateError(f"{path}: cannot read Label Studio JSON: values nested too deeply") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise AnnotateError(f"{path}: cannot read Label Studio JSON: {error}") from None
-    return from_label_studio(tasks, str(path))
+    return from_label_studio(read_json_file(path, "Label Studio JSON", AnnotateError), str(path))

@@ -28,7 +28,7 @@ from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.coco.masks import mask_to_rle, polygons_to_mask, rle_to_mask
 from amateur_drawings.coco.schema import KEYPOINT_FLIP_PAIRS, KEYPOINT_NAMES, SKELETON
 from amateur_drawings.errors import AmateurDrawingsError, ImageLoadError
-from amateur_drawings.util.fileio import atomic_path
+from amateur_drawings.util.fileio import atomic_path, read_json_file
 from amateur_drawings.images.load import link_problem, load_image
 
 logger = logging.getLogger(__name__)
@@ -420,8 +420,8 @@ class CharacterSource:
         if not path.is_file():
             return None
         try:
-            return json.loads(path.read_text(encoding="utf-8")).get(EDITS_KEY)
-        except (OSError, json.JSONDecodeError, AttributeError):
+            return read_json_file(path, "character edits").get(EDITS_KEY)
+        except (AmateurDrawingsError, AttributeError):
             return None
 
     def item(self, key: str) -> dict:

@@ -4,7 +4,6 @@ and prepare an annotation file, and review the clean pool the splits draw from."
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -151,12 +150,9 @@ def run_stats(args: argparse.Namespace) -> int:
 def _read_ids(path: str) -> list[int]:
     from amateur_drawings.errors import SplitError
 
-    try:
-        record = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise SplitError(f"{path}: cannot read image ids ({error})") from error
-    except RecursionError:
-        raise SplitError(f"{path}: cannot read image ids (values nested too deeply)") from None
+    from amateur_drawings.util.fileio import read_json_file
+
+    record = read_json_file(path, "image ids", SplitError)
     ids = record.get("image_ids") if isinstance(record, dict) else record
     if not isinstance(ids, list) or not all(isinstance(i, int) for i in ids):
         raise SplitError(f"{path}: expected a JSON list of image ids or a split manifest with image_ids")

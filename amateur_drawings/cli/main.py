@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import sys
+from typing import Iterator
 
 from amateur_drawings import __version__
 from amateur_drawings.cli import (animate, annotate, data, evaluate, export, filter, models, quickstart, report,
                                   segment, sweep, synth, train)
-from amateur_drawings.errors import AmateurDrawingsError, AnnotationError, OutputError
-from amateur_drawings.safety.names import OneLineFormatter, printable, printable_lines
+from amateur_drawings.errors import AmateurDrawingsError, AnnotationError
+from amateur_drawings.safety.names import OneLineFormatter, printable_lines
+from amateur_drawings.util.fileio import check_not_input, guard_inputs
 from amateur_drawings.util.progress import set_progress_mode
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
@@ -92,12 +95,15 @@ def format_error(error: AmateurDrawingsError) -> str:
 
 
 #: The options that name what a command writes; every other path argument is something it reads.
-OUTPUT_OPTIONS = ("out", "report", "save_results", "out_dir", "save_character")
+OUTPUT_OPTIONS = ("out", "report", "save_results", "out_dir", "save_character", "polygon_out")
+#: Folders a command both reads and writes (its state, logs, decisions): not inputs, not refused.
+WORK_FOLDERS = ("work_dir", "sweep_dir", "review_dir", "eval_dir")
 
 
 def _folder_outputs(args: argparse.Namespace) -> dict[str, tuple[str, ...]]:
-    """Output folders and the file names a command writes into them (``animate PHOTO --save-character DIR`` over
-    ``DIR/texture.png`` would replace the photo with its crop)."""
+    """Output folders and the file names a command writes into them, refused before the command runs
+    (``animate PHOTO --save-character DIR`` over ``DIR/texture.png`` would replace the photo with its crop); any
+    other name a command writes is refused when it comes to write it (:func:`~amateur_drawings.util.fileio.check_not_input`)."""
     if not getattr(args, "save_character", None):
         return {}
     from amateur_drawings.animate.api import CANDIDATES_FILE
@@ -106,35 +112,49 @@ def _folder_outputs(args: argparse.Namespace) -> dict[str, tuple[str, ...]]:
     return {"save_character": (TEXTURE_FILE, MASK_FILE, CONFIG_FILE, CANDIDATES_FILE)}
 
 
-def refuse_writing_over_inputs(args: argparse.Namespace) -> None:
-    """No command writes over its own input: an output option naming the same file as any input argument (the
-    same path, a link to it or a hard link: ``os.path.samefile``), or an output folder holding an input under a name
-    the command writes there, is refused before the command runs."""
-    def values(value) -> list[str]:
-        items = value if isinstance(value, (list, tuple)) else [value]
-        return [str(item) for item in items if isinstance(item, (str, os.PathLike))]
+def _values(value) -> list[str]:
+    items = value if isinstance(value, (list, tuple)) else [value]
+    return [str(item) for item in items if isinstance(item, (str, os.PathLike))]
 
-    outputs = [(dest, path) for dest in OUTPUT_OPTIONS for path in values(getattr(args, dest, None))]
-    outputs += [(dest, os.path.join(folder, name)) for dest, names in _folder_outputs(args).items()
-                for folder in values(getattr(args, dest, None)) for name in names]
-    inputs = [path for dest, value in vars(args).items() if dest not in OUTPUT_OPTIONS for path in values(value)]
-    for dest, output in outputs:
-        if not os.path.isfile(output):
-            continue
-        for source in inputs:
-            if os.path.isfile(source) and os.path.samefile(output, source):
-                raise OutputError(f"--{dest.replace('_', '-')} {printable(output)}: is the input "
-                                  f"{printable(source)}; write to another file (a command never writes over its "
-                                  f"input)")
+
+def _option_label(dest: str, argv: list[str]) -> str:
+    """How ``dest`` was written: ``--out-dir`` when given as that option, else ``OUT_DIR`` (a positional)."""
+    option = f"--{dest.replace('_', '-')}"
+    if any(token == option or token.startswith(option + "=") for token in argv) or dest not in (
+            "out_dir", "sweep_dir", "review_dir", "eval_dir"):
+        return option
+    return dest.upper()
+
+
+@contextlib.contextmanager
+def guarded_command(args: argparse.Namespace, argv: list[str]) -> Iterator[None]:
+    """No command writes over its own input. The command runs inside
+    :func:`~amateur_drawings.util.fileio.guard_inputs`: every file named on its command line (other than its
+    outputs and work folders), and every file it reads from under a folder named there, is an input, and the write
+    helpers refuse to replace one (the same path, a link to it or a hard link), in one line naming the file and the
+    output option. Output files, and the names :func:`_folder_outputs` declares, are checked before it runs."""
+    outputs = [(_option_label(dest, argv), path) for dest in OUTPUT_OPTIONS + WORK_FOLDERS
+               for path in _values(getattr(args, dest, None))]
+    inputs = [path for dest, value in vars(args).items() if dest not in OUTPUT_OPTIONS + WORK_FOLDERS
+              for path in _values(value)]
+    with guard_inputs(inputs, outputs):
+        for dest, path in outputs:
+            check_not_input(path)
+        for dest, names in _folder_outputs(args).items():
+            for folder in _values(getattr(args, dest, None)):
+                for name in names:
+                    check_not_input(os.path.join(folder, name))
+        yield
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     configure_output(args)
     try:
-        refuse_writing_over_inputs(args)
-        return int(args.handler(args) or 0)
+        with guarded_command(args, argv):
+            return int(args.handler(args) or 0)
     except AmateurDrawingsError as error:
         print(format_error(error), file=sys.stderr)
         return 1

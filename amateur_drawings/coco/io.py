@@ -25,7 +25,8 @@ from amateur_drawings.coco.builder import DatasetBuilder
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.coco.problems import Problem
 from amateur_drawings.errors import AnnotationError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_json
+from amateur_drawings.safety.limits import MAX_JSON_FILE_BYTES
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json, note_input
 
 BLOCK_CHARS = 1 << 22
 _WHITESPACE = " \t\n\r"
@@ -64,6 +65,9 @@ class _BlockReader:
         self.consumed_chars += self.position
         self.buffer = self.buffer[self.position:] + text
         self.position = 0
+        if len(self.buffer) > MAX_JSON_FILE_BYTES:  # one value (a record, a top-level key) longer than the limit
+            raise self.error(f"one value runs past {MAX_JSON_FILE_BYTES:,} characters (the limit on JSON read "
+                             f"whole: MAX_JSON_FILE_BYTES)")
         return True
 
     def skip_whitespace(self) -> None:
@@ -100,6 +104,8 @@ class _BlockReader:
                 if near_end and self.fill():
                     continue
                 raise self.error(error.msg, error.pos) from error
+            except ValueError as error:  # an integer of over 4,300 digits (Python's limit on int(str))
+                raise self.error(str(error).split(";")[0]) from None
             # A number at the window's end may continue in the next block; "12." + "5" stops at the "." and
             # "1.5e" + "-3" at the "e", so a value ending up to 2 characters before the end is retried as well.
             if end + 2 >= len(self.buffer) and not self.eof and self.fill():
@@ -233,6 +239,7 @@ def load_coco(
     path = Path(path)
     if not path.is_file():
         raise AnnotationError(f"{path}: annotation file not found")
+    note_input(path)
     builder = DatasetBuilder(str(path), bbox_tolerance_px=bbox_tolerance_px)
     for key, value in iter_sections(path):
         builder.add_section(key, value)

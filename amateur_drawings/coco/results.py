@@ -9,7 +9,6 @@ and the field (``results[3].score: not a finite number (nan)``).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -17,6 +16,7 @@ from pathlib import Path
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.coco.schema import NUM_KEYPOINTS
 from amateur_drawings.errors import AmateurDrawingsError
+from amateur_drawings.util.fileio import read_json_file
 
 #: Problems listed in the error message (all are counted).
 MAX_LISTED = 50
@@ -131,15 +131,7 @@ def check_result_records(results, dataset: CocoDataset, source: str) -> list[str
 
 def read_results_json(path: str | os.PathLike, error: type[AmateurDrawingsError] = ResultsError):
     """The parsed JSON of a results file, unchecked; a missing or unparsable file raises ``error`` naming it."""
-    path = Path(path)
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise error(f"{path}: results file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as problem:
-        raise error(f"{path}: not a JSON results file: {problem}") from None
-    except RecursionError:
-        raise error(f"{path}: not a JSON results file: values nested too deeply") from None
+    return read_json_file(path, "results file", error)
 
 
 def load_result_records(path: str | os.PathLike, dataset: CocoDataset) -> list[dict]:

@@ -46,7 +46,7 @@ import pydantic
 import yaml
 
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_text, read_bounded_text
 from amateur_drawings.safety.limits import MAX_YAML_ALIAS_NODES, MAX_YAML_DEPTH
 
 logger = logging.getLogger(__name__)
@@ -287,13 +287,7 @@ def read_yaml_file(path: PathLike, loader: type = _YamlLoader, what: str = "file
     """The one way a YAML file is read: the data in ``path`` (the dialect and the alias limits above), or one
     :class:`ConfigError` line naming the file (``what`` it is, in the messages)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: {what} not found") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"{path}: cannot read {what}: {error}") from None
-    return _parse_yaml(text, str(path), loader)
+    return _parse_yaml(read_bounded_text(path, what, ConfigError), str(path), loader)
 
 
 def _read_yaml_mapping(path: Path, loader: type = _YamlLoader) -> dict:

@@ -20,7 +20,7 @@ from typing import Sequence
 
 from amateur_drawings.coco import CocoDataset
 from amateur_drawings.errors import AmateurDrawingsError, ImageLoadError
-from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text, read_json_file
 from amateur_drawings.images.load import image_path
 from amateur_drawings.review import (Card, Choice, DecisionError, PageSpec, choice_checker, import_decisions,
                                      read_decision_log, thumbnail_data_uri, write_review_page)
@@ -121,13 +121,9 @@ def write_clean_review(dataset: CocoDataset, images_dir: str | os.PathLike, out_
 
 def read_review(review_dir: str | os.PathLike) -> dict:
     path = Path(review_dir) / REVIEW_FILE
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DecisionError(f"{path}: no clean-pool review here (run `amateur-drawings data review` "
-                            "first)") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise DecisionError(f"{path}: not a clean-pool review record ({error})") from None
+    if not path.is_file():
+        raise DecisionError(f"{path}: no clean-pool review here (run `amateur-drawings data review` first)")
+    record = read_json_file(path, "clean-pool review record", DecisionError)
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise DecisionError(f"{path}: format: expected {FORMAT!r}")
     return record

@@ -18,7 +18,6 @@ against a different annotation file fails clearly instead of training on the wro
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,7 @@ from pydantic import Field, field_validator
 
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import SplitError
-from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json, read_json_file
 
 SPLIT_FORMAT = "amateur-drawings-split/1"
 PAPER_TRAIN_SIZES = (10, 100, 250, 500, 1000, 1500, 2000)
@@ -151,14 +150,7 @@ def write_splits(splits: dict[str, Split], out_dir: str | os.PathLike, source: s
 def load_split(path: str | os.PathLike, dataset_image_ids: Sequence[int] | None = None) -> Split:
     """Read a split manifest; with ``dataset_image_ids``, check that it was drawn from that dataset."""
     path = Path(path)
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SplitError(f"{path}: split file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise SplitError(f"{path}: not a JSON split manifest ({error})") from error
-    except RecursionError:
-        raise SplitError(f"{path}: not a JSON split manifest (values nested too deeply)") from None
+    record = read_json_file(path, "split manifest", SplitError)
     if not isinstance(record, dict) or record.get("format") != SPLIT_FORMAT:
         raise SplitError(f"{path}: format: expected {SPLIT_FORMAT!r}, got {record.get('format') if isinstance(record, dict) else record!r}")
     ids = record.get("image_ids")

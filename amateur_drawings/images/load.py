@@ -26,6 +26,7 @@ import numpy as np
 from PIL import ExifTags, Image, ImageFile, UnidentifiedImageError
 
 from amateur_drawings.errors import ImageLoadError
+from amateur_drawings.util.fileio import note_input
 
 logger = logging.getLogger(__name__)
 
@@ -187,6 +188,7 @@ def load_image(
         except Exception as error:
             message = f"{path}: cannot convert {image.format} mode {image.mode} to {mode}: {error}"
             raise ImageLoadError(message) from error
+    note_input(path)
     return array
 
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_text, read_bounded_text, read_json_file
 
 logger = logging.getLogger(__name__)
 
@@ -35,13 +35,7 @@ class DecisionError(AmateurDrawingsError):
 
 def read_export(path: str | os.PathLike, kind: str, run_id: str, what: str) -> dict:
     """Read an exported decisions file and check its kind and run."""
-    try:
-        with open(path, encoding="utf-8") as handle:
-            export = json.load(handle)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise DecisionError(f"{path}: cannot read decisions: {error}") from None
-    except RecursionError:
-        raise DecisionError(f"{path}: cannot read decisions: values nested too deeply") from None
+    export = read_json_file(path, "decisions", DecisionError)
     if not isinstance(export, dict) or export.get("kind") != f"{kind}_decisions":
         raise DecisionError(f"{path}: not a {kind} decisions export (kind {export.get('kind')!r})"
                             if isinstance(export, dict) else f"{path}: not a decisions export")
@@ -72,10 +66,7 @@ def read_log_records(log_path: str | os.PathLike) -> tuple[list[dict], bool]:
     path = Path(log_path)
     if not path.exists():
         return [], False
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise DecisionError(f"{path}: cannot read the decision log: {error}") from None
+    text = read_bounded_text(path, "the decision log", DecisionError)
     lines = text.split("\n")
     records, torn = [], False
     for number, line in enumerate(lines, 1):

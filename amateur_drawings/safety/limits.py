@@ -49,6 +49,11 @@ MAX_YAML_ALIAS_NODES = 100_000
 #: YAML: the deepest nesting of lists and mappings (configs nest a few levels; PyYAML's scanner is quadratic in the
 #: depth of ``[[[[...``, and its composer recurses).
 MAX_YAML_DEPTH = 100
+#: The most bytes of a JSON or XML file read whole (Label Studio and CVAT exports, results files, split manifests,
+#: decision exports, records): 2^28 = 256 MiB, read into memory and parsed there (Python's objects take about ten
+#: times the text). The real drawings' COCO file of 178k annotations is not read whole: the COCO reader streams it
+#: and holds at most this many characters of one value at a time.
+MAX_JSON_FILE_BYTES = 2 ** 28
 #: A model's input tensor (ONNX metadata ``input_size_wh``): each side and the pixels of one input.
 MAX_MODEL_INPUT_PIXELS = 2 ** 26
 

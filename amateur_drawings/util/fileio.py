@@ -1,5 +1,12 @@
 """The one atomic-write helper: outputs appear complete or not at all (temp file in the same folder + rename); and
-:func:`write_files_together`, the same for several files of one folder (a character's texture, mask and config)."""
+:func:`write_files_together`, the same for several files of one folder (a character's texture, mask and config).
+
+The reading side: :func:`read_bounded_bytes` and :func:`read_json_file`, the one way a whole JSON or XML file is
+read (at most :data:`~amateur_drawings.safety.limits.MAX_JSON_FILE_BYTES`). And the check that no command writes
+over its own input: within :func:`guard_inputs` (the CLI runs every command in one) each file named on the command
+line and each file read through these readers is an input, and every write helper here refuses to replace one
+(:func:`check_not_input`), naming the file and the output option it came from.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +18,157 @@ import re
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterable, Iterator
+
+from amateur_drawings.errors import AmateurDrawingsError, OutputError
+from amateur_drawings.safety.limits import MAX_JSON_FILE_BYTES
+from amateur_drawings.safety.names import printable
+
+# --- No command writes over its own input ----------------------------------------------------------------------
+
+#: The inputs of the running command, by (device, inode) so that another spelling, a symlink or a hard link of one
+#: is the same file; empty outside :func:`guard_inputs`.
+_INPUTS: dict[tuple[int, int], str] = {}
+#: The input folders named on its command line (real paths): a file read from under one is an input too.
+_INPUT_FOLDERS: list[str] = []
+#: Its output options: (how the option is written, e.g. ``--out``; the path it names).
+_OUTPUTS: list[tuple[str, str]] = []
+_GUARDING: list[bool] = []
+
+
+@contextlib.contextmanager
+def guard_inputs(inputs: Iterable[str | os.PathLike], outputs: Iterable[tuple[str, str | os.PathLike]] = ()
+                 ) -> Iterator[None]:
+    """While inside, the files ``inputs`` names, and the files read through :func:`read_bounded_bytes` (or noted
+    with :func:`note_input`) from under the folders it names, are the command's inputs: the write helpers refuse to
+    replace any of them. Files a command keeps in its own output or work folder (a log it appends to, a state file
+    it rewrites) are not inputs. ``outputs`` are the command's output options (``("--out", path)``), named in the
+    refusal."""
+    saved = (dict(_INPUTS), list(_INPUT_FOLDERS), list(_OUTPUTS))
+    _GUARDING.append(True)
+    _OUTPUTS.extend((option, os.fspath(path)) for option, path in outputs)
+    try:
+        for path in inputs:
+            if os.path.isdir(path):
+                _INPUT_FOLDERS.append(os.path.realpath(path))
+            else:
+                _note(path)
+        yield
+    finally:
+        _GUARDING.pop()
+        _INPUTS.clear()
+        _INPUTS.update(saved[0])
+        _INPUT_FOLDERS[:] = saved[1]
+        _OUTPUTS[:] = saved[2]
+
+
+def _note(path: str | os.PathLike) -> None:
+    try:
+        stat = os.stat(path)
+    except (OSError, ValueError):
+        return
+    if not os.path.isdir(path):
+        _INPUTS.setdefault((stat.st_dev, stat.st_ino), os.fspath(path))
+
+
+def note_input(path: str | os.PathLike) -> None:
+    """Within :func:`guard_inputs`, mark the file ``path`` the command has read as one of its inputs when it lies
+    under an input folder of the command line (no-op otherwise)."""
+    if not _GUARDING or not _INPUT_FOLDERS:
+        return
+    real = os.path.realpath(path)
+    if any(real.startswith(folder.rstrip(os.sep) + os.sep) for folder in _INPUT_FOLDERS):
+        _note(path)
+
+
+def _output_option(path: str) -> tuple[str, str] | None:
+    """The output option ``path`` is under (the deepest one), as ``(option, its path)``."""
+    target = os.path.abspath(path)
+    best = None
+    for option, named in _OUTPUTS:
+        folder = os.path.abspath(named)
+        if (target == folder or target.startswith(folder.rstrip(os.sep) + os.sep)) and (
+                best is None or len(folder) > len(os.path.abspath(best[1]))):
+            best = (option, named)
+    return best
+
+
+def check_not_input(path: str | os.PathLike) -> None:
+    """Refuse (:class:`OutputError`, one line naming the file and the option) to write ``path`` when it is an
+    input of the running command (see :func:`guard_inputs`); nothing to check outside one."""
+    if not _INPUTS:
+        return
+    try:
+        stat = os.stat(path)
+    except (OSError, ValueError):
+        return
+    source = _INPUTS.get((stat.st_dev, stat.st_ino))
+    if source is None:
+        return
+    path = os.fspath(path)
+    option = _output_option(path)
+    if option is None:
+        where = f"{printable(path)}: is"
+    elif os.path.abspath(option[1]) == os.path.abspath(path):
+        where = f"{option[0]} {printable(path)}: is"
+    else:
+        where = f"{option[0]} {printable(option[1])}: would write {printable(path)}, which is"
+    raise OutputError(f"{where} the input {printable(source)}; write to another "
+                      f"{'folder' if option is not None and os.path.isdir(option[1]) else 'file'} (a command never "
+                      f"writes over its input)")
+
+
+# --- Bounded readers --------------------------------------------------------------------------------------------
+
+
+def read_bounded_bytes(path: str | os.PathLike, what: str = "file",
+                       error: type[AmateurDrawingsError] = AmateurDrawingsError,
+                       limit: int = MAX_JSON_FILE_BYTES) -> bytes:
+    """The bytes of ``path``, at most ``limit`` of them (checked before reading, and while reading, for a file that
+    grows or a device); else one ``error`` line naming the file (``what`` it is) and the limit."""
+    try:
+        with open(path, "rb") as handle:
+            size = os.fstat(handle.fileno()).st_size
+            if size > limit:
+                raise error(f"{printable(path)}: {what} of {size:,} bytes is above the limit of {limit:,} bytes")
+            data = handle.read(limit + 1)
+    except FileNotFoundError:
+        raise error(f"{printable(path)}: {what} not found") from None
+    except OSError as problem:
+        raise error(f"{printable(path)}: cannot read {what}: {problem.strerror or problem}") from None
+    if len(data) > limit:
+        raise error(f"{printable(path)}: {what} is above the limit of {limit:,} bytes")
+    note_input(path)
+    return data
+
+
+def read_bounded_text(path: str | os.PathLike, what: str = "file",
+                      error: type[AmateurDrawingsError] = AmateurDrawingsError,
+                      limit: int = MAX_JSON_FILE_BYTES) -> str:
+    """:func:`read_bounded_bytes` decoded as UTF-8 (one ``error`` line otherwise)."""
+    data = read_bounded_bytes(path, what, error, limit)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as problem:
+        raise error(f"{printable(path)}: cannot read {what}: not UTF-8 text ({problem.reason} at byte "
+                    f"{problem.start})") from None
+
+
+def read_json_file(path: str | os.PathLike, what: str = "JSON file",
+                   error: type[AmateurDrawingsError] = AmateurDrawingsError,
+                   limit: int = MAX_JSON_FILE_BYTES) -> Any:
+    """The one way a whole JSON file is read: the parsed value of ``path`` (at most ``limit`` bytes), or one
+    ``error`` line naming the file: missing, too large, not UTF-8, not JSON, or nested too deeply."""
+    text = read_bounded_text(path, what, error, limit)
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise error(f"{printable(path)}: cannot read {what}: values nested too deeply") from None
+    except ValueError as problem:  # json.JSONDecodeError; an integer of over 4,300 digits (int's own limit)
+        raise error(f"{printable(path)}: cannot read {what}: {problem}") from None
+
+
+# --- Writing ----------------------------------------------------------------------------------------------------
 
 
 @contextlib.contextmanager
@@ -22,6 +179,7 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     final suffix (or ``suffix``) so that format-by-extension writers still work.
     """
     path = Path(path)
+    check_not_input(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix if suffix is None else suffix
     remove_stale_temporaries(path, suffix)
@@ -97,6 +255,7 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = No
 def append_jsonl(path: str | os.PathLike, record: dict) -> None:
     """Append one JSON line and flush it to disk (used for logs and review decisions, which only grow)."""
     path = Path(path)
+    check_not_input(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a", encoding="utf-8") as handle:
         handle.write(json.dumps(record, ensure_ascii=False) + "\n")
@@ -123,6 +282,7 @@ def write_files_together(folder: str | os.PathLike, contents: dict[str, bytes]) 
     for name in contents:
         if Path(name).name != name or name in ("", ".", "..", JOURNAL_FILE):
             raise ValueError(f"write_files_together: {name!r} is not a plain file name")
+        check_not_input(folder / name)
     temporaries: dict[str, str] = {}
     try:
         for name, data in contents.items():

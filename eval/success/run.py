@@ -44,7 +44,7 @@ from typing import Sequence
 from amateur_drawings.coco import CocoDataset, load_coco
 from amateur_drawings.coco.evaluation import EvaluationError, _check_results, load_results
 from amateur_drawings.segment.selector import SelectorParams
-from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text, read_bounded_text, read_json_file
 from eval.criteria import SuccessCriteria
 from eval.parallel import ordered_flat_map
 from eval.success.judging import evaluate_image
@@ -178,11 +178,14 @@ def load_records(eval_dir: str | os.PathLike) -> tuple[dict, list[dict]]:
     for path in (evaluation_path, records_path):
         if not path.is_file():
             raise EvaluationError(f"{path}: not found; is {folder} an `eval success` output folder?")
+    evaluation = read_json_file(evaluation_path, "evaluation file", EvaluationError)
     try:
-        evaluation = json.loads(evaluation_path.read_text(encoding="utf-8"))
-        records = [json.loads(line) for line in records_path.read_text(encoding="utf-8").splitlines() if line.strip()]
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise EvaluationError(f"{folder}: unreadable evaluation files: {error}") from None
+        records = [json.loads(line) for line in read_bounded_text(records_path, "records", EvaluationError)
+                   .splitlines() if line.strip()]
+    except (json.JSONDecodeError, RecursionError) as error:
+        raise EvaluationError(f"{records_path}: unreadable evaluation records: {error}") from None
+    if not isinstance(evaluation, dict):
+        raise EvaluationError(f"{evaluation_path}: expected a JSON object")
     if "evaluation_id" not in evaluation:
         raise EvaluationError(f"{evaluation_path}: field 'evaluation_id' is missing")
     return evaluation, records

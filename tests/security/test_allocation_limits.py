@@ -123,3 +123,73 @@ def test_cvat_xml_entity_expansion_is_refused(tmp_path):
     result = run_cli(["annotate", "laughs.xml", "--import", "cvat", "--out", "out.json"], tmp_path)
     assert_one_line_error(result, "laughs.xml", "amplification")
     assert not (tmp_path / "out.json").exists()
+
+
+def _sparse(path, size):
+    """A file of ``size`` bytes that takes no disk (a hole): its size is all a reader may look at."""
+    with open(path, "wb") as handle:
+        handle.truncate(size)
+    return path
+
+
+@pytest.mark.parametrize("name, args, what", [
+    ("tasks.json", ["annotate", "{big}", "--import", "labelstudio", "--out", "{tmp}/out.json"], "Label Studio JSON"),
+    ("ann.xml", ["annotate", "{big}", "--import", "cvat", "--out", "{tmp}/out.json"], "CVAT XML"),
+    ("results.json", ["eval", "map", "{ann}", "--results", "{big}", "--iou-types", "bbox"], "results file"),
+    ("ids.json", ["data", "split", "{ann}", "--out", "{tmp}/splits", "--clean-ids", "{big}"], "image ids"),
+    ("config.yaml", ["train", "{big}"], "config file"),
+], ids=["labelstudio", "cvat", "results", "ids", "yaml"])
+def test_a_json_or_xml_file_above_the_byte_limit_is_refused_unread(tmp_path, coco_with_images, capsys, name, args,
+                                                                   what):
+    """Files read whole go through one bounded reader (``util.fileio.read_bounded_bytes``): a 2^28 + 1 byte file is
+    refused from its size, in one line naming it and the limit, before a byte is read into memory."""
+    from amateur_drawings.safety.limits import MAX_JSON_FILE_BYTES
+
+    big = _sparse(tmp_path / name, MAX_JSON_FILE_BYTES + 1)
+    assert main([a.format(big=big, tmp=tmp_path, ann=tmp_path / "ann.json") for a in args]) == 1
+    err = capsys.readouterr().err
+    assert f"{big}: {what} of {MAX_JSON_FILE_BYTES + 1:,} bytes is above the limit of {MAX_JSON_FILE_BYTES:,}" \
+        in err and err.count("error:") == 1, err
+
+
+def test_the_bounded_reader_stops_a_file_that_is_longer_than_its_size(tmp_path):
+    """A device or a growing file reports a size it does not keep to: the reader still stops at the limit."""
+    from amateur_drawings.errors import AmateurDrawingsError
+    from amateur_drawings.util.fileio import read_bounded_bytes, read_json_file
+
+    with pytest.raises(AmateurDrawingsError, match=r"^/dev/zero: stream is above the limit of 4,096 bytes$"):
+        read_bounded_bytes("/dev/zero", "stream", limit=4096)
+    (tmp_path / "ok.json").write_text('{"a": [1, 2]}')
+    assert read_json_file(tmp_path / "ok.json", limit=13) == {"a": [1, 2]}
+    with pytest.raises(AmateurDrawingsError, match=r"ok\.json: JSON file of 13 bytes is above the limit of 12 bytes"):
+        read_json_file(tmp_path / "ok.json", limit=12)
+    (tmp_path / "bad.json").write_bytes(b'{"a": "\xff"}')
+    with pytest.raises(AmateurDrawingsError, match=r"bad\.json: cannot read JSON file: not UTF-8 text"):
+        read_json_file(tmp_path / "bad.json")
+
+
+def test_coco_reader_bounds_one_value_by_the_same_limit(tmp_path, monkeypatch):
+    """The streaming COCO reader never holds the file, but one value longer than ``MAX_JSON_FILE_BYTES`` (here made
+    small) would grow its window without end: refused, naming the file."""
+    import amateur_drawings.coco.io as coco_io
+    from amateur_drawings.errors import AnnotationError
+
+    monkeypatch.setattr(coco_io, "BLOCK_CHARS", 1 << 12)
+    monkeypatch.setattr(coco_io, "MAX_JSON_FILE_BYTES", 1 << 15)
+    (tmp_path / "long.json").write_text('{"info": {"description": "' + "x" * (1 << 16) + '"}, "images": []}')
+    with pytest.raises(AnnotationError, match=r"long\.json: invalid JSON: one value runs past 32,768 characters"):
+        coco_io.load_coco(tmp_path / "long.json")
+
+
+@pytest.mark.parametrize("args", [["data", "validate", "{f}", "--report", "{tmp}/report.json"],
+                                  ["annotate", "{f}", "--import", "labelstudio", "--out", "{tmp}/out.json"]],
+                         ids=["coco", "labelstudio"])
+def test_a_number_of_5000_digits_is_a_one_line_error(tmp_path, capsys, args):
+    """Python's ``int`` refuses to convert more than 4,300 digits with a ``ValueError`` that is not a
+    ``JSONDecodeError``: it was a traceback (found by the Label Studio fuzz target reading files)."""
+    path = tmp_path / "big.json"
+    path.write_text('{"images": [{"id": ' + "9" * 5000 + ', "file_name": "a.png", "width": 10, "height": 10}], '
+                    '"annotations": [], "categories": []}')
+    assert main([a.format(f=path, tmp=tmp_path) for a in args]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: ") and "4300 digits" in err and err.count("\n") == 1, err

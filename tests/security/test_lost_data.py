@@ -128,3 +128,75 @@ logging.getLogger("amateur_drawings").warning("upload %s and \\x1b[2J", "bad\\nE
     assert lines and not any(line.startswith("ERROR forged") for line in lines), lines
     assert sum("bad\\nERROR forged.png" in line for line in lines) == 2, lines
     assert "\x1b" not in result.stderr
+
+
+@pytest.mark.parametrize("name, args", [
+    ("stats.md", ["data", "stats", "{ann}", "--out", "{dir}"]),
+    ("index.json", ["data", "split", "{ann}", "--out", "{dir}", "--val-size", "1", "--pool-size", "1",
+                    "--sizes", "1"]),
+    ("compare.json", ["data", "compare", "{ann}", "{ann}", "--out", "{dir}"]),
+    ("summary.json", ["eval", "success", "{ann}", "--images", "{images}", "--detector", "gt", "--pose", "gt",
+                      "--out", "{dir}"]),
+], ids=["stats", "split", "compare", "eval-success"])
+def test_an_output_folder_holding_the_input_under_a_name_it_writes_is_refused(tmp_path, coco_with_images, capsys,
+                                                                              name, args):
+    """An ``--out`` folder holding the input under a name the command writes there: refused in one line naming the
+    option and the file, and the input is left as it was."""
+    folder = tmp_path / "out"
+    folder.mkdir()
+    ann = folder / name
+    shutil.move(tmp_path / "ann.json", ann)
+    before = ann.read_bytes()
+    code = main([a.format(ann=ann, dir=folder, images=tmp_path / "images") for a in args])
+    err = capsys.readouterr().err
+    assert code == 1 and f"--out {folder}: would write {ann}, which is the input {ann}" in err, err
+    assert "never writes over its input" in err and err.count("error:") == 1, err
+    assert ann.read_bytes() == before
+
+
+def test_out_naming_the_input_file_as_its_folder_is_refused(tmp_path, coco_with_images, capsys):
+    ann = tmp_path / "ann.json"
+    before = ann.read_bytes()
+    assert main(["data", "stats", str(ann), "--out", str(ann)]) == 1
+    err = capsys.readouterr().err
+    assert f"--out {ann}: is the input {ann}" in err, err
+    assert ann.read_bytes() == before
+
+
+def test_segment_polygon_out_over_the_image_is_refused(tmp_path, capsys):
+    image = tmp_path / "drawing.png"
+    shutil.copy(CHARACTERS_DIR / "char1" / "texture.png", image)
+    before = image.read_bytes()
+    assert main(["segment", str(image), "--out", str(tmp_path / "mask.png"), "--polygon-out", str(image)]) == 1
+    err = capsys.readouterr().err
+    assert f"--polygon-out {image}: is the input {image}" in err, err
+    assert image.read_bytes() == before
+
+
+def test_files_read_from_an_input_folder_are_inputs_and_work_files_are_not(tmp_path):
+    """Inside ``guard_inputs``, a file read from under an input folder (an image, a YAML or JSON file) may not be
+    replaced; one the command did not read, and one in its own work folder, may."""
+    from amateur_drawings.errors import OutputError
+    from amateur_drawings.images.load import load_image
+    from amateur_drawings.util.fileio import (append_jsonl, atomic_write_bytes, guard_inputs, read_json_file,
+                                              write_files_together)
+
+    folder = tmp_path / "characters"
+    shutil.copytree(CHARACTERS_DIR / "char1", folder / "char1")
+    (folder / "extra.json").write_text("{}")
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "log.jsonl").write_text("{}\n")
+    with guard_inputs([folder], [("--out", folder)]):
+        load_image(folder / "char1" / "texture.png")
+        read_json_file(folder / "extra.json")
+        with pytest.raises(OutputError, match=r"^--out .*characters: would write .*texture\.png, which is the input"):
+            atomic_write_bytes(folder / "char1" / "texture.png", b"x")
+        with pytest.raises(OutputError, match=r"extra\.json, which is the input"):
+            append_jsonl(folder / "extra.json", {})
+        with pytest.raises(OutputError, match=r"texture\.png, which is the input"):
+            write_files_together(folder / "char1", {"new.txt": b"x", "texture.png": b"x"})
+        assert not (folder / "char1" / "new.txt").exists()  # refused before anything was written
+        atomic_write_bytes(folder / "char1" / "mask.png", (folder / "char1" / "mask.png").read_bytes())  # not read
+        append_jsonl(work / "log.jsonl", {})  # a work folder's log: not an input
+    atomic_write_bytes(folder / "char1" / "texture.png", (folder / "char1" / "texture.png").read_bytes())  # outside
