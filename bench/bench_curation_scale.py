@@ -21,7 +21,8 @@ of one drawing's uploads) that the approximate search also finds. Exact's time a
 scaled by the number of queries (a flat search costs the same per query).
 
 Part 3: a fit of ``time = a * N^b`` per stage and the projection to 1.7M uploads on these 2 cores and on 64 (the
-per-shard stages divided by the cores, 32 times these; the pages and report not), memory per stage likewise.
+per-shard stages divided by the cores, 32 times these; the pages and report not); memory per stage as a straight
+line through the peaks (its slope: the bytes an upload that still grow with N).
 
     python bench/bench_curation_scale.py [--sizes 1000,3000] [--search-sizes 10000,30000,100000] [--seed 11]
 
@@ -208,26 +209,37 @@ def _true_pairs(pairs: np.ndarray, groups: list) -> set[tuple[int, int]]:
     return {(int(i), int(j)) for i, j in pairs if groups[i] is not None and groups[i] == groups[j]}
 
 
-def _search(data: dict, plan: dict, query_rows: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
-    """Candidate pairs of the query rows (all when None), the wall and CPU seconds."""
+def _search(data: dict, plan: dict, query_rows: np.ndarray, timed_rows: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Candidate pairs of ``query_rows`` (every index built on all rows), and the CPU seconds: of building the
+    indexes, and of querying ``timed_rows`` scaled to all rows (a query's cost does not depend on which row asks)."""
     from filtering import dedup as duplicates
 
-    rows = np.arange(len(data["groups"]))
-    start, cpu = time.perf_counter(), time.process_time()
-    found = []
-    queries = rows if query_rows is None else query_rows
-    for base, variants in (("phash", "phash_variants"), ("ink_phash", "ink_variants")):
-        q = np.concatenate([data[base][queries][:, None], data[variants][queries]], axis=1)
-        _, ids = duplicates.nearest(data[base], q.reshape(-1, 8), 3, plan, binary=True)
-        owner = np.repeat(queries, q.shape[1] * 3)
+    size = len(data["groups"])
+    found, build, timed = [], 0.0, 0.0
+    spaces = [(base, variants, True) for base, variants in (("phash", "phash_variants"), ("ink_phash", "ink_variants"))]
+    spaces += [(key, None, False) for key in ("embeddings", "whole")]
+    for base, variants, binary in spaces:
+        cpu = time.process_time()
+        index = duplicates.build_index(data[base], plan, binary)
+        build += time.process_time() - cpu
+
+        def queries(rows):
+            if not binary:
+                return data[base][rows]
+            return np.concatenate([data[base][rows][:, None], data[variants][rows]], axis=1).reshape(-1, 8)
+
+        cpu = time.process_time()
+        duplicates.search_index(index, queries(timed_rows), 3, binary)
+        timed += time.process_time() - cpu
+        _, ids = duplicates.search_index(index, queries(query_rows), 3, binary)
+        per_row = ids.size // max(1, len(query_rows))
+        owner = np.repeat(query_rows, per_row)
         found.append(np.stack([owner, ids.reshape(-1)], 1)[ids.reshape(-1) >= 0])
-    for key in ("embeddings", "whole"):
-        _, ids = duplicates.nearest(data[key], data[key][queries], 3, plan, binary=False)
-        owner = np.repeat(queries, 3)
-        found.append(np.stack([owner, ids.reshape(-1)], 1)[ids.reshape(-1) >= 0])
+        del index
     pairs = np.sort(np.concatenate(found), axis=1)
     pairs = np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
-    return pairs, time.perf_counter() - start, time.process_time() - cpu
+    return pairs, {"build_cpu_s": build, "query_cpu_s": timed * size / max(1, len(timed_rows)),
+                   "cpu_s": build + timed * size / max(1, len(timed_rows)), "timed_queries": int(len(timed_rows))}
 
 
 def parse_plans(text: str) -> list[dict]:
@@ -248,24 +260,21 @@ def search_curve(stored: dict, sizes: list[int], plans: list[dict], seed: int, e
         data = _with_distractors(stored, size, seed)
         # Exact: the true pairs need only the real rows' queries (every true pair has two real rows); its cost is
         # measured on `exact_queries` queries and scaled to all of them.
-        exact_pairs, _, _ = _search(data, {"method": "exact"}, rows_real)
-        truth = _true_pairs(exact_pairs, data["groups"])
         timed = np.sort(np.random.default_rng(seed).choice(size, min(size, exact_queries), False))
-        _, wall, cpu = _search(data, {"method": "exact"}, timed)
-        row = {"size": size, "true_pairs_exact": len(truth),
-               "exact": {"wall_s": wall * size / len(timed), "cpu_s": cpu * size / len(timed),
-                         "timed_queries": int(len(timed))}, "approximate": []}
+        exact_pairs, exact_cost = _search(data, {"method": "exact"}, rows_real, timed)
+        truth = _true_pairs(exact_pairs, data["groups"])
+        row = {"size": size, "true_pairs_exact": len(truth), "exact": exact_cost, "approximate": []}
         for kwargs in plans:
             kwargs = dict(kwargs)
             method = kwargs.pop("method")
             plan = duplicates.candidate_search_plan(size, method, 1, **{"seed": seed, **kwargs})
-            pairs, wall, cpu = _search(data, plan)
+            pairs, cost = _search(data, plan, rows_real, timed)
             hit = len(truth & _true_pairs(pairs, data["groups"]))
-            row["approximate"].append({**plan, "wall_s": wall, "cpu_s": cpu, "recall_of_exact": hit / max(1, len(truth)),
-                               "candidate_pairs": int(len(pairs))})
-            print(f"  search n={size} {describe(plan)}: recall {row['approximate'][-1]['recall_of_exact']:.4f} in {cpu:.1f} "
-                  f"CPU s; exact {row['exact']['cpu_s']:.1f} CPU s (from {len(timed)} queries); load "
-                  f"{os.getloadavg()[0]:.1f}", flush=True)
+            row["approximate"].append({**plan, **cost, "recall_of_exact": hit / max(1, len(truth))})
+            cpu = cost["cpu_s"]
+            print(f"  search n={size} {describe(plan)}: recall {row['approximate'][-1]['recall_of_exact']:.4f}, "
+                  f"{cpu:.1f} CPU s ({cost['build_cpu_s']:.1f} building); exact {row['exact']['cpu_s']:.1f} CPU s "
+                  f"(queries timed on {len(timed)} rows, scaled to {size:,}); load {os.getloadavg()[0]:.1f}", flush=True)
         out.append(row)
     return out
 
@@ -309,11 +318,14 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
                 a, b = fit_power([p[0] for p in points], [p[1] for p in points])
         cpu = a * target ** b
         spread = name in PER_SHARD + PARALLEL
-        memory_a, memory_b = fit_power(sizes, peaks)
+        # memory: a straight line through the peaks (what is bounded is the intercept; the slope is what still grows
+        # with N, in bytes an upload); none from a single size
+        slope, intercept = np.polyfit(sizes, peaks, 1) if len(sizes) > 1 else (np.nan, np.nan)
         rows.append({"stage": name, "exponent": round(b, 3), "cpu_hours": cpu / 3600,
                      "hours_2_cores": cpu / (2 if spread else 1) / 3600,
                      "hours_64_cores": cpu / (cores if spread else 1) / 3600,
-                     "peak_gb_projected": memory_a * target ** memory_b / 1024, "memory_exponent": round(memory_b, 3)})
+                     "peak_gb_projected": (intercept + slope * target) / 1024, "peak_mb_intercept": intercept,
+                     "bytes_per_upload": slope * 2 ** 20})
     return rows
 
 
@@ -364,6 +376,8 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     parser.add_argument("--search-only", action="store_true",
                         help="reuse the end-to-end runs of the last call (bench/_data/scale/end_to_end.json)")
+    parser.add_argument("--keep-runs", action="store_true",
+                        help="keep the last call's end-to-end runs of other sizes beside the sizes run now")
     parser.add_argument("--stored-from", help="the work folder whose stored arrays part 2 uses (default: the last run)")
     parser.add_argument("--stored-stream", help="its stream folder")
     parser.add_argument("--stage", help=argparse.SUPPRESS)
@@ -390,7 +404,10 @@ def main() -> None:
     elif not args.sizes:
         runs = []
     else:
-        runs = end_to_end([int(s) for s in args.sizes.split(",") if s], args.seed, args.set)
+        sizes = [int(s) for s in args.sizes.split(",") if s]
+        kept = [r for r in json.loads((out / "end_to_end.json").read_text()) if r["size"] not in sizes] \
+            if args.keep_runs and (out / "end_to_end.json").exists() else []
+        runs = sorted(kept + end_to_end(sizes, args.seed, args.set), key=lambda r: r["size"])
         (out / "end_to_end.json").write_text(json.dumps(runs, indent=1))
     search_sizes = [int(s) for s in args.search_sizes.split(",") if s]
     if search_sizes:
@@ -434,8 +451,8 @@ def main() -> None:
           "search over the IVF curve; hours = CPU time / cores for the per-shard and threaded stages, not the pages):")
     for row in projected:
         print(f"  {row['stage']}: CPU ~ N^{row['exponent']}, {row['cpu_hours']:.1f} CPU h: {row['hours_2_cores']:.1f} h "
-              f"on 2 cores, {row['hours_64_cores']:.2f} h on 64; peak memory {row['peak_gb_projected']:.1f} GB "
-              f"(~ N^{row['memory_exponent']})")
+              f"on 2 cores, {row['hours_64_cores']:.2f} h on 64; peak memory {row['peak_gb_projected']:.2f} GB "
+              f"({row['peak_mb_intercept']:.0f} MB + {row['bytes_per_upload']:.0f} bytes an upload)")
     print(f"  total: {sum(r['hours_2_cores'] for r in projected):.1f} h on 2 cores, "
           f"{sum(r['hours_64_cores'] for r in projected):.1f} h on 64")
     print(f"wrote {out / 'results.json'} and {out / 'scale.png'}; load average {os.getloadavg()[0]:.1f} at the end")

@@ -197,8 +197,9 @@ class CandidateSearchConfig(StrictModel):
     #: None: ``4 * sqrt(rows)``.
     lists: int | None = Field(default=None, ge=1)
     #: Chosen on the recall-against-exact curve of ``bench/bench_curation_scale.py``: the fewest probes finding >= 0.99
-    #: of the exact search's true pairs (10,000 rows, 256 lists: 8 probes 0.966, 16 0.983, 32 0.994).
-    probes: int = Field(default=32, ge=1)
+    #: of the exact search's true pairs at 10,000 rows (256 lists: 32 probes 0.989, 64 probes 0.994, at 36 and 38 CPU s;
+    #: docs/results/curation.md, "At scale"). Not measured at 100,000 rows.
+    probes: int = Field(default=64, ge=1)
     seed: int = 0
 
 

@@ -148,19 +148,21 @@ def stage_cluster(config: FilterRunConfig, progress: bool = True) -> dict:
                                            config.cluster)
     arrays = clustering.load_cluster_arrays(paths.cluster)
     gallery = config.cluster.gallery
-    cards = []
     by_cluster = clustering.members_by_cluster(arrays["assignments"], record["num_clusters"])
-    for cluster in progress_bar(range(record["num_clusters"]), desc="cluster gallery", unit="cluster", disable=not progress):
-        rows = by_cluster[cluster]
-        members = clustering.gallery_members(arrays["assignments"], arrays["distances"], cluster, gallery.nearest,
-                                             gallery.median, gallery.farthest, rows)
-        groups = {name: [(f"row {r} · d={arrays['distances'][r]:.3f} · {manifest['entries'][r]['file_name']}",
-                          _tile(config.input.images_dir, manifest["entries"][r], gallery.thumbnail_px))
-                         for r in member_rows] for name, member_rows in members.items()}
-        cards.append({"cluster": cluster, "size": int(len(rows)),
-                      "mean_distance": float(arrays["distances"][rows].mean()) if len(rows) else 0.0,
-                      "groups": groups})
-    write_cluster_gallery(paths.cluster / "gallery.html", record["clustering_id"], cards)
+
+    def cards():  # one cluster's thumbnails at a time: the page is written card by card
+        for cluster in progress_bar(range(record["num_clusters"]), desc="cluster gallery", unit="cluster",
+                                    disable=not progress):
+            rows = by_cluster[cluster]
+            members = clustering.gallery_members(arrays["assignments"], arrays["distances"], cluster,
+                                                 gallery.nearest, gallery.median, gallery.farthest, rows)
+            groups = {name: [(f"row {r} · d={arrays['distances'][r]:.3f} · {manifest['entries'][r]['file_name']}",
+                              _tile(config.input.images_dir, manifest["entries"][r], gallery.thumbnail_px))
+                             for r in member_rows] for name, member_rows in members.items()}
+            yield {"cluster": cluster, "size": int(len(rows)),
+                   "mean_distance": float(arrays["distances"][rows].mean()) if len(rows) else 0.0, "groups": groups}
+
+    write_cluster_gallery(paths.cluster / "gallery.html", record["clustering_id"], cards())
     return record
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import html
 import os
 from pathlib import Path
+from collections.abc import Iterable
 from typing import Sequence
 
 from amateur_drawings.util.fileio import atomic_write_text  # noqa: F401  (re-exported for callers of this module)
@@ -66,18 +67,20 @@ def _review_spec(review_id: str, batch: int = 0) -> PageSpec:
                     reason_decision="exclude", note=True)
 
 
-def write_cluster_gallery(path: str | os.PathLike, clustering_id: str, clusters: Sequence[dict]) -> Path:
+def write_cluster_gallery(path: str | os.PathLike, clustering_id: str, clusters: Iterable[dict]) -> Path:
     """The cluster keep/discard page. ``clusters``: dicts with ``cluster``, ``size``, ``mean_distance`` and
-    ``groups``: ``{"nearest" | "median" | "farthest": [(caption, data_uri), ...]}``."""
-    cards = []
-    for cluster in clusters:
+    ``groups``: ``{"nearest" | "median" | "farthest": [(caption, data_uri), ...]}`` (a generator: the page is
+    written card by card, memory holds one cluster's thumbnails)."""
+    def card(cluster: dict) -> Card:
         groups = "".join(
             f'<div class="group">{name}</div>' + "".join(
                 f'<img src="{uri}" title="{html.escape(caption)}" alt="{html.escape(caption)}">'
                 for caption, uri in cluster["groups"].get(name, []))
             for name in ("nearest", "median", "farthest") if cluster["groups"].get(name))
-        cards.append(Card(int(cluster["cluster"]), f'cluster {int(cluster["cluster"])} \u00b7 {int(cluster["size"])} '
-                          f'images \u00b7 mean distance {cluster["mean_distance"]:.3f}', groups))
+        return Card(int(cluster["cluster"]), f'cluster {int(cluster["cluster"])} \u00b7 {int(cluster["size"])} '
+                    f'images \u00b7 mean distance {cluster["mean_distance"]:.3f}', groups)
+
+    cards = (card(cluster) for cluster in clusters)
     return write_review_page(path, f"Clusters of {clustering_id}", _cluster_spec(clustering_id), cards)
 
 

@@ -22,13 +22,13 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Iterable, Iterator
 
 import cv2
 import numpy as np
 
 from amateur_drawings.images.jpeg import encode_jpeg
-from amateur_drawings.util.fileio import atomic_write_text
+from amateur_drawings.util.fileio import atomic_path
 from amateur_drawings.viz.webpage import page_head
 
 
@@ -273,22 +273,32 @@ def _spec_data(spec: PageSpec) -> dict:
             "note": spec.note, "files_fingerprint": spec.files_fingerprint}
 
 
-def render_review_page(title: str, spec: PageSpec, cards: Sequence[Card], intro_html: str = "") -> str:
+def _page_parts(title: str, spec: PageSpec, cards: Iterable[Card], intro_html: str = "") -> Iterator[str]:
+    """The page's text in pieces: the head, one piece per card, the tail."""
     data_json = json.dumps(_spec_data(spec)).replace("</", "<\\/")  # no "</script>" inside the script element
-    cards_html = "".join(_card_html(card, spec) for card in cards)
     # The CSP allows exactly _SCRIPT (by its hash): an event handler or script planted in data never runs.
-    return f"""<!DOCTYPE html>
+    yield f"""<!DOCTYPE html>
 <html lang="en">{page_head(title, _STYLE, scripts=[_SCRIPT])}<body>
 <header><b>{html.escape(title)}</b> &middot; <span id="progress"></span> &middot; {_help(spec)}
 &middot; reviewer <input id="reviewer" type="text" size="10"> <button id="export">export (e)</button></header>
-{intro_html}<div id="cards">{cards_html}</div>
+{intro_html}<div id="cards">"""
+    for card in cards:
+        yield _card_html(card, spec)
+    yield f"""</div>
 <textarea id="exportbox" readonly placeholder="the exported JSON appears here"></textarea>
 <script type="application/json" id="page-data">{data_json}</script>
 <script>{_SCRIPT}</script></body></html>
 """
 
 
-def write_review_page(path: str | os.PathLike, title: str, spec: PageSpec, cards: Sequence[Card],
+def write_review_page(path: str | os.PathLike, title: str, spec: PageSpec, cards: Iterable[Card],
                       intro_html: str = "") -> Path:
-    """Write one self-contained review page atomically."""
-    return atomic_write_text(path, render_review_page(title, spec, cards, intro_html))
+    """Write one self-contained review page atomically, card by card: ``cards`` may be a generator (memory then
+    holds one card's images, not the page's)."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as handle:
+            for part in _page_parts(title, spec, cards, intro_html):
+                handle.write(part)
+            handle.flush()
+            os.fsync(handle.fileno())
+    return Path(path)
