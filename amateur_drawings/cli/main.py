@@ -104,6 +104,24 @@ def _folder_outputs(args: argparse.Namespace) -> dict[str, tuple[str, ...]]:
     """Output folders and the file names a command writes into them, refused before the command runs
     (``animate PHOTO --save-character DIR`` over ``DIR/texture.png`` would replace the photo with its crop); any
     other name a command writes is refused when it comes to write it (:func:`~amateur_drawings.util.fileio.check_not_input`)."""
+    job = (getattr(args, "command", None), getattr(args, "data_command", None), getattr(args, "eval_command", None))
+    if job[:2] == ("data", "stats"):
+        from amateur_drawings.dataset_tools.stats import STATS_FILES
+
+        return {"out": STATS_FILES}
+    if job[:2] == ("data", "compare"):
+        from amateur_drawings.dataset_tools.proportions import COMPARE_FILES
+
+        return {"out": COMPARE_FILES}
+    if job[:2] == ("data", "split"):
+        from amateur_drawings.dataset_tools.splits import INDEX_FILE
+
+        return {"out": (INDEX_FILE,)}
+    if job == ("eval", None, "success"):
+        from eval.success.run import EVALUATION_FILE, RECORDS_FILE, REPORT_FILE, SUMMARY_FILE
+        from eval.tables import SUCCESS_FILE
+
+        return {"out": (RECORDS_FILE, SUMMARY_FILE, REPORT_FILE, EVALUATION_FILE, SUCCESS_FILE)}
     if not getattr(args, "save_character", None):
         return {}
     from amateur_drawings.animate.api import CANDIDATES_FILE

@@ -352,6 +352,10 @@ def compare_html(rows: list[dict], real_name: str, other_name: str, plots: dict[
             f"<body><h1>{e(title)}</h1><p>{e(summary_line(rows))}. {e(ratio_sentence)}</p><table>{head}{''.join(body)}</table><h2>Histograms</h2>{figures}</body></html>\n")
 
 
+#: The report files of a comparison (with ``hist_<statistic>.png``).
+COMPARE_FILES = ("compare.json", "compare.md", "compare.html")
+
+
 def write_comparison(real: dict[str, np.ndarray], other: dict[str, np.ndarray], out_dir: str | os.PathLike,
                      real_name: str, other_name: str, sources: dict | None = None) -> dict[str, Path]:
     """Write ``compare.json``, ``compare.md``, ``compare.html`` and ``hist_<statistic>.png`` into ``out_dir``."""
@@ -370,7 +374,7 @@ def write_comparison(real: dict[str, np.ndarray], other: dict[str, np.ndarray], 
     title, ratio_sentence = _heading(real_name, other_name)
     markdown = f"# {title}\n\n{summary_line(rows)}. {ratio_sentence}\n\n" + compare_markdown(rows, real_name, other_name)
     return {
-        "json": atomic_write_json(out_dir / "compare.json", record, indent=1),
-        "markdown": atomic_write_text(out_dir / "compare.md", markdown),
-        "html": atomic_write_text(out_dir / "compare.html", compare_html(rows, real_name, other_name, plots)),
+        "json": atomic_write_json(out_dir / COMPARE_FILES[0], record, indent=1),
+        "markdown": atomic_write_text(out_dir / COMPARE_FILES[1], markdown),
+        "html": atomic_write_text(out_dir / COMPARE_FILES[2], compare_html(rows, real_name, other_name, plots)),
     }

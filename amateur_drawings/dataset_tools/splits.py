@@ -32,6 +32,8 @@ from amateur_drawings.util.fileio import atomic_write_json, read_json_file
 
 SPLIT_FORMAT = "amateur-drawings-split/1"
 PAPER_TRAIN_SIZES = (10, 100, 250, 500, 1000, 1500, 2000)
+#: The index :func:`write_splits` writes beside the manifests.
+INDEX_FILE = "index.json"
 
 
 class SplitConfig(StrictModel):
@@ -144,7 +146,7 @@ def write_splits(splits: dict[str, Split], out_dir: str | os.PathLike, source: s
         "dataset_fingerprint": any_split.dataset_fingerprint,
         "splits": entries,
     }
-    return atomic_write_json(out_dir / "index.json", index, indent=1)
+    return atomic_write_json(out_dir / INDEX_FILE, index, indent=1)
 
 
 def load_split(path: str | os.PathLike, dataset_image_ids: Sequence[int] | None = None) -> Split:

@@ -128,11 +128,15 @@ def stats_markdown(stats: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: What :func:`write_stats` writes into its folder.
+STATS_FILES = ("stats.json", "stats.md")
+
+
 def write_stats(dataset: CocoDataset, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     """Write ``stats.json`` and ``stats.md`` into ``out_dir``."""
     stats = dataset_stats(dataset)
     out_dir = Path(out_dir)
     return (
-        atomic_write_json(out_dir / "stats.json", stats, indent=1),
-        atomic_write_text(out_dir / "stats.md", stats_markdown(stats)),
+        atomic_write_json(out_dir / STATS_FILES[0], stats, indent=1),
+        atomic_write_text(out_dir / STATS_FILES[1], stats_markdown(stats)),
     )

@@ -152,6 +152,7 @@ def test_an_output_folder_holding_the_input_under_a_name_it_writes_is_refused(tm
     assert code == 1 and f"--out {folder}: would write {ann}, which is the input {ann}" in err, err
     assert "never writes over its input" in err and err.count("error:") == 1, err
     assert ann.read_bytes() == before
+    assert [p.name for p in folder.iterdir()] == [name]  # refused before the command wrote anything
 
 
 def test_out_naming_the_input_file_as_its_folder_is_refused(tmp_path, coco_with_images, capsys):
