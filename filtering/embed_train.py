@@ -298,7 +298,7 @@ def check_cpu_time(config: EmbedTrainConfig, probe_images: int = 2) -> float | N
             f"batch), {_duration(total_s)} in all")
     if total_s > config.max_cpu_hours * 3600:
         raise ConfigError(f"{what}, over embed.max_cpu_hours ({config.max_cpu_hours:g}): this config is a GPU job. On "
-                          f"a CPU use configs/filter/uploads_cpu.yaml (an untrained tiny trunk, no training step), "
+                          f"a CPU use configs/filter/uploads_cpu.yaml (a tiny trunk, 300 steps: minutes), "
                           f"or fewer steps (--set embed.steps=N), or --set embed.max_cpu_hours=H to run it anyway")
     logger.warning("%s", what)
     return total_s

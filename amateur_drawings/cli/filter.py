@@ -38,13 +38,13 @@ Example (your own uploads, on a CPU):
   amateur-drawings filter run configs/filter/uploads_cpu.yaml --set input.images_dir=UPLOADS work_dir=runs/curate"""
 #: What each shipped filter config is for; a config not named here is listed with the first line of its comment.
 CONFIG_NOTES = {
-    "stream_cpu.yaml": "CPU-sized: a tiny untrained trunk at 64 px and a simulated cluster reviewer, for the "
+    "stream_cpu.yaml": "CPU-sized: a tiny trunk at 64 px trained 300 steps on the stream and a simulated cluster reviewer, for the "
                        "synthetic stream of `amateur-drawings filter stream runs/stream3k --num 3000`",
     "paper.yaml": "the paper's: a self-supervised ResNet-50 (20,000 MoCo steps at 224 px: a GPU job; on a CPU it "
                   "is refused before it starts, with the time a measured step says it would take), clusters "
                   "reviewed by hand: the run stops after clustering for you to mark them in "
                   "WORK_DIR/cluster/gallery.html, then goes on when run again",
-    "uploads_cpu.yaml": "your own uploads on a CPU: stream_cpu.yaml's stages (no training step) on a folder of "
+    "uploads_cpu.yaml": "your own uploads on a CPU: stream_cpu.yaml's stages (300 CPU training steps) on a folder of "
                         "images, no truth file, clusters reviewed by hand as with paper.yaml",
 }
 

@@ -24,7 +24,9 @@ embed:
             color_jitter: [0.4, 0.4, 0.3, 0.05], grayscale_prob: 0.1, blur_prob: 0.3, jpeg_prob: 0.7,
             jpeg_quality: [40, 90]}
   moco: {enabled: false, queue_size: 2048, momentum: 0.99}
-  steps: 0             # untrained: the hashes, ORB matches and whole-image statistics carry curation here
+  # Trained on the stream's own box crops (no labels, as the paper's): 300 steps, about 5 CPU minutes at 1,000 uploads
+  # (docs/results/curation.md#a-trained-embedding: out-of-domain recall 0.960 -> 0.992 on the seed-0 stream)
+  steps: 300
   batch_size: 64
   optimizer: adamw      # SGD at lr 0.1 moved the loss from 4.8 to 3.3 in 400 steps
   learning_rate: 0.002

@@ -196,10 +196,11 @@ def test_mixed_clusters_are_re_clustered_and_shown_by_sub_cluster(tiny_stream, t
 
 def test_own_uploads_on_a_cpu_with_the_documented_command_as_written(tiny_stream, tmp_path, capsys):
     """docs/curation.md's own-uploads commands: a folder of images, no COCO file, no truth, clusters decided by
-    hand; the run stops for the gallery, the decisions are applied, and the run goes on to the review pages."""
+    hand; the run stops for the gallery, the decisions are applied, and the run goes on to the review pages. The
+    embedding is trained on the folder itself (2 of the config's 300 steps here, to stay test-sized)."""
     work = tmp_path / "curate"
     config = "configs/filter/uploads_cpu.yaml"
-    overrides = ["--set", f"input.images_dir={tiny_stream / 'images'}", f"work_dir={work}"]
+    overrides = ["--set", f"input.images_dir={tiny_stream / 'images'}", f"work_dir={work}", "embed.steps=2"]
     assert main(["filter", "run", config, *overrides]) == 2  # stopped: the clusters are yours to decide
     out = capsys.readouterr().out
     assert f"open {work / 'cluster' / 'gallery.html'}" in out and (work / "cluster" / "gallery.html").exists()
@@ -213,4 +214,4 @@ def test_own_uploads_on_a_cpu_with_the_documented_command_as_written(tiny_stream
     out = capsys.readouterr().out
     assert "after near-duplicate removal" in out and "review pages:" in out
     assert (work / "review" / "batch_000.html").exists() and (work / "image_review" / "images.html").exists()
-    assert not (work / "embed" / "train" / "latest.pth").exists()  # no training step: the trunk is untrained
+    assert (work / "embed" / "train" / "latest.pth").exists()  # trained on the folder's own images, no labels
