@@ -88,6 +88,19 @@ class ImageFeatures:
     def __getitem__(self, rows) -> np.ndarray:
         if isinstance(rows, (int, np.integer)):
             return self[np.array([rows])][0]
+        if isinstance(rows, slice):
+            rows = np.arange(len(self))[rows]
+        rows = np.asarray(rows)
+        if rows.dtype == bool:
+            rows = np.flatnonzero(rows)
+        if len(rows) > self.chunk_rows:  # float64 work a chunk at a time; only the float32 result is whole
+            out = np.empty((len(rows), self.shape[1]), np.float32)
+            for start in range(0, len(rows), self.chunk_rows):
+                out[start:start + self.chunk_rows] = self._rows(rows[start:start + self.chunk_rows])
+            return out
+        return self._rows(rows)
+
+    def _rows(self, rows: np.ndarray) -> np.ndarray:
         statistics = np.asarray(self.statistics[rows], np.float64)
         blocks = [np.nan_to_num((statistics - self.mean) / self.std)]
         if self.embeddings is not None:
