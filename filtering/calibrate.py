@@ -79,8 +79,8 @@ def embedding_alone(features: dict[str, np.ndarray], is_duplicate: np.ndarray, t
 
 
 #: The weights :func:`calibrate_copy_weights` tries (:data:`filtering.signals.QUALITY_WEIGHTS`,
-#: :data:`filtering.dedup.COVERAGE_WEIGHT`, :data:`filtering.dedup.ORIENTATION_WEIGHT` and
-#: :data:`filtering.dedup.AGREEMENT_WEIGHT`).
+#: :data:`filtering.copy_choice.COVERAGE_WEIGHT`, :data:`filtering.copy_choice.ORIENTATION_WEIGHT` and
+#: :data:`filtering.copy_choice.AGREEMENT_WEIGHT`).
 COPY_WEIGHT_GRID = {"detail": (0.0, 0.5, 1.0), "dark_border": (0.0, 2.0, 4.0), "periodicity": (0.0, 0.5, 1.0),
                     "coverage": (0.0, 0.5, 1.0, 2.0), "orientation": (0.0, 1.0), "agreement": (0.0, 0.5, 1.0, 2.0)}
 
@@ -94,7 +94,7 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
 
     from amateur_drawings.images.load import load_image
     from filtering import pipeline
-    from filtering.dedup import copy_group_terms
+    from filtering.copy_choice import copy_group_terms
     from filtering.extract import load_embeddings
     from filtering.layout import Paths
     from filtering.signals import analysis_size, copy_terms, image_statistics
@@ -136,7 +136,7 @@ def calibrate_copy_weights(config: FilterRunConfig) -> dict:
         value = share(weights)
         if best is None or value > best[0]:
             best = (value, weights)
-    from filtering.dedup import AGREEMENT_WEIGHT, COVERAGE_WEIGHT, ORIENTATION_WEIGHT
+    from filtering.copy_choice import AGREEMENT_WEIGHT, COVERAGE_WEIGHT, ORIENTATION_WEIGHT
     from filtering.signals import QUALITY_WEIGHTS
 
     shipped = {**{k: QUALITY_WEIGHTS[k] for k in ("detail", "dark_border", "periodicity")},

@@ -208,7 +208,7 @@ class DedupConfig(StrictModel):
     #: decided by ``rule`` over the joined pair features (:data:`filtering.dedup.PAIR_FEATURES`: identical bytes,
     #: pHash and ink pHash distances, ORB matches agreeing with one homography, relative embedding distance),
     #: grouped so that every member is a duplicate of its group's kept image, the best copy by resolution and
-    #: sharpness (:func:`filtering.dedup.leader_groups`). The other methods are the paper's embedding threshold.
+    #: sharpness (:func:`filtering.copy_choice.leader_groups`). The other methods are the paper's embedding threshold.
     method: Literal["signals", "clusters", "ivf", "exact"] = "signals"
     #: ``signals``: each row's nearest rows per hash and per query variant (and by embedding) that are verified.
     candidate_neighbours: int = Field(default=2, ge=1)

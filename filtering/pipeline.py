@@ -20,6 +20,7 @@ from amateur_drawings.util.fileio import atomic_write_json
 from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.viz.overlays import make_gallery, save_png
 from filtering import cluster as clustering
+from filtering import copy_choice
 from filtering import dedup as duplicates
 from filtering import simulated_reviewer
 from filtering.config import FilterRunConfig
@@ -341,7 +342,7 @@ def _dedup_by_signals(config: FilterRunConfig, embeddings: np.ndarray, manifest:
     verified = np.concatenate([candidates[is_duplicate].astype(np.float64),
                                features["matches"][is_duplicate, None].astype(np.float64)], axis=1) \
         if len(candidates) else np.zeros((0, 3), np.float64)
-    groups = duplicates.best_copies(duplicates.leader_groups(candidates[is_duplicate], signals["quality"]),
+    groups = copy_choice.best_copies(copy_choice.leader_groups(candidates[is_duplicate], signals["quality"]),
                                     verified, signals)
     kept = np.array([k for k, _ in groups], np.int64)
     removed = np.sort(np.concatenate([m[m != k] for k, m in groups])) if groups else np.zeros(0, np.int64)

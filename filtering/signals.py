@@ -66,7 +66,7 @@ TIGHT_CROP = 0.75
 ANALYSIS_LONG_SIDE_PX = 128
 #: Weights of :func:`copy_quality`'s terms (resolution, sharpness, native detail, dark border, periodicity),
 #: chosen on the calibration stream (seed 0, 1,000 at 192 px), together with
-#: :data:`filtering.dedup.COVERAGE_WEIGHT`, for the share of its true duplicate groups whose best-scored copy is the
+#: :data:`filtering.copy_choice.COVERAGE_WEIGHT`, for the share of its true duplicate groups whose best-scored copy is the
 #: original or an exact copy: 0.82 with resolution and sharpness alone, 0.91 with these
 #: (:func:`filtering.calibrate.calibrate_copy_weights`, ``amateur-drawings filter calibrate ... --copy-weights``).
 QUALITY_WEIGHTS = {"resolution": 1.0, "sharpness": 1.0, "detail": 0.5, "dark_border": 2.0, "periodicity": 0.5}

@@ -6,7 +6,8 @@ import pytest
 from amateur_drawings.synth import SynthConfig, generate_sample
 from amateur_drawings.synth.uploads import character_textures, real_drawing, reupload
 from amateur_drawings.images.jpeg import encode_jpeg
-from filtering.dedup import calibrate_rule, candidate_pairs, leader_groups, pair_features, rule_matches
+from filtering.copy_choice import leader_groups
+from filtering.dedup import calibrate_rule, candidate_pairs, pair_features, rule_matches
 from filtering.signals import compute_signals, load_signals, tolerant_distance, verified_matches
 
 
@@ -192,7 +193,7 @@ def test_copy_quality_prefers_the_original_to_an_upscaled_or_screen_copy(copies_
 
 
 def test_best_copy_is_the_uncropped_original_and_always_a_duplicate_of_every_member(copies_folder):
-    from filtering.dedup import best_copies
+    from filtering.copy_choice import best_copies
 
     _, names, _, signals = copies_folder
     for character in ("char1", "char2"):
@@ -212,7 +213,7 @@ def test_best_copy_is_the_uncropped_original_and_always_a_duplicate_of_every_mem
 def test_kept_copy_is_the_original_that_agrees_with_every_copy_not_a_sharper_edited_one(copies_folder, tmp_path,
                                                                                           sample_data_dir):
     # char1, three of its re-uploads, and four_legs: char1 with two legs drawn on (an edited copy, more strokes)
-    from filtering.dedup import best_copies, copy_group_terms
+    from filtering.copy_choice import best_copies, copy_group_terms
 
     folder, _, _, _ = copies_folder
     names = ["char1.jpg", "char1_rotate.jpg", "char1_crop.jpg", "char1_screen_photo.jpg", "four_legs.jpg"]
@@ -268,7 +269,7 @@ def turned_folder(tmp_path_factory, sample_data_dir):
 
 def test_right_angle_copies_are_found_like_other_copies_and_the_upright_original_is_kept(turned_folder):
     from filtering.config import CALIBRATED_RULE
-    from filtering.dedup import best_copies
+    from filtering.copy_choice import best_copies
 
     names, record, signals = turned_folder
     rows = np.arange(len(names))
