@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from amateur_drawings.config import load_config
 from filtering import pipeline
@@ -34,9 +35,14 @@ def _kill_when(command: list[str], marker_dir: Path, pattern: str) -> dict[str, 
     deadline = time.monotonic() + 300
     while not list(marker_dir.glob(pattern)) and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.001)
+    running = process.poll() is None
     process.send_signal(signal.SIGKILL)
     process.wait()
-    return {path.name: path.stat().st_mtime_ns for path in marker_dir.glob(pattern)}
+    finished = {path.name: path.stat().st_mtime_ns for path in marker_dir.glob(pattern)}
+    if not running or not finished:  # the set-up, not the behaviour under test: the kill must land mid-stage
+        pytest.fail(f"{marker_dir}: the kill did not land part way (still running: {running}, "
+                    f"finished files: {len(finished)})")
+    return finished
 
 
 def test_embed_and_signals_resume_after_kill_9(tiny_stream, tmp_path):
@@ -56,7 +62,7 @@ def test_embed_and_signals_resume_after_kill_9(tiny_stream, tmp_path):
         command = [sys.executable, "-c", STAGE, str(path), stage, *overrides]
         finished = _kill_when(command, marker_dir, pattern)
         total = 24 if stage == "stage_embed" else 22  # a shard per image (the 22 readable ones for signals)
-        assert 1 <= len(finished) < total, (stage, len(finished))  # killed part way
+        assert len(finished) < total, (stage, len(finished))  # some shards are left for the resume to make
         subprocess.run(command, check=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
         if stage == "stage_embed":  # the finished shards were kept, not redone
             assert {name: (marker_dir / name).stat().st_mtime_ns for name in finished} == finished
