@@ -120,23 +120,31 @@ FUZZ = textwrap.dedent("""
 """)
 
 
-def test_sanitized_extension_survives_fuzzed_renderer_inputs(tmp_path):
+def _run_sanitized(source: Path, fuzz: str, examples: str, tmp_path: Path,
+                   timeout: int) -> subprocess.CompletedProcess:
+    """Build ``source`` with AddressSanitizer + UBSan into ``tmp_path``, run the ``fuzz`` script on it with
+    ``examples`` hypothesis examples per target, and check it ran clean; the finished run."""
     runtime = subprocess.run([COMPILER, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
     assert os.path.isabs(runtime) and Path(runtime).exists(), f"{COMPILER} has no AddressSanitizer runtime"
-    target = tmp_path / "_native_sanitized.so"
+    target = tmp_path / f"{source.stem}_sanitized.so"
     command = [COMPILER, "-shared", "-fPIC", "-O1", "-g", "-fno-omit-frame-pointer", "-ffp-contract=off",
                "-fno-math-errno", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-               f"-I{sysconfig.get_paths()['include']}", str(SOURCE), "-o", str(target)]
+               f"-I{sysconfig.get_paths()['include']}", str(source), "-o", str(target)]
     built = subprocess.run(command, capture_output=True, text=True)
     assert built.returncode == 0, built.stderr[-3000:]
     env = {**os.environ, "LD_PRELOAD": runtime, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
            "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0:exitcode=23",
            "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1:exitcode=24", "OMP_NUM_THREADS": "1",
            "OPENBLAS_NUM_THREADS": "1"}
-    run = subprocess.run([sys.executable, "-c", FUZZ, str(target), "60"], capture_output=True, text=True, env=env,
-                         timeout=900)
+    run = subprocess.run([sys.executable, "-c", fuzz, str(target), examples], capture_output=True, text=True,
+                         env=env, timeout=timeout)
     assert run.returncode == 0 and "clean" in run.stdout, (run.returncode, run.stderr[-4000:])
     assert "AddressSanitizer" not in run.stderr and "runtime error" not in run.stderr, run.stderr[-4000:]
+    return run
+
+
+def test_sanitized_extension_survives_fuzzed_renderer_inputs(tmp_path):
+    _run_sanitized(SOURCE, FUZZ, "60", tmp_path, 900)
 
 
 SOLVE_SOURCE = SOURCE.with_name("_solve.c")
@@ -209,20 +217,5 @@ SOLVE_FUZZ = textwrap.dedent("""
 
 
 def test_sanitized_solver_survives_fuzzed_inputs(tmp_path):
-    runtime = subprocess.run([COMPILER, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
-    assert os.path.isabs(runtime) and Path(runtime).exists(), f"{COMPILER} has no AddressSanitizer runtime"
-    target = tmp_path / "_solve_sanitized.so"
-    command = [COMPILER, "-shared", "-fPIC", "-O1", "-g", "-fno-omit-frame-pointer", "-ffp-contract=off",
-               "-fno-math-errno", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-               f"-I{sysconfig.get_paths()['include']}", str(SOLVE_SOURCE), "-o", str(target)]
-    built = subprocess.run(command, capture_output=True, text=True)
-    assert built.returncode == 0, built.stderr[-3000:]
-    env = {**os.environ, "LD_PRELOAD": runtime, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-           "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0:exitcode=23",
-           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1:exitcode=24", "OMP_NUM_THREADS": "1",
-           "OPENBLAS_NUM_THREADS": "1"}
-    run = subprocess.run([sys.executable, "-c", SOLVE_FUZZ, str(target), "40"], capture_output=True, text=True,
-                         env=env, timeout=600)
-    assert run.returncode == 0 and "clean" in run.stdout, (run.returncode, run.stderr[-4000:])
-    assert "AddressSanitizer" not in run.stderr and "runtime error" not in run.stderr, run.stderr[-4000:]
+    run = _run_sanitized(SOLVE_SOURCE, SOLVE_FUZZ, "40", tmp_path, 600)
     assert "'refused': 0" not in run.stdout  # the bad shapes were met and refused
