@@ -358,17 +358,24 @@ def render_page(rng: np.random.Generator, config: SynthConfig, page_width: int, 
     if rng.random() < page_cfg.objects_prob:
         heights = [box[3] - box[1] for box in boxes]
         scene += _draw_objects(canvas, rng, config, shape, boxes, max(heights), medium)
+    rgb, marks = _finish_page(rng, config, canvas, rgb, grain, medium, boxes, unit)
+    attributes = {"paper": paper, "scene": scene, **marks, "page_kind": "figure"}
+    return PageRender(rgb=rgb, figures=figures, attributes=attributes, unit=unit)
+
+
+def _finish_page(rng: np.random.Generator, config: SynthConfig, canvas: InkCanvas, rgb: np.ndarray,
+                 grain: np.ndarray, medium: str, boxes: list, unit: float) -> tuple[np.ndarray, dict]:
+    """The ink composited onto the paper (faint for some pencil and pen pages) and the marks of erasing and
+    smudging around ``boxes``: the page and its ``eraser_marks`` / ``smudges`` / ``faint_strokes`` attributes."""
     strength = 1.0
     if medium in ("pencil", "pen") and rng.random() < config.strokes.faint_prob:
         strength = float(rng.uniform(*config.strokes.faint_strength))
     rgb = canvas.composite(rgb, grain, strength)
-    eraser = rng.random() < page_cfg.eraser_marks_prob
-    smudge = rng.random() < page_cfg.smudge_prob
+    eraser = rng.random() < config.page.eraser_marks_prob
+    smudge = rng.random() < config.page.smudge_prob
     if eraser or smudge:
         _erasing_and_smudges(rng, rgb, boxes, unit, eraser, smudge, grain)
-    attributes = {"paper": paper, "scene": scene, "eraser_marks": eraser, "smudges": smudge,
-                  "faint_strokes": strength < 1.0, "page_kind": "figure"}
-    return PageRender(rgb=rgb, figures=figures, attributes=attributes, unit=unit)
+    return rgb, {"eraser_marks": eraser, "smudges": smudge, "faint_strokes": strength < 1.0}
 
 
 def _render_negative(rng: np.random.Generator, config: SynthConfig, canvas: InkCanvas, rgb: np.ndarray,
@@ -379,7 +386,7 @@ def _render_negative(rng: np.random.Generator, config: SynthConfig, canvas: InkC
     sheet, the middle included: nothing on it may be taken for the figure."""
     shape = rgb.shape[:2]
     height, width = shape
-    page_cfg, figure_cfg = config.page, config.figure
+    figure_cfg = config.figure
     medium = config.strokes.medium_weights.sample(rng)
     fraction = figure_cfg.small_height_fraction if rng.random() < figure_cfg.small_figure_prob \
         else figure_cfg.large_height_fraction
@@ -393,16 +400,8 @@ def _render_negative(rng: np.random.Generator, config: SynthConfig, canvas: InkC
         scene = _draw_scene(canvas, rng, config, shape, [], medium, paper)
         if rng.random() < 0.75 or not scene:
             scene += _draw_objects(canvas, rng, config, shape, [], figure_height, medium)
-    strength = 1.0
-    if medium in ("pencil", "pen") and rng.random() < config.strokes.faint_prob:
-        strength = float(rng.uniform(*config.strokes.faint_strength))
-    rgb = canvas.composite(rgb, grain, strength)
-    eraser = rng.random() < page_cfg.eraser_marks_prob
-    smudge = rng.random() < page_cfg.smudge_prob
-    if eraser or smudge:
-        _erasing_and_smudges(rng, rgb, [stand_in], canvas.unit, eraser, smudge, grain)
-    attributes = {"paper": paper, "scene": scene, "eraser_marks": eraser, "smudges": smudge,
-                  "faint_strokes": strength < 1.0, "page_kind": kind, "medium": medium}
+    rgb, marks = _finish_page(rng, config, canvas, rgb, grain, medium, [stand_in], canvas.unit)
+    attributes = {"paper": paper, "scene": scene, **marks, "page_kind": kind, "medium": medium}
     return PageRender(rgb=rgb, figures=[], attributes=attributes, unit=canvas.unit)
 
 
