@@ -11,7 +11,6 @@ line and each file read through these readers is an input, and every write helpe
 from __future__ import annotations
 
 import contextlib
-import glob
 import json
 import os
 import re
@@ -210,25 +209,69 @@ def _alive(pid: int) -> bool:
     return True
 
 
+#: A folder of more than this many entries is scanned for killed writers' temporary files at most once every
+#: :data:`STALE_SCAN_SECONDS` by a process, which in between checks the temporary files that scan found: a scan on
+#: every write made writing N files into one folder cost N² (17 ms of CPU a scan at 20,000 entries, 35 ms an image
+#: for the upload stream's writer at 10,000 uploads). A smaller folder is scanned on every write. What a writer
+#: killed after the scan leaves in a big folder goes at the next scan or the next run.
+BIG_FOLDER_ENTRIES = 1024
+STALE_SCAN_SECONDS = 60.0
+#: folder -> (when it was scanned, the temporary files' names it held); big folders only.
+_BIG_FOLDER_TEMPORARIES: dict[str, tuple[float, list[str]]] = {}
+
+
+def _temporary_names(folder: Path) -> list[str]:
+    """The names of the temporary files (``.NAME.*.tmp*``) in ``folder``: from a scan, or for a big folder scanned
+    less than :data:`STALE_SCAN_SECONDS` ago, from that scan (the list itself, which the caller may shorten)."""
+    key = os.fspath(folder)
+    now = time.monotonic()
+    cached = _BIG_FOLDER_TEMPORARIES.get(key)
+    if cached is not None and now - cached[0] < STALE_SCAN_SECONDS:
+        return cached[1]
+    names, count = [], 0
+    with os.scandir(folder) as entries:
+        for entry in entries:
+            count += 1
+            if entry.name.startswith(".") and ".tmp" in entry.name:
+                names.append(entry.name)
+    if count > BIG_FOLDER_ENTRIES:
+        _BIG_FOLDER_TEMPORARIES[key] = (now, names)
+    else:
+        _BIG_FOLDER_TEMPORARIES.pop(key, None)
+    return names
+
+
 def remove_stale_temporaries(path: str | os.PathLike, suffix: str | None = None) -> list[Path]:
     """Delete the temporary files that killed writers of ``path`` left beside it (their pid is no longer alive;
     a live writer's file is kept); returns what was deleted. :func:`atomic_path` calls it before each write, so
-    a rerun cleans up after a ``kill -9``."""
+    a rerun cleans up after a ``kill -9`` (in a folder of more than :data:`BIG_FOLDER_ENTRIES` entries, from a
+    scan at most :data:`STALE_SCAN_SECONDS` old)."""
     path = Path(path)
     suffix = path.suffix if suffix is None else suffix
+    removed: list[Path] = []
+    try:
+        names = _temporary_names(path.parent)
+    except OSError:
+        return removed
+    prefix, ending = f".{path.stem}.", f".tmp{suffix}"
+    mine = [name for name in names if name.startswith(prefix) and name.endswith(ending)]
+    if not mine:
+        return removed
     pattern = re.compile(rf"^\.{re.escape(path.stem)}\.(\d+)-[^/]*\.tmp{re.escape(suffix)}$")
     # Names from before the pid was in them (mkstemp's 8 random characters): stale once an hour old.
     unnamed = re.compile(rf"^\.{re.escape(path.stem)}\.[a-z0-9_]{{8}}\.tmp{re.escape(suffix)}$")
-    removed = []
-    with contextlib.suppress(OSError):
-        for candidate in path.parent.glob(f".{glob.escape(path.stem)}.*.tmp{glob.escape(suffix)}"):
-            match = pattern.match(candidate.name)
+    for name in mine:
+        candidate = path.parent / name
+        match = pattern.match(name)
+        with contextlib.suppress(OSError):
             stale = (match is not None and int(match.group(1)) != os.getpid() and not _alive(int(match.group(1)))) \
-                or (unnamed.match(candidate.name) is not None and time.time() - candidate.stat().st_mtime > 3600)
+                or (unnamed.match(name) is not None and time.time() - candidate.stat().st_mtime > 3600)
             if stale:
-                with contextlib.suppress(FileNotFoundError):
-                    candidate.unlink()
-                    removed.append(candidate)
+                candidate.unlink()
+                removed.append(candidate)
+        if not candidate.exists():  # removed, now or by someone else
+            with contextlib.suppress(ValueError):
+                names.remove(name)
     return removed
 
 

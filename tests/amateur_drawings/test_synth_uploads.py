@@ -41,6 +41,22 @@ def test_written_stream_matches_its_truth(tiny_stream):
             assert load_image(tiny_stream / file_name).ndim == 3
 
 
+def test_each_file_is_what_its_record_renders_alone(tiny_stream):
+    """The writer renders a drawing once for its original and all its re-uploads: every file is still the bytes its
+    record gives rendered alone (the re-uploads took nothing from one another)."""
+    from amateur_drawings.synth import SynthConfig
+    from amateur_drawings.synth.uploads import render_record
+
+    config = SynthConfig.model_validate({"photo": {"image_long_side_px": 64}})
+    records = list(load_truth(tiny_stream).values())
+    assert any(r["kind"] == "near_duplicate" and r["transform"] != "exact" for r in records)
+    for record in records:
+        data, entry = render_record(record, 3, config)
+        assert (tiny_stream / record["file_name"]).read_bytes() == data
+        sidecar = (tiny_stream / record["file_name"]).with_suffix(".box.json")
+        assert json.loads(sidecar.read_text()) == entry
+
+
 def test_stream_has_one_uploader_box_per_image_inside_it(tiny_stream):
     from amateur_drawings.coco import load_coco
 

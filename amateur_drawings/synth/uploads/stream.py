@@ -220,15 +220,24 @@ def _original(record: dict, seed: int, synth_config: SynthConfig,
 
 
 def render_record(record: dict, seed: int, synth_config: SynthConfig,
-                  textures: dict[str, Path] | None = None) -> tuple[bytes, dict]:
+                  textures: dict[str, Path] | None = None, last_original: dict | None = None) -> tuple[bytes, dict]:
     """The file bytes of one planned record and its image entry (``width``, ``height``, the uploader's
-    ``bbox_xywh``). ``textures``: character name -> ``texture.png`` for real drawings."""
+    ``bbox_xywh``). ``textures``: character name -> ``texture.png`` for real drawings. ``last_original``: a dict
+    that keeps the last drawing rendered (``drawing`` -> its image and box), so that a writer rendering a drawing's
+    uploads one after another renders the drawing once."""
     rng = np.random.default_rng([seed, 104729, record["variant"]])
     long_side = synth_config.photo.image_long_side_px
     kind = record["kind"]
     figure_box = None
     if kind in IN_DOMAIN_KINDS:
-        image, figure_box = _original(record, seed, synth_config, textures or {})
+        if last_original is not None and record["drawing"] in last_original:
+            image, figure_box = last_original[record["drawing"]]
+        else:
+            image, figure_box = _original(record, seed, synth_config, textures or {})
+            if last_original is not None:
+                last_original.clear()
+                last_original[record["drawing"]] = (image, figure_box)
+        image, figure_box = image.copy(), figure_box.copy()
         transform = record.get("transform") or ("rephotograph" if kind == "near_duplicate" else None)
         if kind == "near_duplicate" and transform != "exact":
             image, homography = reupload(rng, image, transform)
@@ -255,16 +264,20 @@ def write_upload_stream(out_dir: str | os.PathLike, num_images: int, seed: int =
     (out / IMAGE_DIR).mkdir(parents=True, exist_ok=True)
     records = plan_stream(num_images, seed, out_of_domain_fraction, near_duplicate_fraction, num_unreadable, mix)
     textures = {path.parent.name: path for path in character_textures(mix.characters_dir)}
-    entries = []
-    for record in progress_bar(records, desc="upload stream", unit="img", disable=not progress):
+    entries: list[dict | None] = [None] * len(records)
+    # A drawing's uploads (the original and its re-uploads) one after another, so that it is drawn once for all.
+    by_drawing = sorted(range(len(records)), key=lambda i: (records[i]["drawing"] or "", i))
+    last_original: dict = {}
+    for position in progress_bar(by_drawing, desc="upload stream", unit="img", disable=not progress):
+        record = records[position]
         path = out / record["file_name"]
         sidecar = path.with_suffix(".box.json")
         if not sidecar.exists():
-            data, entry = render_record(record, seed, synth_config, textures)
+            data, entry = render_record(record, seed, synth_config, textures, last_original)
             atomic_write_bytes(path, data)
             atomic_write_json(sidecar, entry)  # written last: marks the file complete
         with open(sidecar, encoding="utf-8") as handle:
-            entries.append(json.load(handle))
+            entries[position] = json.load(handle)
     coco = {"info": {"description": "synthetic upload stream (amateur_drawings.synth.uploads)", "seed": seed},
             "images": [{"id": i + 1, "file_name": r["file_name"], "width": e["width"], "height": e["height"]}
                        for i, (r, e) in enumerate(zip(records, entries))],

@@ -33,3 +33,64 @@ def test_append_jsonl_appends_lines(tmp_path):
     append_jsonl(path, {"i": 1})
     append_jsonl(path, {"i": 2})
     assert path.read_text().splitlines() == ['{"i": 1}', '{"i": 2}']
+
+
+def _dead_pid() -> int:
+    import subprocess
+
+    child = subprocess.Popen(["true"])
+    child.wait()
+    return child.pid
+
+
+def test_a_big_folder_is_scanned_for_leftovers_once_not_on_every_write(tmp_path, monkeypatch):
+    """Writing N files into one folder scanned the folder on every write (N² work); a big folder is scanned once
+    (until the scan is STALE_SCAN_SECONDS old) and the leftovers that scan found are still removed when stale."""
+    from amateur_drawings.util import fileio
+
+    monkeypatch.setattr(fileio, "BIG_FOLDER_ENTRIES", 5)
+    monkeypatch.setattr(fileio, "_BIG_FOLDER_TEMPORARIES", {})
+    for i in range(10):
+        (tmp_path / f"old{i}.jpg").write_bytes(b"x")
+    dead = tmp_path / f".a.{_dead_pid()}-abc.tmp.jpg"
+    dead.write_bytes(b"killed writer")
+    import subprocess
+
+    live_writer = subprocess.Popen(["sleep", "60"])
+    live = tmp_path / f".b.{live_writer.pid}-abc.tmp.jpg"
+    live.write_bytes(b"live writer")
+    scans = []
+    real_scandir = os.scandir
+    monkeypatch.setattr(fileio.os, "scandir", lambda folder: scans.append(folder) or real_scandir(folder))
+    try:
+        fileio.atomic_write_bytes(tmp_path / "a.jpg", b"a")
+        assert not dead.exists()  # the killed writer's leftover goes at the first write of its file
+        for i in range(20):
+            fileio.atomic_write_bytes(tmp_path / f"new{i}.jpg", b"n")
+        fileio.atomic_write_bytes(tmp_path / "b.jpg", b"b")
+        assert live.exists()  # a live writer's file stays
+        assert len(scans) == 1  # 22 writes, one scan
+    finally:
+        live_writer.kill()
+        live_writer.wait()
+    fileio.atomic_write_bytes(tmp_path / "b.jpg", b"b")
+    assert not live.exists() and len(scans) == 1  # once that writer is gone, its file goes, found by the one scan
+    later = tmp_path / f".c.{_dead_pid()}-abc.tmp.jpg"  # left after the scan: found by the next one
+    later.write_bytes(b"killed later")
+    fileio.atomic_write_bytes(tmp_path / "c.jpg", b"c")
+    assert later.exists()
+    monkeypatch.setattr(fileio, "STALE_SCAN_SECONDS", 0.0)
+    fileio.atomic_write_bytes(tmp_path / "c.jpg", b"c")
+    assert not later.exists() and len(scans) == 2
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def test_a_small_folder_is_scanned_on_every_write(tmp_path, monkeypatch):
+    from amateur_drawings.util import fileio
+
+    monkeypatch.setattr(fileio, "_BIG_FOLDER_TEMPORARIES", {})
+    fileio.atomic_write_bytes(tmp_path / "a.jpg", b"a")
+    later = tmp_path / f".a.{_dead_pid()}-abc.tmp.jpg"
+    later.write_bytes(b"killed writer")
+    fileio.atomic_write_bytes(tmp_path / "a.jpg", b"a")
+    assert not later.exists() and fileio._BIG_FOLDER_TEMPORARIES == {}
