@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 
-from _filter_common import machine_line  # noqa: E402
+from _filter_common import add_stream_arguments, ensure_stream, machine_line, stream_run_config  # noqa: E402
 
 
 def phash_baseline(images_dir: str, entries: list[dict], labels: list[dict], num_clusters: int, nearest: int,
@@ -113,35 +113,19 @@ def _line(name: str, scores: dict, seconds: float) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stream", default="runs/bench_stream")
-    parser.add_argument("--num", type=int, default=1500)
-    parser.add_argument("--seed", type=int, default=101)
-    parser.add_argument("--long-side-px", type=int, default=224)
-    parser.add_argument("--profile", default="default")
-    parser.add_argument("--characters", default=None)
-    parser.add_argument("--config", default=str(Path(__file__).resolve().parents[1] / "configs/filter/stream_cpu.yaml"))
-    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--work", default="runs/bench_curation")
+    add_stream_arguments(parser, stream="runs/bench_stream", num=1500, seed=101, long_side_px=224,
+                         work="runs/bench_curation")
     parser.add_argument("--out", default=None, help="write both scores as JSON here")
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from amateur_drawings.config import load_config
-    from amateur_drawings.synth import SynthConfig
-    from amateur_drawings.synth.uploads import load_truth, stream_mix, write_upload_stream
+    from amateur_drawings.synth.uploads import load_truth
     from filtering import pipeline
-    from filtering.config import FilterRunConfig
     from filtering.extract import load_embeddings
     from filtering.layout import Paths
     from filtering.scoring import selection_scores
 
-    stream = Path(args.stream)
-    if not (stream / "truth.json").exists():
-        synth = SynthConfig.model_validate({"photo": {"image_long_side_px": args.long_side_px}})
-        write_upload_stream(stream, args.num, args.seed, synth, progress=False,
-                            mix=stream_mix(args.profile, characters_dir=args.characters))
-    overrides = [f"input.images_dir={stream}", f"input.coco_file={stream / 'annotations.json'}",
-                 f"input.truth_file={stream / 'truth.json'}", f"work_dir={args.work}", *args.set]
-    config = load_config(args.config, FilterRunConfig, overrides=overrides).model
+    stream = ensure_stream(args)
+    config = stream_run_config(args, stream, Path(args.work))
     start = time.perf_counter()
     report = pipeline.run_all(config, progress=False)
     ours_s = time.perf_counter() - start

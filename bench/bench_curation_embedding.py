@@ -29,7 +29,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _filter_common import machine_line  # noqa: E402
+from _filter_common import add_stream_arguments, ensure_stream, machine_line, stream_run_config  # noqa: E402
 
 
 def run_one(config, through: str) -> dict:
@@ -66,36 +66,17 @@ def run_one(config, through: str) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stream", required=True)
-    parser.add_argument("--num", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--long-side-px", type=int, default=192)
-    parser.add_argument("--profile", default="default")
-    parser.add_argument("--characters", default=None)
+    add_stream_arguments(parser, num=1000, seed=0, long_side_px=192, work="runs/bench_curation_embedding")
     parser.add_argument("--steps", default="0,300", help="embedding training steps, one run each (0: untrained)")
     parser.add_argument("--through", choices=("image_page", "all"), default="image_page")
-    parser.add_argument("--config", default=str(Path(__file__).resolve().parents[1] / "configs/filter/stream_cpu.yaml"))
-    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--work", default="runs/bench_curation_embedding")
     args = parser.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from amateur_drawings.config import load_config
-    from amateur_drawings.synth import SynthConfig
-    from amateur_drawings.synth.uploads import stream_mix, write_upload_stream
-    from filtering.config import FilterRunConfig
     from filtering.layout import Paths
 
-    stream = Path(args.stream)
-    if not (stream / "truth.json").exists():
-        synth = SynthConfig.model_validate({"photo": {"image_long_side_px": args.long_side_px}})
-        write_upload_stream(stream, args.num, args.seed, synth, progress=False,
-                            mix=stream_mix(args.profile, characters_dir=args.characters))
+    stream = ensure_stream(args)
     rows, first_signals = [], None
     for steps in (int(s) for s in args.steps.split(",")):
-        work = Path(args.work) / f"steps_{steps}"
-        overrides = [f"input.images_dir={stream}", f"input.coco_file={stream / 'annotations.json'}",
-                     f"input.truth_file={stream / 'truth.json'}", f"work_dir={work}", f"embed.steps={steps}", *args.set]
-        config = load_config(args.config, FilterRunConfig, overrides=overrides).model
+        config = stream_run_config(args, stream, Path(args.work) / f"steps_{steps}", [f"embed.steps={steps}"])
         signals = Paths(config.work_dir).signals
         if first_signals is not None and not signals.exists():
             shutil.copytree(first_signals, signals)  # the signals do not depend on the embedding

@@ -5,13 +5,18 @@ Notes other helpers leave in docs/_incoming/ are not pages and are not checked."
 
 from __future__ import annotations
 
+import argparse
 import contextlib
+import functools
 import importlib
 import importlib.util
 import io
 import re
+import runpy
 import shlex
+import sys
 from pathlib import Path
+from unittest import mock
 
 import pytest
 
@@ -64,15 +69,45 @@ def optional_groups(command: str) -> tuple[str, list[str]]:
         command = command[:match.start()] + command[match.end():]
 
 
-def cli_problem(argv: list[str]) -> str | None:
-    """None if the command line accepts ``argv``, else argparse's message."""
+def parser_problem(parser: argparse.ArgumentParser, argv: list[str]) -> str | None:
+    """None if ``parser`` accepts ``argv``, else argparse's message."""
     errors = io.StringIO()
     try:
         with contextlib.redirect_stderr(errors), contextlib.redirect_stdout(io.StringIO()):
-            build_parser().parse_args(argv)
+            parser.parse_args(argv)
     except SystemExit:
         return errors.getvalue().strip().splitlines()[-1] if errors.getvalue().strip() else "exits"
     return None
+
+
+def cli_problem(argv: list[str]) -> str | None:
+    """None if the command line accepts ``argv``, else argparse's message."""
+    return parser_problem(build_parser(), argv)
+
+
+class _ParserBuilt(BaseException):
+    """Raised in place of parsing, to stop a script once it has built its parser."""
+
+
+@functools.cache
+def script_parser(script: Path) -> argparse.ArgumentParser:
+    """The parser a script builds when run as ``python script`` (whatever it imports its arguments from): the
+    script runs as ``__main__`` up to its first ``parse_args``, which hands the parser back instead of parsing."""
+    def stop(parser, *args, **kwargs):
+        raise _ParserBuilt(parser)
+
+    saved_path, saved_argv = sys.path[:], sys.argv[:]
+    sys.path.insert(0, str(script.parent))
+    sys.argv = [str(script)]
+    try:
+        with mock.patch.object(argparse.ArgumentParser, "parse_args", stop), \
+                mock.patch.object(argparse.ArgumentParser, "parse_known_args", stop):
+            runpy.run_path(str(script), run_name="__main__")
+    except _ParserBuilt as built:
+        return built.args[0]
+    finally:
+        sys.path[:], sys.argv[:] = saved_path, saved_argv
+    raise AssertionError(f"{script} builds an ArgumentParser but never parses with it")
 
 
 def command_problems(line: str) -> list[str]:
@@ -106,10 +141,9 @@ def argv_problem(argv: list[str]) -> str | None:
         script = REPO / argv[1]
         if not script.is_file():
             return f"no script {argv[1]}"
-        source = script.read_text(encoding="utf-8")
-        unknown = [flag.split("=")[0] for flag in argv[2:] if flag.startswith("--")
-                   and f'"{flag.split("=")[0]}"' not in source]
-        return f"{argv[1]} takes no {unknown}" if unknown else None
+        if "ArgumentParser(" not in script.read_text(encoding="utf-8"):
+            return f"{argv[1]} takes no arguments {argv[2:]}" if argv[2:] else None
+        return parser_problem(script_parser(script), argv[2:])
     if name == "pytest":
         missing = [path for path in argv[1:] if not path.startswith("-") and "/" in path and not (REPO / path).exists()]
         return f"no test {missing}" if missing else None
@@ -208,3 +242,11 @@ def test_the_command_line_page_lists_every_command():
                 (REPO / "tests" / "amateur_drawings" / "cli_commands.txt").read_text(encoding="utf-8").splitlines() if line]
     text = (REPO / "docs" / "cli.md").read_text(encoding="utf-8")
     assert [command for command in commands if f"| `{command}` |" not in text] == []
+
+
+def test_a_scripts_options_are_checked_against_the_parser_it_builds():
+    # bench_curation.py takes its stream options from bench/_filter_common.py: they are not in its own source
+    assert command_problems("python bench/bench_curation.py --num 5 --long-side-px 64 --set a=1 b=2") == []
+    assert "--no-such" in command_problems("python bench/bench_curation.py --no-such 1")[0]
+    assert "invalid int" in command_problems("python bench/bench_curation.py --num many")[0]
+    assert "takes no arguments" in command_problems("python docs/skirt_figure.py --seed 1")[0]
