@@ -453,18 +453,17 @@ def _draw_scene(canvas: InkCanvas, rng: np.random.Generator, config: SynthConfig
                 painter.birds(box)
                 drawn.append("birds")
     ground_area_bottom = min(height - pad, ground_y + 2 * unit)
-    if rng.random() < page_cfg.house_prob:
-        size = min(shape) * rng.uniform(0.25, 0.4)
-        box = _place(rng, (size, size * rng.uniform(0.9, 1.2)), (pad, height * 0.25, width - pad, ground_area_bottom), reserved)
-        if box is not None:
-            painter.house(box)
-            drawn.append("house")
-    if rng.random() < page_cfg.tree_prob:
-        size = min(shape) * rng.uniform(0.2, 0.32)
-        box = _place(rng, (size, size * rng.uniform(1.3, 1.8)), (pad, height * 0.2, width - pad, ground_area_bottom), reserved)
-        if box is not None:
-            painter.tree(box)
-            drawn.append("tree")
+    # (what, its probability, its width over the page's short side, its height over its width, the highest its top
+    # may stand over the page's height): each stands on the ground
+    for kind, probability, widths, aspects, top in (("house", page_cfg.house_prob, (0.25, 0.4), (0.9, 1.2), 0.25),
+                                                    ("tree", page_cfg.tree_prob, (0.2, 0.32), (1.3, 1.8), 0.2)):
+        if rng.random() < probability:
+            size = min(shape) * rng.uniform(*widths)
+            box = _place(rng, (size, size * rng.uniform(*aspects)), (pad, height * top, width - pad, ground_area_bottom),
+                         reserved)
+            if box is not None:
+                getattr(painter, kind)(box)
+                drawn.append(kind)
     if rng.random() < page_cfg.text_prob:
         word = str(rng.choice(WORDS))
         letter = min(shape) * rng.uniform(0.04, 0.07)
