@@ -6,7 +6,8 @@ Part 1, end to end (``--sizes``, default 1000,3000): the README's curation (``co
 synthetic upload stream of each size (written once and cached under ``bench/_data/``), each stage in a fresh
 process so that its peak resident memory is its own (``os.wait4``'s ``ru_maxrss``):
 
-- embedding extraction (box crops and whole images; the shipped config trains 0 steps), decode + signals (hashes,
+- embedding training (``embed.steps`` steps of ``embed.batch_size`` whatever N is, after loading every upload's
+  box crop), embedding extraction (box crops and whole images), decode + signals (hashes,
   ORB, statistics), clustering (k-means), cluster gallery (a review page), cluster decisions + out-of-domain scores
   + image page, candidate search (:func:`filtering.dedup.candidate_pairs`, alone), pair verification + grouping
   (``stage_dedup`` on the image page's decisions, minus the candidate search it repeats), review pages, report.
@@ -25,6 +26,13 @@ per-shard stages divided by the cores, 32 times these; the pages and report not)
 line through the peaks (its slope: the bytes an upload that still grow with N).
 
     python bench/bench_curation_scale.py [--sizes 1000,3000] [--search-sizes 10000,30000,100000] [--seed 11]
+    python bench/bench_curation_scale.py --sizes 1000 --search-sizes "" --baseline-root BASE --set embed.steps=0
+    python bench/bench_curation_scale.py --sizes 10000 --keep-runs --resume --search-sizes ""
+
+``--baseline-root BASE``: a checkout of older code (``git archive COMMIT | tar -x -C BASE``) runs every size too, in the
+same call, on the same stream, and the table gives each stage's CPU time by both and the ratio. ``--resume``: a call
+that was cut (``kill``, the end of a session) is run again with the same arguments and goes on at the first stage it
+had not finished (``bench_stages.json`` in each size's work folder), that stage at its last finished shard.
 
 Writes ``bench/_data/scale/results.json`` and ``scale.png`` (log-log time against N).
 """
@@ -42,11 +50,13 @@ from pathlib import Path
 
 import numpy as np
 
+from amateur_drawings.util.fileio import atomic_write_text
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "bench" / "_data"
 CONFIG = ROOT / "configs" / "filter" / "stream_cpu.yaml"
 PAPER_UPLOADS = 1_700_000
-STAGES = ("embedding extraction", "decode + signals", "clustering", "cluster gallery",
+STAGES = ("embedding training", "embedding extraction", "decode + signals", "clustering", "cluster gallery",
           "cluster decisions + image page", "candidate search", "pair verification", "review pages", "report")
 PER_SHARD = ("embedding extraction", "decode + signals", "pair verification")  # spread over workers
 PARALLEL = ("clustering", "candidate search", "cluster decisions + image page")  # faiss / BLAS threads
@@ -71,7 +81,19 @@ def run_stage(name: str, config) -> dict:
     from filtering.report import write_report
 
     paths = pipeline.Paths(config.work_dir)
-    if name == "embedding extraction":
+    if name == "embedding training":  # embed.steps steps whatever N is (the crops loaded first are per image)
+        from filtering.embed_train import train_embedding
+        from filtering.items import list_items
+
+        items = list_items(config.input.images_dir, config.input.coco_file)
+        train_embedding(config.embed, config.input.images_dir, items, paths.train,
+                        bbox_margin=config.extract.bbox_margin, progress=False)
+        return {"steps": config.embed.steps}
+    elif name == "embedding extraction":
+        if config.checkpoint is None:  # the model the training stage made
+            from filtering.embed_train import MODEL_FILE
+
+            config = config.model_copy(update={"checkpoint": str(paths.train / MODEL_FILE)})
         pipeline.stage_embed(config, progress=False)
     elif name == "decode + signals":
         pipeline.stage_signals(config, progress=False)
@@ -106,12 +128,13 @@ def run_stage(name: str, config) -> dict:
     return {}
 
 
-def _child(name: str, stream: Path, work: Path, extra: list[str]) -> dict:
-    command = [sys.executable, __file__, "--stage", name, "--stream", str(stream), "--work", str(work),
-               "--set", *extra]
+def _child(name: str, stream: Path, work: Path, extra: list[str], root: Path = ROOT) -> dict:
+    """One stage in a fresh process of the checkout at ``root`` (its own bench script and code: a baseline)."""
+    command = [sys.executable, str(root / "bench" / Path(__file__).name), "--stage", name, "--stream", str(stream),
+               "--work", str(work), "--set", *extra]
     start = time.perf_counter()
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True,
-                               env={**os.environ, "PYTHONPATH": str(ROOT)})
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, cwd=root,
+                               env={**os.environ, "PYTHONPATH": str(root)})
     out = process.stdout.read()
     _, status, usage = os.wait4(process.pid, 0)
     wall = time.perf_counter() - start
@@ -122,7 +145,7 @@ def _child(name: str, stream: Path, work: Path, extra: list[str]) -> dict:
     # CPU and peak resident memory (imports included: a worker pays them too).
     return {"stage": name, "wall_s": result["wall_s"], "cpu_s": result["cpu_s"], "process_wall_s": wall,
             "process_cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024,
-            "facts": result["facts"]}
+            "facts": result["facts"], "load_average": os.getloadavg()[0]}
 
 
 def stream_of(size: int, seed: int) -> tuple[Path, float | None]:
@@ -139,26 +162,67 @@ def stream_of(size: int, seed: int) -> tuple[Path, float | None]:
     return stream, time.perf_counter() - start
 
 
-def end_to_end(sizes: list[int], seed: int, extra: list[str]) -> list[dict]:
+PROGRESS_FILE = "bench_stages.json"
+
+
+def _stages_of(root: Path, names: tuple[str, ...]) -> tuple[str, ...]:
+    """The stages a checkout's bench script knows (a baseline's may lack a newer one, such as the training stage)."""
+    text = (root / "bench" / Path(__file__).name).read_text(encoding="utf-8")
+    return tuple(n for n in names if f'"{n}"' in text)
+
+
+def run_size(size: int, seed: int, extra: list[str], work: Path, resume: bool, root: Path = ROOT) -> dict:
+    """Every stage at ``size`` uploads in ``work``, by the checkout at ``root``. With ``resume``, the stages
+    finished by an earlier call (``work/bench_stages.json``) are kept and the rest run (the stages themselves
+    resume at their last finished shard); a stage that was cut is marked ``resumed`` (its CPU counts only what
+    ran after the cut)."""
+    stream, generated_s = stream_of(size, seed)
+    progress_path = work / PROGRESS_FILE
+    done = json.loads(progress_path.read_text()) if resume and progress_path.exists() else None
+    if done is None or done.get("set") != extra:
+        shutil.rmtree(work, ignore_errors=True)
+        done = {"set": extra, "stages": [], "started": None}
+    work.mkdir(parents=True, exist_ok=True)
+    label = "" if root == ROOT else f" (baseline {root})"
+    if "imports_only" not in done:
+        done["imports_only"] = _child("imports only", stream, work, extra, root)
+        print(f"  a stage's process with its imports alone{label}: {done['imports_only']['process_cpu_s']:.1f} s CPU, "
+              f"{done['imports_only']['peak_rss_mb']:.0f} MB", flush=True)
+    finished = {s["stage"] for s in done["stages"]}
+    for name in _stages_of(root, STAGES):
+        if name in finished:
+            continue
+        cut = done.get("started") == name
+        done["started"] = name
+        atomic_write_text(progress_path, json.dumps(done, indent=1))
+        stage = _child(name, stream, work, extra, root)
+        stage["resumed"] = cut
+        done["stages"].append(stage)
+        done["started"] = None
+        atomic_write_text(progress_path, json.dumps(done, indent=1))
+        print(f"  n={size}{label} {name}: {stage['wall_s']:.1f} s wall, {stage['cpu_s']:.1f} s CPU, "
+              f"{stage['peak_rss_mb']:.0f} MB{' (resumed after a cut)' if cut else ''}; load "
+              f"{os.getloadavg()[0]:.1f}", flush=True)
+    stages = [dict(s) for s in done["stages"]]
+    search = next(s for s in stages if s["stage"] == "candidate search")
+    verify = next(s for s in stages if s["stage"] == "pair verification")
+    verify["wall_s"] = max(0.0, verify["wall_s"] - search["wall_s"])  # stage_dedup repeats the search
+    verify["cpu_s"] = max(0.0, verify["cpu_s"] - search["cpu_s"])
+    return {"size": size, "stream": str(stream), "generated_s": generated_s, "work": str(work), "set": extra,
+            "stages": stages, "imports_only": done["imports_only"], "load_average": os.getloadavg()[0]}
+
+
+def end_to_end(sizes: list[int], seed: int, extra: list[str], resume: bool = False,
+               baseline: Path | None = None) -> list[dict]:
+    """:func:`run_size` for each size, and with ``baseline`` (another checkout) the same stream through its code
+    in the same call: ``run["baseline"]``."""
     runs = []
     for size in sizes:
-        stream, generated_s = stream_of(size, seed)
-        work = DATA / "scale" / f"work_n{size}"
-        shutil.rmtree(work, ignore_errors=True)
-        stages = []
-        floor = _child("imports only", stream, work, extra)
-        print(f"  a stage's process with its imports alone: {floor['process_cpu_s']:.1f} s CPU, "
-              f"{floor['peak_rss_mb']:.0f} MB", flush=True)
-        for name in STAGES:
-            stages.append(_child(name, stream, work, extra))
-            print(f"  n={size} {name}: {stages[-1]['wall_s']:.1f} s wall, {stages[-1]['cpu_s']:.1f} s CPU, "
-                  f"{stages[-1]['peak_rss_mb']:.0f} MB; load {os.getloadavg()[0]:.1f}", flush=True)
-        search = next(s for s in stages if s["stage"] == "candidate search")
-        verify = next(s for s in stages if s["stage"] == "pair verification")
-        verify["wall_s"] = max(0.0, verify["wall_s"] - search["wall_s"])  # stage_dedup repeats the search
-        verify["cpu_s"] = max(0.0, verify["cpu_s"] - search["cpu_s"])
-        runs.append({"size": size, "stream": str(stream), "generated_s": generated_s, "work": str(work),
-                     "stages": stages, "imports_only": floor, "load_average": os.getloadavg()[0]})
+        run = run_size(size, seed, extra, DATA / "scale" / f"work_n{size}", resume)
+        if baseline is not None:
+            run["baseline"] = run_size(size, seed, extra, DATA / "scale" / f"work_n{size}_baseline", resume, baseline)
+            run["baseline"]["root"] = str(baseline)
+        runs.append(run)
     return runs
 
 
@@ -290,6 +354,11 @@ def describe(plan: dict) -> str:
 
 
 # --- part 3: fit, projection, plot ----------------------------------------------------------------------------
+def _stage(run: dict, name: str) -> dict | None:
+    """A run's record of stage ``name`` (None when that run had no such stage)."""
+    return next((s for s in run["stages"] if s["stage"] == name), None)
+
+
 def fit_power(sizes: list[float], values: list[float]) -> tuple[float, float]:
     """``(a, b)`` of ``value = a * size^b`` by least squares on logs (b = 1 from a single point)."""
     sizes, values = np.asarray(sizes, float), np.maximum(np.asarray(values, float), 1e-6)
@@ -304,11 +373,15 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
     then hours at ``target`` uploads on 2 and on ``cores`` cores, the CPU time divided by the cores for the stages
     that spread over workers or threads, not for the single-threaded pages and report (CPU time, not wall: on this
     shared machine a stage's wall time is mostly waiting for a core)."""
-    sizes = [r["size"] for r in runs]
     rows = []
     for name in STAGES:
-        cpus = [next(s for s in r["stages"] if s["stage"] == name)["cpu_s"] for r in runs]
-        peaks = [next(s for s in r["stages"] if s["stage"] == name)["peak_rss_mb"] for r in runs]
+        cells = [(r["size"], _stage(r, name)) for r in runs]
+        cells = [(n, c) for n, c in cells if c is not None]
+        if not cells:
+            continue
+        sizes = [n for n, _ in cells]
+        cpus = [c["cpu_s"] for _, c in cells]
+        peaks = [c["peak_rss_mb"] for _, c in cells]
         a, b = fit_power(sizes, cpus)
         if name == "candidate search" and curve:  # the measured IVF curve at larger N
             best = [min((i for i in c["approximate"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"],
@@ -344,7 +417,7 @@ def plot(runs: list[dict], curve: list[dict], path: Path) -> None:
                                y_log_min=max(min(values), 1e-2))
     colours = [tuple(int(c) for c in cv2.applyColorMap(np.uint8([[i * 255 // max(1, len(STAGES) + 1)]]),
                                                        cv2.COLORMAP_TURBO)[0, 0][::-1]) for i in range(len(STAGES) + 2)]
-    series = [(name, [(r["size"], next(s for s in r["stages"] if s["stage"] == name)["cpu_s"]) for r in runs])
+    series = [(name, [(r["size"], _stage(r, name)["cpu_s"]) for r in runs if _stage(r, name) is not None])
               for name in STAGES]
     series.append(("search, exact (stored)", [(c["size"], c["exact"]["cpu_s"]) for c in curve]))
     series.append(("search, ANN >= 0.99", [(c["size"], min((i["cpu_s"] for i in c["approximate"]
@@ -380,6 +453,10 @@ def main() -> None:
                         help="keep the last call's end-to-end runs of other sizes beside the sizes run now")
     parser.add_argument("--stored-from", help="the work folder whose stored arrays part 2 uses (default: the last run)")
     parser.add_argument("--stored-stream", help="its stream folder")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the stages a cut call of these sizes finished (their work folders) and run the rest")
+    parser.add_argument("--baseline-root", help="another checkout (e.g. `git archive` of an older commit): each size "
+                        "also runs through its code, in this call, and the table compares the two")
     parser.add_argument("--stage", help=argparse.SUPPRESS)
     parser.add_argument("--stream", help=argparse.SUPPRESS)
     parser.add_argument("--work", help=argparse.SUPPRESS)
@@ -407,8 +484,9 @@ def main() -> None:
         sizes = [int(s) for s in args.sizes.split(",") if s]
         kept = [r for r in json.loads((out / "end_to_end.json").read_text()) if r["size"] not in sizes] \
             if args.keep_runs and (out / "end_to_end.json").exists() else []
-        runs = sorted(kept + end_to_end(sizes, args.seed, args.set), key=lambda r: r["size"])
-        (out / "end_to_end.json").write_text(json.dumps(runs, indent=1))
+        baseline = Path(args.baseline_root).resolve() if args.baseline_root else None
+        runs = sorted(kept + end_to_end(sizes, args.seed, args.set, args.resume, baseline), key=lambda r: r["size"])
+        atomic_write_text(out / "end_to_end.json", json.dumps(runs, indent=1))
     search_sizes = [int(s) for s in args.search_sizes.split(",") if s]
     if search_sizes:
         work, stream = (args.stored_from, args.stored_stream) if args.stored_from else (runs[-1]["work"],
@@ -417,28 +495,58 @@ def main() -> None:
         print(f"candidate search on {len(stored['groups'])} stored in-domain rows of {work} plus distractors",
               flush=True)
         curve = search_curve(stored, search_sizes, parse_plans(args.plans), args.seed, args.exact_queries)
-        (out / "search.json").write_text(json.dumps(curve, indent=1))
+        atomic_write_text(out / "search.json", json.dumps(curve, indent=1))
     else:
         curve = json.loads((out / "search.json").read_text()) if (out / "search.json").exists() else []
     if not runs:
         return
     projected = projection(runs, curve)
-    (out / "results.json").write_text(json.dumps({"runs": runs, "search": curve, "projection": projected}, indent=1))
+    atomic_write_text(out / "results.json", json.dumps({"runs": runs, "search": curve, "projection": projected}, indent=1))
     plot(runs, curve, out / "scale.png")
     sizes = [r["size"] for r in runs]
     print("\n| stage | " + " | ".join(f"N={n:,}: CPU s / wall s / images per CPU s / peak MB" for n in sizes)
           + " | CPU per image, last / first |\n|---|" + "---|" * (len(sizes) + 1))
     for name in STAGES:
-        cells = [next(s for s in r["stages"] if s["stage"] == name) for r in runs]
-        ratio = (cells[-1]["cpu_s"] / sizes[-1]) / max(cells[0]["cpu_s"] / sizes[0], 1e-9)
-        print(f"| {name} | " + " | ".join(f"{c['cpu_s']:.1f} / {c['wall_s']:.0f} / {n / max(c['cpu_s'], 1e-9):.0f} / "
-                                         f"{c['peak_rss_mb']:.0f}" for c, n in zip(cells, sizes)) + f" | {ratio:.2f} |")
-    totals = [sum(s["cpu_s"] for s in r["stages"]) for r in runs]
-    walls = [sum(s["wall_s"] for s in r["stages"]) for r in runs]
+        cells = [_stage(r, name) for r in runs]
+        known = [(c, n) for c, n in zip(cells, sizes) if c is not None]
+        if not known:
+            continue
+        ratio = (known[-1][0]["cpu_s"] / known[-1][1]) / max(known[0][0]["cpu_s"] / known[0][1], 1e-9)
+        print(f"| {name} | " + " | ".join("" if c is None else f"{c['cpu_s']:.1f} / {c['wall_s']:.0f} / "
+                                         f"{n / max(c['cpu_s'], 1e-9):.0f} / {c['peak_rss_mb']:.0f}"
+                                         + (" (resumed)" if c.get("resumed") else "")
+                                         for c, n in zip(cells, sizes)) + f" | {ratio:.2f} |")
+    per_image = [name for name in STAGES if name != "embedding training"]
+    totals = [sum(s["cpu_s"] for s in r["stages"] if s["stage"] in per_image) for r in runs]
+    walls = [sum(s["wall_s"] for s in r["stages"] if s["stage"] in per_image) for r in runs]
     peaks = [max(s["peak_rss_mb"] for s in r["stages"]) for r in runs]
-    print("| total | " + " | ".join(f"{t:.0f} CPU s ({t / n * 1e3:.0f} ms an image), {w:.0f} s wall, peak {p:.0f} MB"
-                                    for t, w, p, n in zip(totals, walls, peaks, sizes))
+    print("| total but training | " + " | ".join(f"{t:.0f} CPU s ({t / n * 1e3:.1f} ms an image), {w:.0f} s wall, "
+                                               f"peak {p:.0f} MB" for t, w, p, n in zip(totals, walls, peaks, sizes))
           + f" | {(totals[-1] / sizes[-1]) / (totals[0] / sizes[0]):.2f} |")
+    print("runs: " + "; ".join(f"N={r['size']:,}: --set {' '.join(r.get('set', [])) or '(none)'}, load "
+                               f"{r['load_average']:.1f} at its end" for r in runs))
+    for run in (r for r in runs if "baseline" in r):
+        base = run["baseline"]
+        print(f"\nN={run['size']:,}, ours against the baseline ({base['root']}) on the same stream, one call:")
+        print("| stage | baseline CPU s | ours CPU s | baseline / ours | peak MB baseline / ours |\n|---|---:|---:|---:|---|")
+        for name in STAGES:
+            ours, theirs = _stage(run, name), _stage(base, name)
+            if ours is None or theirs is None:
+                continue
+            print(f"| {name} | {theirs['cpu_s']:.1f} | {ours['cpu_s']:.1f} | "
+                  f"{theirs['cpu_s'] / max(ours['cpu_s'], 1e-9):.2f} | "
+                  f"{theirs['peak_rss_mb']:.0f} / {ours['peak_rss_mb']:.0f} |")
+        both = [n for n in per_image if _stage(run, n) is not None and _stage(base, n) is not None]
+        ours_total = sum(_stage(run, n)["cpu_s"] for n in both)
+        theirs_total = sum(_stage(base, n)["cpu_s"] for n in both)
+        print(f"| total but training | {theirs_total:.1f} ({theirs_total / run['size'] * 1e3:.1f} ms an image) | "
+              f"{ours_total:.1f} ({ours_total / run['size'] * 1e3:.1f} ms an image) | "
+              f"{theirs_total / max(ours_total, 1e-9):.2f} | |")
+        for key in ("out_of_domain", "near_duplicates", "distinct_drawings"):
+            a = (_stage(base, "report") or {}).get("facts", {}).get(key)
+            b = (_stage(run, "report") or {}).get("facts", {}).get(key)
+            print(f"  report {key}: baseline {json.dumps(a, default=str)[:300]}; ours {json.dumps(b, default=str)[:300]}"
+                  f"{'; the same' if a == b else ''}")
     print("\ncandidate search on stored arrays (the last run's in-domain rows plus distractors):")
     for c in curve:
         best = min((i for i in c["approximate"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"], default=None)

@@ -505,7 +505,7 @@ def pair_features(signals: dict[str, np.ndarray], sha256: list[str | None], pair
     """:data:`PAIR_FEATURES` of each row pair (arrays aligned with ``pairs``), ``chunk_pairs`` pairs at a time:
     besides the result (24 bytes a pair), memory holds one chunk's hashes and embedding rows (the signals and
     embeddings may be memory-mapped)."""
-    from filtering.signals import tolerant_distance, verified_matches
+    from filtering.signals import tolerant_distance
 
     pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
     features = {name: np.full(len(pairs), np.inf, np.float32) for name in PAIR_FEATURES}
@@ -516,12 +516,33 @@ def pair_features(signals: dict[str, np.ndarray], sha256: list[str | None], pair
         features["same_file"][part] = [sha256[i] is not None and sha256[i] == sha256[j] for i, j in pairs[part]]
         for name in ("phash", "ink_phash"):
             features[name][part] = tolerant_distance(signals, first, second, name)
-        features["matches"][part] = [verified_matches(signals, int(i), int(j)) for i, j in pairs[part]]
+        features["matches"][part] = _verified_matches_of(signals, pairs[part])
         for name, space, scale in spaces:
             if space is not None and scale:
                 distance = np.linalg.norm(np.asarray(space[first]) - np.asarray(space[second]), axis=1)
                 features[name][part] = distance / scale
     return features
+
+
+def _verified_matches_of(signals: dict[str, np.ndarray], pairs: np.ndarray, rows_at_once: int = 2048) -> list[int]:
+    """:func:`filtering.signals.verified_matches` of each row pair, the key points of at most ``rows_at_once`` rows
+    read at a time (12 KB a row) rather than row by row from the memory map."""
+    from filtering.signals import homography_of, ransac_seed
+
+    counts = []
+    for start in range(0, len(pairs), rows_at_once // 2):
+        part = pairs[start:start + rows_at_once // 2]
+        rows = np.unique(part)
+        count = np.asarray(signals["orb_count"][rows])
+        points, descriptors = np.asarray(signals["orb_points"][rows]), np.asarray(signals["orb_descriptors"][rows])
+        for i, j in zip(np.searchsorted(rows, part[:, 0]), np.searchsorted(rows, part[:, 1])):
+            count_a, count_b = int(count[i]), int(count[j])
+            if count_a < 8 or count_b < 8:
+                counts.append(0)
+                continue
+            counts.append(homography_of(points[i, :count_a], descriptors[i, :count_a], points[j, :count_b],
+                                        descriptors[j, :count_b], ransac_seed(rows[i], rows[j]))[0])
+    return counts
 
 
 def rule_matches(rule: list[dict[str, float]], features: dict[str, np.ndarray]) -> np.ndarray:

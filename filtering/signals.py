@@ -17,9 +17,6 @@ each uploader drew another box):
   up to ``K`` ORB key points (OpenCV) at :data:`ORB_LONG_SIDE_PX`, for the geometric verification of candidate
   pairs (:func:`verified_matches`: matches consistent with one homography survive rotation, crop, perspective
   and a photo of a screen);
-- ``block_mean`` ``(N, 32)`` uint8: ``cv2.img_hash.BlockMeanHash`` (256 bits, a 16 x 16 grid of block means
-  against their median), a second, finer-grained whole-image hash;
-- ``colour_moments`` ``(N, 42)`` float32: ``cv2.img_hash.ColorMomentHash`` (rotation-invariant moments);
 - ``statistics`` ``(N, F)`` float32: colour, ink, flatness, edge and gradient-orientation statistics of the
   whole image (:data:`STATISTIC_NAMES`), for the out-of-domain classifier: paper with strokes differs from
   photographs, screenshots, documents and printed cartoons in these;
@@ -27,8 +24,8 @@ each uploader drew another box):
   resolution, sharpness, detail at the file's own resolution, less penalties for a screen's dark bezel and
   moiré).
 
-OpenCV's ``img_hash`` (opencv-contrib) has no difference hash (dHash); the block-mean hash plays the part of the
-second hash. Rows whose file cannot be read get zero hashes and NaN statistics and are listed in ``failures``.
+The block-mean and colour-moment hashes (``cv2.img_hash``) were computed here too until no stage read them (a fifth
+of this stage's CPU, the colour moments 3 ms an image). Rows whose file cannot be read get zero hashes and NaN statistics and are listed in ``failures``.
 """
 
 from __future__ import annotations
@@ -52,7 +49,7 @@ from filtering.engine import run_shards
 logger = logging.getLogger(__name__)
 
 SIGNALS_FILE = "signals.json"
-ARRAYS = ("phash", "phash_variants", "ink_phash", "ink_variants", "block_mean", "colour_moments", "statistics",
+ARRAYS = ("phash", "phash_variants", "ink_phash", "ink_variants", "statistics",
           "quality", "orb_points", "orb_descriptors", "orb_count")
 ORB_FEATURES = 300
 ORB_LONG_SIDE_PX = 256
@@ -80,8 +77,6 @@ STATISTIC_NAMES: tuple[str, ...] = (
     "aspect_log", "row_profile_std", "column_profile_std")
 
 _phash = cv2.img_hash.PHash.create()
-_block_mean = cv2.img_hash.BlockMeanHash.create(cv2.img_hash.BLOCK_MEAN_HASH_MODE_0)
-_colour_moments = cv2.img_hash.ColorMomentHash.create()
 _orb = cv2.ORB_create(nfeatures=ORB_FEATURES, fastThreshold=10)
 
 
@@ -116,9 +111,7 @@ def image_hashes(bgr: np.ndarray) -> dict[str, np.ndarray]:
     """The hashes of one ``(H, W, 3)`` uint8 BGR image (OpenCV's channel order), at the analysis size."""
     phash, variants = _hash_and_variants(bgr)
     ink_phash, ink_variants = _hash_and_variants(ink(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)))
-    return {"phash": phash, "phash_variants": variants, "ink_phash": ink_phash, "ink_variants": ink_variants,
-            "block_mean": _block_mean.compute(_centre(bgr, CENTRE_CROP))[0],
-            "colour_moments": _colour_moments.compute(bgr)[0].astype(np.float32)}
+    return {"phash": phash, "phash_variants": variants, "ink_phash": ink_phash, "ink_variants": ink_variants}
 
 
 def orb_features(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -232,7 +225,6 @@ def _empty_arrays(count: int) -> dict[str, np.ndarray]:
             "ink_phash": np.zeros((count, 8), np.uint8), "ink_variants": np.zeros((count, variants, 8), np.uint8),
             "orb_points": np.zeros((count, ORB_FEATURES, 2), np.float32),
             "orb_descriptors": np.zeros((count, ORB_FEATURES, 32), np.uint8), "orb_count": np.zeros(count, np.int32),
-            "block_mean": np.zeros((count, 32), np.uint8), "colour_moments": np.zeros((count, 42), np.float32),
             "statistics": np.full((count, len(STATISTIC_NAMES)), np.nan, np.float32),
             "quality": np.full(count, -np.inf, np.float32)}
 
@@ -392,7 +384,20 @@ def tolerant_distance(signals: dict[str, np.ndarray], first: np.ndarray, second:
     return np.minimum(direct, np.minimum(a_to_b, b_to_a))
 
 
-_matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+def ratio_matches(descriptors_a: np.ndarray, descriptors_b: np.ndarray,
+                  ratio: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """The ORB matches of ``descriptors_a`` ``(Ka, 32)`` into ``descriptors_b`` ``(Kb >= 2, 32)`` that pass Lowe's
+    ratio test (nearest Hamming distance below ``ratio`` times the second nearest): the query rows, ascending, and
+    their nearest train rows. The same matches as OpenCV's brute-force ``knnMatch(k=2)`` with the test (ties
+    between the two nearest fail it either way, so which of them a matcher names first does not matter), at about
+    half its CPU and without a Python object per match: faiss's flat binary index."""
+    import faiss
+
+    index = faiss.IndexBinaryFlat(descriptors_b.shape[1] * 8)
+    index.add(np.ascontiguousarray(descriptors_b, np.uint8))
+    distances, nearest = index.search(np.ascontiguousarray(descriptors_a, np.uint8), 2)
+    good = np.flatnonzero(distances[:, 0] < ratio * distances[:, 1])
+    return good, nearest[good, 0]
 
 
 def verified_matches(signals: dict[str, np.ndarray], first: int, second: int, ratio: float = 0.8,
@@ -410,16 +415,22 @@ def verified_homography(signals: dict[str, np.ndarray], first: int, second: int,
     count_a, count_b = int(signals["orb_count"][first]), int(signals["orb_count"][second])
     if count_a < 8 or count_b < 8:
         return 0, None
-    points_a, points_b = signals["orb_points"][first, :count_a], signals["orb_points"][second, :count_b]
-    matches = _matcher.knnMatch(signals["orb_descriptors"][first, :count_a],
-                                signals["orb_descriptors"][second, :count_b], k=2)
-    good = [m[0] for m in matches if len(m) == 2 and m[0].distance < ratio * m[1].distance]
-    if len(good) < 8:
+    return homography_of(np.asarray(signals["orb_points"][first, :count_a]),
+                         np.asarray(signals["orb_descriptors"][first, :count_a]),
+                         np.asarray(signals["orb_points"][second, :count_b]),
+                         np.asarray(signals["orb_descriptors"][second, :count_b]),
+                         ransac_seed(first, second), ratio, reprojection_px)
+
+
+def homography_of(points_a: np.ndarray, descriptors_a: np.ndarray, points_b: np.ndarray, descriptors_b: np.ndarray,
+                  seed: int, ratio: float = 0.8, reprojection_px: float = 6.0) -> tuple[int, np.ndarray | None]:
+    """:func:`verified_homography` on two images' key points (``(K, 2)``) and descriptors (at least 8 each), RANSAC
+    seeded by ``seed`` (:func:`ransac_seed` of the two rows)."""
+    query, train = ratio_matches(descriptors_a, descriptors_b, ratio)
+    if len(query) < 8:
         return 0, None
-    cv2.setRNGSeed(ransac_seed(first, second))  # RANSAC's samples: the same answer on every run
-    source = points_a[[m.queryIdx for m in good]]
-    target = points_b[[m.trainIdx for m in good]]
-    homography, inliers = cv2.findHomography(source, target, cv2.RANSAC, reprojection_px)
+    cv2.setRNGSeed(seed)  # RANSAC's samples: the same answer on every run
+    homography, inliers = cv2.findHomography(points_a[query], points_b[train], cv2.RANSAC, reprojection_px)
     if homography is None or not plausible_homography(homography):
         return 0, None
     return int(inliers.sum()), homography / homography[2, 2]

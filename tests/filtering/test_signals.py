@@ -62,6 +62,40 @@ def test_reuploads_verify_and_different_drawings_do_not(copies_folder):
     assert rotated[0] <= 12
 
 
+def _opencv_ratio_matches(a, b, ratio=0.8):
+    import cv2
+
+    matches = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(a, b, k=2)
+    good = [m[0] for m in matches if len(m) == 2 and m[0].distance < ratio * m[1].distance]
+    return [m.queryIdx for m in good], [m.trainIdx for m in good]
+
+
+def test_ratio_matches_are_opencvs_brute_force_matches(copies_folder):
+    """faiss's flat binary index gives the matches OpenCV's knnMatch gives with the ratio test, on every pair of the
+    folder's key points and on descriptors with ties (equal nearest and second-nearest distances)."""
+    from filtering.signals import ratio_matches
+
+    _, names, _, signals = copies_folder
+    counts = signals["orb_count"]
+    readable = [r for r in range(len(names)) if counts[r] >= 8]
+    checked = 0
+    for first in readable:
+        for second in readable:
+            a = np.asarray(signals["orb_descriptors"][first, :counts[first]])
+            b = np.asarray(signals["orb_descriptors"][second, :counts[second]])
+            query, train = ratio_matches(a, b)
+            assert (query.tolist(), train.tolist()) == _opencv_ratio_matches(a, b)
+            checked += len(query)
+    assert checked > 1000
+    rng = np.random.default_rng(0)
+    b = rng.integers(0, 256, (40, 32), dtype=np.uint8)
+    b = np.concatenate([b, b[:10]])  # ties: ten descriptors twice
+    a = np.concatenate([b[:20] ^ (rng.random((20, 32)) < 0.02).astype(np.uint8), rng.integers(0, 256, (20, 32), np.uint8)])
+    query, train = ratio_matches(a, b)
+    assert (query.tolist(), train.tolist()) == _opencv_ratio_matches(a, b)
+    assert 0 < len(query) < 20  # the doubled ten tie and fail the test; the other close ones pass
+
+
 def test_the_calibrated_rule_groups_copies_and_keeps_different_drawings_apart(copies_folder):
     from filtering.config import DedupConfig
 
