@@ -17,14 +17,13 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from collections import defaultdict
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
-from amateur_drawings.util.fileio import atomic_write_text, read_json_file
+from amateur_drawings.util.fileio import atomic_write_text, copy_file, read_json_file
 from amateur_drawings.viz.overlays import make_gallery, save_png
 from amateur_drawings.viz.webpage import markdown_to_html, page_head
 from amateur_drawings.coco.evaluation import EvaluationError
@@ -192,7 +191,7 @@ def _loss_curve_gallery(sweep_dir: Path, files_dir: Path) -> list[str]:
     lines += ["Each run's loss terms and learning rate against the iteration, drawn from its `train_log.jsonl`.", ""]
     for run in runs:
         name = f"loss_curves_{run.task}_{train_set_name(run.size)}_seed_{run.seed}.png"
-        shutil.copyfile(run.files.loss_curves, files_dir / name)
+        copy_file(run.files.loss_curves, files_dir / name)
         lines += [f"**{run.task}, training set {_set_label(run.train_set)}, seed {run.seed}**", "",
                   f"![{run.task} loss curves]({files_dir.name}/{name})", ""]
     return lines

@@ -16,7 +16,7 @@ import faiss
 import numpy as np
 
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json, replace_file
 from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.viz.overlays import make_gallery, save_png
 from filtering import cluster as clustering
@@ -321,7 +321,7 @@ def _image_log(log: Path, page_id: str) -> dict[int, dict]:
         with open(log, encoding="utf-8") as handle:
             ids = {json.loads(line).get("page_id") for line in handle if line.strip()}
         if ids - {page_id}:
-            log.rename(log.with_name(f"decisions.{sorted(ids - {page_id})[0]}.jsonl"))
+            replace_file(log, log.with_name(f"decisions.{sorted(ids - {page_id})[0]}.jsonl"))
     return read_decision_log(log, "page_id", page_id, "row")
 
 

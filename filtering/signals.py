@@ -41,7 +41,7 @@ import numpy as np
 from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.errors import ImageLoadError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json, read_json_file
 from amateur_drawings.images.load import load_image
 from filtering.config import EngineConfig
 from filtering.engine import run_shards
@@ -314,34 +314,29 @@ def compute_signals(images_dir: str | os.PathLike, entries: list[dict], out_dir:
 
 def _assemble(out_dir: Path, parts: Path, digest: str, files: list[str], unique: list[str],
               chunks: list[list[str]], chunk_files: int) -> dict:
-    """The finished chunks as one ``.npy`` per array in manifest order, written through memory maps chunk by
-    chunk; then ``signals.json`` (last: it marks the signals complete) and the parts are deleted."""
+    """The finished chunks as one ``.npy`` per array in manifest order, each written atomically through a memory
+    map chunk by chunk (one array open at a time); then ``signals.json`` (removed first and written last: it marks
+    the signals complete) and the parts are deleted."""
     position = {name: number for number, name in enumerate(unique)}
     file_of_row = np.array([position[name] for name in files], np.int64)
     order = np.argsort(file_of_row, kind="stable")  # rows grouped by file, so each chunk's rows are one range
-    template = _empty_arrays(0)
-    targets = {}
-    for key, empty in template.items():
-        tmp = out_dir / f".{key}.npy.partial"
-        targets[key] = (tmp, np.lib.format.open_memmap(tmp, mode="w+", dtype=empty.dtype,
-                                                       shape=(len(files), *empty.shape[1:])))
-    sha_of_file: list[str | None] = []
-    failures = []
-    for number, names in enumerate(chunks):
-        with open(parts / f"{digest}_{number:05d}.json", encoding="utf-8") as handle:
-            info = json.load(handle)
-        start = number * chunk_files
-        low, high = np.searchsorted(file_of_row[order], [start, start + len(names)])
-        rows = order[low:high]
-        with np.load(parts / f"{digest}_{number:05d}.npz") as part:
-            for key, (_, target) in targets.items():
-                target[rows] = part[key][file_of_row[rows] - start]
-        sha_of_file += info["sha256"]
-        failures += info["failures"]
-    for key, (tmp, target) in targets.items():
-        target.flush()
-        del target
-        os.replace(tmp, out_dir / f"{key}.npy")
+    infos = [read_json_file(parts / f"{digest}_{number:05d}.json", "signals part") for number in range(len(chunks))]
+    sha_of_file = [sha for info in infos for sha in info["sha256"]]
+    failures = [failure for info in infos for failure in info["failures"]]
+    # The record goes first and comes back last: while the arrays are replaced one by one there is none, so a kill
+    # leaves no record over a mix of old and new arrays (the stage is then run again from its parts).
+    (out_dir / SIGNALS_FILE).unlink(missing_ok=True)
+    for key, empty in _empty_arrays(0).items():
+        with atomic_path(out_dir / f"{key}.npy") as tmp:
+            target = np.lib.format.open_memmap(tmp, mode="w+", dtype=empty.dtype, shape=(len(files), *empty.shape[1:]))
+            for number, names in enumerate(chunks):
+                start = number * chunk_files
+                low, high = np.searchsorted(file_of_row[order], [start, start + len(names)])
+                rows = order[low:high]
+                with np.load(parts / f"{digest}_{number:05d}.npz") as part:
+                    target[rows] = part[key][file_of_row[rows] - start]
+            target.flush()
+            del target
     record = {"signals_id": digest, "num_rows": len(files), "chunk_files": chunk_files,
               "rotations_deg": list(ROTATIONS_DEG), "quarter_turns": list(QUARTER_TURNS), "centre_crop": CENTRE_CROP, "tight_crop": TIGHT_CROP, "statistic_names": list(STATISTIC_NAMES),
               "sha256": [sha_of_file[position[name]] for name in files], "failures": failures}

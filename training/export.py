@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import io
 import logging
 import warnings
 from pathlib import Path
@@ -56,7 +57,7 @@ from torch import Tensor, nn
 
 from amateur_drawings.datasets.heatmaps import heatmaps_to_keypoints
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_bytes, atomic_write_json
 from amateur_drawings.inference import OnnxBackend
 from amateur_drawings.inference.metadata import MASK_THRESHOLD
 from training.models import model_from_checkpoint, read_model_checkpoint
@@ -133,8 +134,10 @@ def _torchscript_export(module: nn.Module, args: tuple, path: Path, **options) -
         # The TorchScript exporter warns about every traced Python branch and its own deprecation; the parity
         # check below is what tells whether the trace is right.
         warnings.simplefilter("ignore")
-        torch.onnx.export(module, args, str(path), dynamo=False, opset_version=OPSET, do_constant_folding=True,
+        exported = io.BytesIO()
+        torch.onnx.export(module, args, exported, dynamo=False, opset_version=OPSET, do_constant_folding=True,
                           **options)
+    atomic_write_bytes(path, exported.getvalue())
 
 
 def _own_constants(model) -> None:
@@ -172,7 +175,9 @@ def _finish_onnx(path: Path, metadata: dict[str, str]) -> None:
         onnx.checker.check_model(model)
     except onnx.checker.ValidationError as error:
         raise ExportError(f"{path}: onnx.checker rejected the exported model: {error}") from error
-    onnx.save(model, str(path), save_as_external_data=False)
+    serialized = io.BytesIO()
+    onnx.save(model, serialized, save_as_external_data=False)
+    atomic_write_bytes(path, serialized.getvalue())
 
 
 def _write_with_parity(out_path: Path, write, check) -> dict:

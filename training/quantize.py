@@ -38,6 +38,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from amateur_drawings.inference import OnnxBackend
+from amateur_drawings.util.fileio import atomic_path
 
 logger = logging.getLogger(__name__)
 
@@ -88,18 +89,19 @@ def quantize_static_int8(float_path: str | Path, out_path: str | Path, task: str
     nodes = int8_nodes(source, task, groups)
     if not nodes:
         raise ValueError(f"{float_path}: no node of the {task} groups {groups or INT8_GROUPS[task]} to quantise")
-    with _quiet_root_logger():
-        quantize_static(
-            str(float_path), str(out_path), _Inputs(calibration_inputs), quant_format=QuantFormat.QDQ,
-            op_types_to_quantize=list(INT8_OP_TYPES), nodes_to_quantize=nodes, per_channel=True,
-            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-            calibrate_method=CalibrationMethod.MinMax,
-            reduce_range=True, extra_options={"ActivationSymmetric": False, "WeightSymmetric": True},
-        )
-    quantized = onnx.load(str(out_path))
-    del quantized.metadata_props[:]
-    quantized.metadata_props.extend(source.metadata_props)
-    onnx.save(quantized, str(out_path), save_as_external_data=False)
+    with atomic_path(out_path) as tmp:
+        with _quiet_root_logger():
+            quantize_static(
+                str(float_path), str(tmp), _Inputs(calibration_inputs), quant_format=QuantFormat.QDQ,
+                op_types_to_quantize=list(INT8_OP_TYPES), nodes_to_quantize=nodes, per_channel=True,
+                activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                calibrate_method=CalibrationMethod.MinMax,
+                reduce_range=True, extra_options={"ActivationSymmetric": False, "WeightSymmetric": True},
+            )
+        quantized = onnx.load(str(tmp))
+        del quantized.metadata_props[:]
+        quantized.metadata_props.extend(source.metadata_props)
+        onnx.save(quantized, str(tmp), save_as_external_data=False)
 
 
 @contextlib.contextmanager

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.util.fileio import append_text, atomic_path, atomic_write_text
 from amateur_drawings.viz.plots import BLACK, FONT, GREY
 from training.sweep_layout import RunLayout
 
@@ -96,8 +96,7 @@ class TrainLog:
             return
         row = {"iteration": iteration, "epoch": epoch, "lr": lr, "loss": losses["loss"],
                **{k: v for k, v in losses.items() if k != "loss"}}
-        with open(self.files.train_log_jsonl, "a", encoding="utf-8") as handle:
-            handle.write(json.dumps(row) + "\n")
+        append_text(self.files.train_log_jsonl, json.dumps(row) + "\n", sync=False)
         csv_path = self.files.train_log_csv
         if self.columns is None:
             if csv_path.is_file() and csv_path.stat().st_size:
@@ -107,8 +106,7 @@ class TrainLog:
                 atomic_write_text(csv_path, ",".join(self.columns) + "\n")
         buffer = io.StringIO()
         csv.writer(buffer, lineterminator="\n").writerow(["" if row.get(c) is None else row.get(c) for c in self.columns])
-        with open(csv_path, "a", encoding="utf-8") as handle:
-            handle.write(buffer.getvalue())
+        append_text(csv_path, buffer.getvalue(), sync=False)
         if self.tensorboard is not None:
             for key, value in row.items():
                 if key not in ("iteration", "epoch"):

@@ -14,6 +14,7 @@ import contextlib
 import json
 import os
 import re
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -295,15 +296,38 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = No
     return atomic_write_text(path, json.dumps(obj, indent=indent, ensure_ascii=False, allow_nan=False))
 
 
-def append_jsonl(path: str | os.PathLike, record: dict) -> None:
-    """Append one JSON line and flush it to disk (used for logs and review decisions, which only grow)."""
+def append_text(path: str | os.PathLike, text: str, sync: bool = True) -> None:
+    """Append UTF-8 ``text`` to ``path`` (made when missing) and, with ``sync``, flush it to disk (logs and review
+    decisions, which only grow; a training log's rows, one an iteration, are not synced)."""
     path = Path(path)
     check_not_input(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a", encoding="utf-8") as handle:
-        handle.write(json.dumps(record, ensure_ascii=False) + "\n")
-        handle.flush()
-        os.fsync(handle.fileno())
+        handle.write(text)
+        if sync:
+            handle.flush()
+            os.fsync(handle.fileno())
+
+
+def append_jsonl(path: str | os.PathLike, record: dict, sync: bool = True) -> None:
+    """Append one JSON line (:func:`append_text`)."""
+    append_text(path, json.dumps(record, ensure_ascii=False) + "\n", sync)
+
+
+def copy_file(source: str | os.PathLike, target: str | os.PathLike) -> Path:
+    """Copy the file ``source`` to ``target`` atomically and return the target."""
+    with atomic_path(target) as tmp:
+        shutil.copyfile(source, tmp)
+    return Path(target)
+
+
+def replace_file(source: str | os.PathLike, target: str | os.PathLike) -> Path:
+    """Rename the file ``source`` to ``target`` (replacing it): neither may be an input of the running command."""
+    check_not_input(source)
+    check_not_input(target)
+    os.replace(source, target)
+    _fsync_folder(Path(target).parent)
+    return Path(target)
 
 
 #: The journal of a multi-file write (:func:`write_files_together`): present only between the moment every new file

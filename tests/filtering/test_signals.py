@@ -328,3 +328,36 @@ def test_right_angle_copies_are_found_like_other_copies_and_the_upright_original
         quality[[m for m in members if "_rotate_" in names[m]]] = quality[kept] + 0.2
     again = best_copies(leader_groups(duplicates, quality), duplicates, {**signals, "quality": quality})
     assert sorted(names[kept] for kept, _ in again) == ["char1.jpg", "char2.jpg", "char3.jpg"]
+
+
+def test_signals_killed_while_replacing_their_arrays_leave_no_record_over_a_mix(copies_folder, tmp_path, monkeypatch):
+    """The arrays of a folder's earlier signals are replaced one by one: a kill between two leaves no
+    ``signals.json`` (the stage runs again from its parts), never the old record over old and new arrays."""
+    import os
+
+    from filtering.signals import ARRAYS
+
+    images, names, record, signals = copies_folder
+    out = tmp_path / "signals"
+    compute_signals(images, [{"file_name": name} for name in names[:5]], out, progress=False, chunk_files=4)
+    real_replace, replaced = os.replace, []
+
+    def killed_after_one_array(source, target):
+        if str(target).endswith(".npy"):
+            if replaced:
+                raise KeyboardInterrupt("killed")
+            replaced.append(target)
+        real_replace(source, target)
+
+    monkeypatch.setattr(os, "replace", killed_after_one_array)
+    with pytest.raises(KeyboardInterrupt):
+        compute_signals(images, [{"file_name": name} for name in names], out, progress=False, chunk_files=4)
+    monkeypatch.setattr(os, "replace", real_replace)
+    left = load_signals(out, required=False)
+    assert left is None or all(len(array) == left[0]["num_rows"] for array in left[1].values())
+    assert compute_signals(images, [{"file_name": name} for name in names], out, progress=False,
+                           chunk_files=4)["sha256"] == record["sha256"]
+    _, arrays = load_signals(out)
+    for key in ARRAYS:
+        assert np.array_equal(arrays[key], signals[key], equal_nan=True), key
+    assert not [path.name for path in out.iterdir() if ".tmp" in path.name or ".partial" in path.name]
