@@ -193,11 +193,15 @@ def character_views(folder: str | os.PathLike, views: Sequence[str] = VIEWS, see
 # --- models and scoring -----------------------------------------------------------------------------------------------
 
 
-def load_models(detector_path: str | os.PathLike, pose_path: str | os.PathLike):
-    """The animation path's predictors (the one place this module builds them)."""
+def load_models(detector_path: str | os.PathLike, pose_path: str | os.PathLike, flip_test: bool | None = None):
+    """The animation path's predictors (the one place this module builds them); ``flip_test`` None: as the pose
+    model's metadata says (what ``animate`` does), else on or off."""
     from amateur_drawings.animate.pipeline import load_detector, load_pose
 
-    return load_detector(detector_path), load_pose(pose_path)
+    detector, pose = load_detector(detector_path), load_pose(pose_path)
+    if flip_test is not None:
+        pose.flip_test = bool(flip_test)
+    return detector, pose
 
 
 def predict_character(image: np.ndarray, models, segmentation: str):
@@ -346,12 +350,14 @@ def evaluate_real(
     segmentation: str = "image",
     views: Sequence[str] = VIEWS,
     seed: int = 0,
+    flip_test: bool | None = None,
 ) -> dict:
     """Score ``detector`` + ``pose`` on every character folder; writes the outputs under ``out_dir`` when given and
-    returns the summary (``records``: one dict per character and view; ``means``: per view)."""
+    returns the summary (``records``: one dict per character and view; ``means``: per view). ``flip_test``: see
+    :func:`load_models`."""
     if not character_dirs:
         raise EvaluationError("eval real: give at least one character folder")
-    models = load_models(detector, pose)
+    models = load_models(detector, pose, flip_test)
     records, overlays = [], []
     for folder in character_dirs:
         tiles, captions, failures = [], [], []
@@ -367,6 +373,7 @@ def evaluate_real(
         if tiles:
             overlays.append((Path(folder).name, tiles, captions))
     summary = {"detector": str(detector), "pose": str(pose), "segmentation": segmentation, "seed": seed,
+               "flip_test": models[1].flip_test,
                "views": list(views), "joints": "the 13 COCO keypoints a reference rig names "
                "(nose = neck, wrists = hands, ankles = feet)", "records": records, "means": _means(records)}
     if out_dir is not None:

@@ -127,6 +127,9 @@ class PoseTaskConfig(StrictModel):
     #: Gaussian sigma of the heatmap targets, in heatmap pixels (mmpose: 2).
     sigma: float = Field(2.0, gt=0)
     flip_prob: float = Field(0.5, ge=0, le=1)
+    #: Fresh photo conditions on this share of the training crops (colour cast, low contrast, grey, blur, noise,
+    #: JPEG: :func:`amateur_drawings.datasets.pose.photo_augment`; issue 20).
+    photo_prob: float = Field(0.0, ge=0, le=1)
     #: Average the heatmaps of the crop and its mirror at validation (mmpose's flip test).
     flip_test: bool = True
 

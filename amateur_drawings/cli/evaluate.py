@@ -240,6 +240,8 @@ def _add_real(eval_subparsers) -> None:
     parser.add_argument("--views", nargs="+", choices=["drawing", "synthetic-photo", "photo"],
                         default=["drawing", "synthetic-photo", "photo"], help="inputs to run (default: all)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic photos (default 0)")
+    parser.add_argument("--no-flip-test", action="store_true",
+                        help="pose: no flip test (default: as the pose model's metadata says, as `animate` does)")
     parser.add_argument("--out", default="eval_real", help="output folder (default: eval_real)")
     parser.set_defaults(handler=_run_real)
 
@@ -250,7 +252,8 @@ def _run_real(args: argparse.Namespace) -> int:
 
     detector, pose = resolve_models(args.detector, args.pose, "eval real")
     summary = evaluate_real(args.characters, detector, pose, args.out, segmentation=args.segmentation,
-                            views=[view.replace("-", " ") for view in args.views], seed=args.seed)
+                            views=[view.replace("-", " ") for view in args.views], seed=args.seed,
+                            flip_test=False if args.no_flip_test else None)
     print(summary_markdown(summary), end="")
     print(f"wrote {Path(args.out) / 'summary.md'}, summary.json and overlays/")
     return 0

@@ -10,6 +10,10 @@ A flip mirrors the image *and* swaps left/right keypoints (``flip_index()``): CO
 left, which faces the viewer at the image's right, and stays so after a mirror. The returned ``affine`` includes
 the flip, so :func:`~amateur_drawings.datasets.heatmaps.crop_to_image` maps crop points back to where they are in the
 image; for flip test-time augmentation reorder the predictions by ``flip_index()`` first.
+
+Photo augmentation (``photo_prob``, issue 20): the training photos already carry the generator's photo conditions,
+drawn once per photo; with probability ``photo_prob`` a crop gets fresh ones on top, each on its own draw (see
+:func:`photo_augment`), so the pose model sees each figure under many lights, blurs and compressions.
 """
 
 from __future__ import annotations
@@ -18,12 +22,14 @@ import os
 from pathlib import Path
 from typing import Sequence
 
+import cv2
 import numpy as np
 import torch
 
 from amateur_drawings.coco.dataset import CocoDataset
 from amateur_drawings.coco.schema import flip_index
 from amateur_drawings.datasets import load_dataset_image
+from amateur_drawings.images.jpeg import jpeg_round_trip
 from amateur_drawings.datasets.heatmaps import (
     DEFAULT_INPUT_SIZE,
     DEFAULT_PADDING,
@@ -40,6 +46,30 @@ from amateur_drawings.datasets.heatmaps import (
 _FLIP_INDEX = np.asarray(flip_index())
 
 
+def photo_augment(crop_rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A phone photo's conditions on a uint8 RGB crop, each with its own probability: a colour cast (per-channel
+    gain 0.85-1.15, p 0.5), low contrast (toward the crop's mean by 0-60% and a brightness shift of up to 25 grey
+    levels: faint pencil, a dim room; p 0.5), grey (p 0.1), Gaussian blur (sigma 0.3-1.2 crop pixels, p 0.3),
+    sensor noise (sigma 2-8 grey levels, p 0.3) and a JPEG round trip (quality 15-70, p 0.3). Geometry is
+    untouched, so the keypoints and heatmaps stay as they are."""
+    image = crop_rgb.astype(np.float32)
+    if rng.random() < 0.5:
+        image *= rng.uniform(0.85, 1.15, 3).astype(np.float32)
+    if rng.random() < 0.5:
+        keep = rng.uniform(0.4, 1.0)
+        image = image * keep + image.mean(axis=(0, 1)) * (1.0 - keep) + rng.uniform(-25.0, 25.0)
+    if rng.random() < 0.1:
+        image[:] = image.mean(axis=2, keepdims=True)
+    if rng.random() < 0.3:
+        image = cv2.GaussianBlur(image, (0, 0), rng.uniform(0.3, 1.2))
+    if rng.random() < 0.3:
+        image += rng.normal(0.0, rng.uniform(2.0, 8.0), image.shape).astype(np.float32)
+    out = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    if rng.random() < 0.3:
+        out = jpeg_round_trip(out, int(rng.integers(15, 71)))
+    return out
+
+
 class DrawingsPoseDataset(torch.utils.data.Dataset):
     """One sample per annotation that has at least one labelled keypoint and a box of positive size.
 
@@ -50,7 +80,8 @@ class DrawingsPoseDataset(torch.utils.data.Dataset):
 
     Training augmentation (``train=True``), SimpleBaseline's: zoom ``clip(N(1, scale_factor), 1 -/+ scale_factor)``,
     with probability ``rotation_prob`` a rotation ``clip(N(0, rotation_factor_deg), -/+ 2 rotation_factor_deg)`` and
-    with probability ``flip_prob`` a mirror. Draws use torch's generator, which DataLoader seeds per worker.
+    with probability ``flip_prob`` a mirror, and with probability ``photo_prob`` :func:`photo_augment`. Draws use
+    torch's generator, which DataLoader seeds per worker.
     """
 
     def __init__(
@@ -67,6 +98,7 @@ class DrawingsPoseDataset(torch.utils.data.Dataset):
         rotation_prob: float = 0.6,
         padding: float = DEFAULT_PADDING,
         pad_value: int = 0,
+        photo_prob: float = 0.0,
         image_ids: Sequence[int] | None = None,
     ):
         width, height = input_size
@@ -84,6 +116,7 @@ class DrawingsPoseDataset(torch.utils.data.Dataset):
         self.rotation_prob = rotation_prob
         self.padding = padding
         self.pad_value = pad_value
+        self.photo_prob = photo_prob
 
         table = dataset.annotations
         ids = dataset.image_ids if image_ids is None else [int(i) for i in image_ids]
@@ -123,6 +156,8 @@ class DrawingsPoseDataset(torch.utils.data.Dataset):
             affine = crop_affine(center, scale, self.input_size, rotation_deg)
 
         crop = warp_crop(image, affine, self.input_size, self.pad_value)
+        if self.train and self.photo_prob > 0 and draws[2].item() < self.photo_prob:
+            crop = photo_augment(crop, np.random.default_rng(int(torch.randint(0, 2 ** 62, ()).item())))
         keypoints = apply_affine(keypoints, affine)
         if flip:
             keypoints = keypoints[_FLIP_INDEX]

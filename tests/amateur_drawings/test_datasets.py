@@ -32,6 +32,7 @@ from amateur_drawings.datasets.heatmaps import (
     heatmaps_to_keypoints,
     keypoints_to_heatmaps,
 )
+from amateur_drawings.datasets.pose import photo_augment
 from amateur_drawings.errors import ImageLoadError
 
 K = {name: i for i, name in enumerate(KEYPOINT_NAMES)}
@@ -365,3 +366,37 @@ def test_torch_free_modules_import_without_torch():
     )
     result = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_pose_photo_augmentation_changes_pixels_not_geometry(fixture_data):
+    dataset, images_dir = fixture_data
+    options = dict(train=True, flip_prob=0.5, rotation_prob=0.6)
+    plain = DrawingsPoseDataset(dataset, images_dir, **options)
+    photo = DrawingsPoseDataset(dataset, images_dir, photo_prob=1.0, **options)
+    changed = 0
+    for index in range(len(plain)):
+        torch.manual_seed(index)
+        before = plain[index]
+        torch.manual_seed(index)
+        after = photo[index]
+        # The same crop geometry: targets, keypoints and affine are those of the sample without it.
+        for key in ("heatmaps", "target_weight", "keypoints", "affine"):
+            assert torch.equal(before[key], after[key]), key
+        changed += int(not torch.equal(before["image"], after["image"]))
+    assert changed >= 2  # a crop whose every draw comes up "no change" is possible, all three is not (p ~ 1e-3)
+
+
+def test_photo_augment_draws_each_condition():
+    crop = np.zeros((64, 48, 3), np.uint8)
+    crop[:, :24] = (200, 190, 180)  # paper on the left, ink on the right: contrast to lose
+    crop[:, 24:] = (30, 40, 60)
+    outputs = [photo_augment(crop, np.random.default_rng(seed)) for seed in range(200)]
+    assert all(out.shape == crop.shape and out.dtype == np.uint8 for out in outputs)
+    contrast = [float(out[:, :24].mean() - out[:, 24:].mean()) for out in outputs]
+    original = float(crop[:, :24].mean() - crop[:, 24:].mean())
+    assert min(contrast) < 0.7 * original  # low contrast drawn
+    grey = [out for out in outputs if np.abs(out.astype(int) - out.mean(axis=2, keepdims=True)).max() <= 2]
+    assert 5 <= len(grey) <= 45  # grey about one in ten
+    edge = [np.abs(np.diff(out[32, 20:28].astype(int), axis=0)).max() for out in outputs]
+    assert min(edge) < 0.6 * max(edge)  # some crops blurred
+    assert sum(np.array_equal(out, crop) for out in outputs) >= 1  # and some left alone

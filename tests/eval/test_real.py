@@ -251,3 +251,18 @@ def test_a_transparent_texture_is_seen_on_white_paper(sample_data_dir, tmp_path)
     view = character_views(folder, [DRAWING])[0]
     assert (view.image[~character.mask] == 255).all()
     np.testing.assert_array_equal(view.image[character.mask], character.texture[character.mask][:, :3])
+
+
+def test_eval_real_flip_test_follows_the_model_unless_turned_off(sample_data_dir, tiny_models, tmp_path):
+    detector, pose = tiny_models
+    character = str(sample_data_dir / "characters" / "char1")
+    runs = {}
+    for name, flags in (("model", []), ("off", ["--no-flip-test"])):
+        assert main(["eval", "real", character, "--views", "drawing", "--detector", str(detector), "--pose",
+                     str(pose), "--out", str(tmp_path / name), *flags]) == 0
+        runs[name] = json.loads((tmp_path / name / "summary.json").read_text())
+    assert runs["model"]["flip_test"] is True and runs["off"]["flip_test"] is False  # the export says true
+    # Same boxes, other joints: only the pose model's input changed.
+    model, off = runs["model"]["records"][0], runs["off"]["records"][0]
+    assert model["box_xywh"] == off["box_xywh"]
+    assert model["joint_error_px"] != off["joint_error_px"]

@@ -44,7 +44,8 @@ class PoseTask:
         coco, ids = (self.data.train, self.train_ids) if train else (self.data.val, self.data.val_ids)
         return DrawingsPoseDataset(
             coco, self.data.images_dir, input_size=tuple(model.input_size_wh), heatmap_stride=model.heatmap_stride,
-            sigma=self.section.sigma, train=train, flip_prob=self.section.flip_prob, image_ids=ids,
+            sigma=self.section.sigma, train=train, flip_prob=self.section.flip_prob,
+            photo_prob=self.section.photo_prob, image_ids=ids,
         )
 
     def build_model(self) -> nn.Module:
