@@ -257,9 +257,20 @@ def target_coco(data: st.DataObject) -> None:
 
 
 def target_bvh(data: st.DataObject) -> None:
-    from amateur_drawings.animate.bvh import detect_units, detect_up_axis, parse_bvh
+    from amateur_drawings.animate.bvh import detect_units, detect_up_axis, load_bvh
 
-    motion = parse_bvh(mutate_tokens(data, SEED_BVH), "fuzz.bvh")
+    # The file as load_bvh meets it (read through the bounded reader): tokens mutated, then bytes that are not
+    # UTF-8 spliced in or the file cut short.
+    text = mutate_tokens(data, SEED_BVH).encode("utf-8")
+    damage = data.draw(st.sampled_from(["none", "cut", "bytes"]), label="damage")
+    at = data.draw(st.integers(0, len(text)), label="at")
+    if damage == "cut":
+        text = text[:at]
+    elif damage == "bytes":
+        text = text[:at] + data.draw(st.binary(min_size=1, max_size=8), label="bytes") + text[at:]
+    path = FIXTURES.folder / "fuzz.bvh"
+    path.write_bytes(text)
+    motion = load_bvh(path)
     motion.world_positions()
     detect_up_axis(motion, warn=False)
     detect_units(motion, warn=False)

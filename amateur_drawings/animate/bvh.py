@@ -28,13 +28,14 @@ import math
 import os
 import re
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal, Sequence
 
 import numpy as np
 
 from amateur_drawings.animate.errors import BvhError
-from amateur_drawings.safety.limits import MAX_BVH_DEPTH, MAX_BVH_JOINT_FRAMES, MAX_BVH_JOINTS, LimitError
+from amateur_drawings.safety.limits import (MAX_BVH_DEPTH, MAX_BVH_FILE_BYTES, MAX_BVH_JOINT_FRAMES, MAX_BVH_JOINTS,
+                                            LimitError)
+from amateur_drawings.util.fileio import read_bounded_bytes
 
 logger = logging.getLogger(__name__)
 
@@ -401,13 +402,10 @@ def _parse_frame_lines(data: str, first_line: int, num_channels: int, source: st
 
 
 def load_bvh(path: str | os.PathLike) -> BvhMotion:
-    """Read and parse a BVH file (:class:`BvhError` for missing, unreadable or malformed files)."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as error:
-        raise BvhError(f"{path}: cannot read BVH file: {error.strerror or error}") from None
-    return parse_bvh(text, source=str(path))
+    """Read and parse a BVH file of at most :data:`~amateur_drawings.safety.limits.MAX_BVH_FILE_BYTES`
+    (:class:`BvhError` for missing, unreadable, too large or malformed files)."""
+    data = read_bounded_bytes(path, "BVH file", BvhError, MAX_BVH_FILE_BYTES)
+    return parse_bvh(data.decode("utf-8", errors="replace"), source=str(path))
 
 
 # --- Up axis and units ---------------------------------------------------------------------------------------------

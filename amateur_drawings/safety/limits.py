@@ -43,6 +43,10 @@ MAX_BVH_JOINTS = 4_096
 MAX_CHARACTER_JOINTS = 1_024
 MAX_BVH_DEPTH = 256
 MAX_BVH_JOINT_FRAMES = 2 ** 20
+#: The most bytes of a BVH file, checked before it is read whole: 2^27 = 128 MiB. A clip at the joint-frame limit
+#: with six channels a joint and each value in 20 characters is 122 MB, the shipped clips at most 0.55 MB; reading
+#: and parsing peaks at 8.4x the file (973 MiB for that clip: ``bench/bench_bvh_memory.py``).
+MAX_BVH_FILE_BYTES = 2 ** 27
 #: YAML: the most nodes aliases may add to a document by repeating what they point at (a "billion laughs" file
 #: of nine lines adds 387 M); configs that use anchors for a few shared blocks add hundreds.
 MAX_YAML_ALIAS_NODES = 100_000

@@ -62,6 +62,24 @@ def test_bvh_of_2000_joints_by_8000_frames_is_refused(tmp_path):
     assert_one_line_error(result, "big.bvh", "joint-frames", "1,048,576")
 
 
+def test_bvh_file_above_the_byte_limit_is_refused_before_it_is_read(tmp_path, capsys):
+    """A BVH within the joint and frame limits but longer than ``MAX_BVH_FILE_BYTES`` (here a sparse tail after a
+    valid clip: the size is checked from the file before a byte is read) is one line naming the file and the limit."""
+    import os
+
+    from amateur_drawings.safety.limits import MAX_BVH_FILE_BYTES
+
+    path = tmp_path / "long.bvh"
+    path.write_text(_bvh("", 3, 2))
+    os.truncate(path, MAX_BVH_FILE_BYTES + 1)
+    code = main(["animate", "--character", "char1", "--motion", str(path), "--out", str(tmp_path / "x.gif"),
+                 "--max-frames", "2"])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and err.startswith(f"error: {path}: BVH file of 134,217,729 bytes "
+                                                                 f"is above the limit of 134,217,728 bytes"), err
+    assert not (tmp_path / "x.gif").exists()
+
+
 @pytest.mark.parametrize("name, text, fragment", [
     ("nan_offset", _bvh("", 3, 2, offset="nan 0 0"), "OFFSET of Hips must be a finite number"),
     ("inf_frame_time", _bvh("", 3, 2, frame_time="inf"), "Frame Time must be positive and finite"),

@@ -120,7 +120,7 @@ def test_malformed_files_give_clear_errors(tmp_path, edit, message):
 
 
 def test_missing_file_is_a_bvh_error(tmp_path):
-    with pytest.raises(BvhError, match="cannot read"):
+    with pytest.raises(BvhError, match=r"nope\.bvh: BVH file not found$"):
         load_bvh(tmp_path / "nope.bvh")
 
 
