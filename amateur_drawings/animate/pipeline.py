@@ -93,7 +93,7 @@ def character_from_photo(
     :class:`AnimationError` when rigging fails; each message starts with ``source`` (the photo's path; ``name`` when not
     given). ``timings_s``, when given, receives each step's wall seconds ("detect", "segment", "pose",
     "character")."""
-    from amateur_drawings.inference.figure import choose_figure, figure_detector_mask, refine_box, segment_figure
+    from amateur_drawings.inference.figure import MIN_FIGURE_SIDE_PX, choose_figure, figure_choices
 
     source = name if source is None else source
     if segmentation not in ("image", "maskrcnn", "auto"):
@@ -104,38 +104,35 @@ def character_from_photo(
     height, width = image_rgb.shape[:2]
     start = time.perf_counter()
     detections = detector(image_rgb)
-    try:
-        choice = choose_figure(detections, figure)
+    try:  # the rule's choice, then the next candidates; a rank picked by the caller alone
+        choices = [choose_figure(detections, figure)] if figure is not None else list(figure_choices(detections))
     except IndexError as error:
         raise AnimationError(f"{source}: {error}") from None
     timings["detect"] = time.perf_counter() - start
-    logger.debug("photo: %d detections, figure %d, box %s", len(detections), choice.index, choice.box_xywh)
-    if choice.index < 0:
+    if not choices or choices[0].index < 0:
         # No detection, no figure (amateur_drawings/inference/figure.py): segmenting the whole photo instead took
         # the sheet, the table or a drawn house for the figure on every blank or scenery page tried.
         threshold = getattr(detector, "score_threshold", None)
-        raise SegmentationError(f"{source}: the detector found no figure"
-                                + ("" if threshold is None else f" (no detection scored {threshold:g} or more)"))
+        why = None if threshold is None else f"no detection scored {threshold:g} or more"
+        if len(detections):
+            why = f"its {len(detections)} detection(s) have boxes under {MIN_FIGURE_SIDE_PX} px a side in the photo"
+        raise SegmentationError(f"{source}: the detector found no figure" + ("" if why is None else f" ({why})"))
     start = time.perf_counter()
-    region = choice.members_box_xywh
-    own_mask = figure_detector_mask(detections, choice, region)
-    image_result = None
-    try:
-        if segmentation in ("image", "auto"):
-            try:
-                image_result = segment_figure(image_rgb, IMAGE_PROCESSING_PARAMS, region, own_mask)
-            except SegmentationError:
-                if segmentation == "image":
-                    raise
-        if image_result is not None:
-            refined = refine_box(image_result.mask > 0, choice.box_xywh, image_result.regions, own_mask)
-        elif own_mask is not None and own_mask.any():
-            main = largest_component(own_mask)
-            refined = refine_box(main, choice.box_xywh, own_mask, own_mask)
-        else:
-            raise SegmentationError("maskrcnn segmentation: the detector found no figure, so there is no mask")
-    except SegmentationError as error:
-        raise SegmentationError(f"{source}: {error}") from None
+    # A candidate whose crop segments no figure gives way to the next.
+    failures: list[str] = []
+    for choice in choices:
+        logger.debug("photo: %d detections, figure %d, box %s", len(detections), choice.index, choice.box_xywh)
+        try:
+            image_result, own_mask, refined = _segment_choice(image_rgb, detections, choice, segmentation)
+            break
+        except SegmentationError as error:
+            failures.append(str(error))
+            logger.debug("photo: candidate %d segments no figure: %s", len(failures) - 1, error)
+    else:
+        if figure is not None:  # the rank asked for: its own reason
+            raise SegmentationError(f"{source}: {failures[0]}")
+        raise SegmentationError(f"{source}: the detector found no figure: none of its {len(failures)} candidate(s) "
+                                f"segments one (the first: {failures[0]})")
     box = refined.box_xywh
     timings["segment"] = time.perf_counter() - start
     start = time.perf_counter()
@@ -164,6 +161,43 @@ def character_from_photo(
                        detected_box_xywh=choice.box_xywh, box_source=refined.source,
                        candidates=tuple(choice.candidates(detections)),
                        enclosing_box_xywh=enclosing_box_xywh(detections, width, height))
+
+
+def _segment_choice(image_rgb: np.ndarray, detections: Detections, choice, segmentation: Segmentation):
+    """The figure of one candidate: (the image-processing result or None, the chosen detection's mask in the
+    search box, the refined box). Raises :class:`SegmentationError` when its crop holds no figure: no closed region
+    (or, with ``"maskrcnn"``, no detector mask), or only a speck under ``MIN_FIGURE_SIDE_PX`` a side."""
+    from amateur_drawings.inference.figure import figure_detector_mask, refine_box, segment_figure
+
+    region = choice.members_box_xywh
+    own_mask = figure_detector_mask(detections, choice, region)
+    image_result = None
+    if segmentation in ("image", "auto"):
+        try:
+            image_result = segment_figure(image_rgb, IMAGE_PROCESSING_PARAMS, region, own_mask)
+            _check_not_a_speck(image_result.mask > 0, "segment")
+        except SegmentationError:
+            if segmentation == "image":
+                raise
+            image_result = None
+    if image_result is not None:
+        refined = refine_box(image_result.mask > 0, choice.box_xywh, image_result.regions, own_mask)
+    elif own_mask is not None and own_mask.any():
+        main = largest_component(own_mask)
+        _check_not_a_speck(main, "maskrcnn segmentation")
+        refined = refine_box(main, choice.box_xywh, own_mask, own_mask)
+    else:
+        raise SegmentationError("maskrcnn segmentation: the detector found no figure, so there is no mask")
+    return image_result, own_mask, refined
+
+
+def _check_not_a_speck(mask: np.ndarray, step: str) -> None:
+    from amateur_drawings.inference.figure import MIN_FIGURE_SIDE_PX
+
+    ys, xs = np.nonzero(mask)
+    w, h = (0, 0) if not len(xs) else (int(xs.max() - xs.min()) + 1, int(ys.max() - ys.min()) + 1)
+    if w < MIN_FIGURE_SIDE_PX or h < MIN_FIGURE_SIDE_PX:
+        raise SegmentationError(f"{step}: the figure's region is {w} x {h} px (under {MIN_FIGURE_SIDE_PX} a side)")
 
 
 def largest_component(mask: np.ndarray) -> np.ndarray:

@@ -25,6 +25,13 @@ every path that turns a photo into a character (``animate PHOTO``, ``eval real``
    (``animate PHOTO --figure RANK``; beside a saved character, ``candidates.json`` is a COCO file of them that the
    editor opens).
 
+   **Degenerate boxes are no figure**: a detection whose box, clipped to the photo, is under
+   :data:`MIN_FIGURE_SIDE_PX` wide or high (a zero-width or sub-pixel box, or one lying outside the photo, whose crop
+   holds no image: an untrained or random detector gives them) is never chosen, searched or listed as a candidate.
+   When the rule's choice segments no figure (step 2 finds no closed region in its crop, or only a speck under
+   :data:`MIN_FIGURE_SIDE_PX` a side), the photo path takes the next candidate in figure-score order
+   (:func:`figure_choices`); a candidate picked by rank (``--figure``) is never replaced.
+
    **No detection, no figure**: the page is never taken for the figure. With nothing detected (a blank page, a
    page of scenery only: the generator's hard negatives, ``synth.page.blank_page_prob`` / ``scenery_page_prob``,
    which the default models are trained on) the photo path stops with "the detector found no figure"; it used to
@@ -46,13 +53,15 @@ every path that turns a photo into a character (``animate PHOTO``, ``eval real``
    figure's box and, when the detector gave a mask, at least half covered by it. The detected box is kept instead
    when the mask cannot be trusted: no mask, or one that holds under :data:`MIN_DETECTOR_SHARE` of the chosen
    detection's own mask while under :data:`MIN_INSIDE_DETECTOR` of it lies in that mask (the segmentation found
-   something else).
+   something else), or when the mask's box is under :data:`MIN_FIGURE_SIDE_PX` a side (a speck, whose crop holds no
+   figure).
 
 Both boxes are reported (``PhotoResult.detected_box_xywh`` and ``.bbox_xywh``), and ``eval real`` scores both.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -83,14 +92,18 @@ PART_MAX_GAP = 0.12
 MIN_DETECTOR_SHARE, MIN_INSIDE_DETECTOR = 0.25, 0.5
 #: Mask fill (mask pixels / box area) at and above which a detection counts as figure-like.
 FIGURE_FILL = 0.15
+#: A box (a detection's clipped to the photo, or a figure mask's) under this many pixels wide or high holds no figure
+#: to animate: such a detection is skipped, such a mask's box not used.
+MIN_FIGURE_SIDE_PX = 4
 
 
 @dataclass(frozen=True, eq=False)
 class FigureChoice:
     """``index``: the chosen detection (-1 when there is none); ``box_xywh``: its box, clipped to the photo (the
     whole photo when nothing was detected); ``members``: the detections whose boxes the segmentation searches (the
-    chosen and those overlapping it), ``members_box_xywh`` their box; ``ranking``: every detection, best figure
-    score first; ``figure_scores`` per detection."""
+    chosen and those overlapping it), ``members_box_xywh`` their box; ``ranking``: every usable detection, best
+    figure score first; ``figure_scores`` per detection; ``degenerate``: the detections skipped for a box under
+    :data:`MIN_FIGURE_SIDE_PX` a side."""
 
     index: int
     members: tuple[int, ...]
@@ -98,9 +111,10 @@ class FigureChoice:
     members_box_xywh: np.ndarray
     ranking: tuple[int, ...]
     figure_scores: np.ndarray
+    degenerate: tuple[int, ...] = ()
 
     def candidates(self, detections: Detections) -> list[dict]:
-        """One dict per detection in ranking order: ``box_xywh``, ``score``, ``figure_score``, ``chosen``."""
+        """One dict per usable detection in ranking order: ``box_xywh``, ``score``, ``figure_score``, ``chosen``."""
         out = []
         for rank, index in enumerate(self.ranking):
             x0, y0, x1, y1 = (float(v) for v in detections.boxes_xyxy[index])
@@ -112,9 +126,13 @@ class FigureChoice:
 
 
 def _clip_box_xywh(box_xyxy: np.ndarray, width: int, height: int) -> np.ndarray | None:
+    """``box_xyxy`` clipped to the photo as ``[x, y, w, h]``; None when not finite or under
+    :data:`MIN_FIGURE_SIDE_PX` a side."""
+    if not np.isfinite(box_xyxy).all():
+        return None
     x0, y0 = max(0.0, float(box_xyxy[0])), max(0.0, float(box_xyxy[1]))
     x1, y1 = min(float(width), float(box_xyxy[2])), min(float(height), float(box_xyxy[3]))
-    if x1 - x0 < 2 or y1 - y0 < 2:
+    if x1 - x0 < MIN_FIGURE_SIDE_PX or y1 - y0 < MIN_FIGURE_SIDE_PX:
         return None
     return np.array([x0, y0, x1 - x0, y1 - y0])
 
@@ -135,7 +153,8 @@ def figure_scores(detections: Detections) -> np.ndarray:
     if len(detections) == 0:
         return np.zeros(0)
     height, width = detections.photo_hw
-    boxes = detections.boxes_xyxy
+    finite = np.isfinite(detections.boxes_xyxy).all(axis=1)
+    boxes = np.where(finite[:, None], detections.boxes_xyxy, 0.0)  # a non-finite box: no area, so no score
     areas = np.maximum(boxes[:, 2] - boxes[:, 0], 0) * np.maximum(boxes[:, 3] - boxes[:, 1], 0)
     size = (areas / max(float(areas.max()), 1e-9)) ** 0.25
     centres = (boxes[:, :2] + boxes[:, 2:]) / 2
@@ -146,38 +165,67 @@ def figure_scores(detections: Detections) -> np.ndarray:
 
 
 def choose_figure(detections: Detections, pick: int | None = None) -> FigureChoice:
-    """The figure among ``detections`` (the module docstring's rule); ``pick`` takes the candidate of that rank
-    instead (0 = the rule's choice), as ``animate --figure N``. Raises ``IndexError`` for a rank past the last."""
-    height, width = detections.photo_hw
-    scores = figure_scores(detections)
-    ranking = tuple(int(i) for i in np.argsort(-scores, kind="stable"))
-    whole = np.array([0.0, 0.0, float(width), float(height)])
-    if not ranking:
+    """The figure among ``detections`` (the module docstring's rule; detections with a degenerate box skipped);
+    ``pick`` takes the candidate of that rank instead (0 = the rule's choice), as ``animate --figure N``. Raises
+    ``IndexError`` for a rank past the last."""
+    ranked = _Ranked(detections)
+    if not ranked.ranking:
         if pick:
             raise IndexError(f"figure {pick}: the detector found no figure")
-        return FigureChoice(-1, (), whole, whole, (), scores)
+        return ranked.none()
     rank = 0 if pick is None else int(pick)
-    if not 0 <= rank < len(ranking):
-        raise IndexError(f"figure {rank}: the detector found {len(ranking)} candidate(s), 0-{len(ranking) - 1}")
-    chosen = ranking[rank]
-    boxes = detections.boxes_xyxy
-    box = boxes[chosen]
-    members, union = [chosen], box.copy()
-    box_area = max(1e-9, (box[2] - box[0]) * (box[3] - box[1]))
-    for index in ranking:
-        if index == chosen:
-            continue
-        other = boxes[index]
-        area = max(1e-9, (other[2] - other[0]) * (other[3] - other[1]))
-        overlap = max(0.0, min(other[2], box[2]) - max(other[0], box[0])) * \
-            max(0.0, min(other[3], box[3]) - max(other[1], box[1]))
-        if overlap > 0 and area <= FRAGMENT_MAX_AREA * box_area and \
-                scores[index] >= FRAGMENT_MIN_SCORE * scores[chosen]:
-            members.append(index)
-            union = np.concatenate([np.minimum(union[:2], other[:2]), np.maximum(union[2:], other[2:])])
-    clipped, clipped_union = _clip_box_xywh(box, width, height), _clip_box_xywh(union, width, height)
-    return FigureChoice(chosen, tuple(members), whole if clipped is None else clipped,
-                        whole if clipped_union is None else clipped_union, ranking, scores)
+    if not 0 <= rank < len(ranked.ranking):
+        raise IndexError(f"figure {rank}: the detector found {len(ranked.ranking)} candidate(s), "
+                         f"0-{len(ranked.ranking) - 1}")
+    return ranked.at(rank)
+
+
+def figure_choices(detections: Detections) -> Iterator[FigureChoice]:
+    """What :func:`choose_figure` gives at ranks 0, 1, ... in turn, every usable candidate once (nothing when none
+    is usable): the photo path goes on to the next when a candidate's crop segments no figure."""
+    ranked = _Ranked(detections)
+    for rank in range(len(ranked.ranking)):
+        yield ranked.at(rank)
+
+
+class _Ranked:
+    """The figure scores, the usable detections' ranking and their clipped boxes, computed once for every rank."""
+
+    def __init__(self, detections: Detections):
+        self.detections = detections
+        height, width = self.photo_hw = detections.photo_hw
+        self.scores = figure_scores(detections)
+        self.clipped = [_clip_box_xywh(box, width, height) for box in detections.boxes_xyxy]
+        self.degenerate = tuple(index for index, box in enumerate(self.clipped) if box is None)
+        self.ranking = tuple(int(i) for i in np.argsort(-self.scores, kind="stable")
+                             if self.clipped[int(i)] is not None)
+
+    def none(self) -> FigureChoice:
+        height, width = self.photo_hw
+        whole = np.array([0.0, 0.0, float(width), float(height)])
+        return FigureChoice(-1, (), whole, whole, (), self.scores, self.degenerate)
+
+    def at(self, rank: int) -> FigureChoice:
+        scores, boxes = self.scores, self.detections.boxes_xyxy
+        chosen = self.ranking[rank]
+        box = boxes[chosen]
+        members, union = [chosen], box.copy()
+        box_area = max(1e-9, (box[2] - box[0]) * (box[3] - box[1]))
+        for index in self.ranking:
+            if index == chosen:
+                continue
+            other = boxes[index]
+            area = max(1e-9, (other[2] - other[0]) * (other[3] - other[1]))
+            overlap = max(0.0, min(other[2], box[2]) - max(other[0], box[0])) * \
+                max(0.0, min(other[3], box[3]) - max(other[1], box[1]))
+            if overlap > 0 and area <= FRAGMENT_MAX_AREA * box_area and \
+                    scores[index] >= FRAGMENT_MIN_SCORE * scores[chosen]:
+                members.append(index)
+                union = np.concatenate([np.minimum(union[:2], other[:2]), np.maximum(union[2:], other[2:])])
+        height, width = self.photo_hw
+        # The union holds the chosen box, so it clips to at least as large a box.
+        return FigureChoice(chosen, tuple(members), self.clipped[chosen], _clip_box_xywh(union, width, height),
+                            self.ranking, scores, self.degenerate)
 
 
 def figure_detector_mask(detections: Detections, choice: FigureChoice, box_xywh: np.ndarray | None = None
@@ -310,6 +358,9 @@ def refine_box(figure_mask: np.ndarray, detected_box_xywh: np.ndarray, candidate
                               reason=f"the mask holds {share:.0%} of the detector's mask (< {MIN_DETECTOR_SHARE:.0%}) "
                                      f"and {inside:.0%} of it lies in it (< {MIN_INSIDE_DETECTOR:.0%})")
     box = _mask_box_xywh(figure_mask)
+    if box[2] < MIN_FIGURE_SIDE_PX or box[3] < MIN_FIGURE_SIDE_PX:
+        return RefinedBox(detected, "detector", reason=f"the mask's box is {box[2]:.0f} x {box[3]:.0f} px "
+                                                       f"(< {MIN_FIGURE_SIDE_PX} a side)")
     parts = 0
     if candidates is not None:
         gap = max(2, int(round(PART_MAX_GAP * max(box[2], box[3]))))

@@ -129,6 +129,54 @@ def test_no_detection_is_no_figure_the_page_is_never_taken_for_one(photo, tmp_pa
         character_from_photo(blank, detector, pose, source="blank.png")
 
 
+def test_degenerate_boxes_and_blank_crops_give_way_to_the_figure_and_none_left_is_no_figure(photo, tmp_path, capsys):
+    """An untrained detector's boxes (the paper-size test's random detector chose a 1 x 1 px one and the photo path
+    stopped with "crop ... leaves no image"): boxes under MIN_FIGURE_SIDE_PX a side are skipped, a candidate whose
+    crop segments no figure (blank paper) gives way to the next; with none left, the one-line "no figure" error."""
+    image, mask, keypoints, _ = photo
+    # More paper on the right, to a 1,000 px long side (the stand-in's outputs are in the detection copy's frame).
+    image = np.concatenate([image, np.full((PHOTO_HW[0], 360, 3), 255, np.uint8)], axis=1)
+    mask = np.concatenate([mask, np.zeros((PHOTO_HW[0], 360), bool)], axis=1)
+    Image.fromarray(image).save(tmp_path / "photo.png")
+    x0, y0, x1, y1 = figure = figure_box(mask)
+    speck, sliver = [300, 300, 301, 301], [10, 10, 10.4, 600]
+    blank_right, blank_top = [590, 60, 990, 660], [600, 20, 980, 400]  # white paper beside the drawing
+    in_box = np.zeros((4, *mask.shape), bool)
+    for index, (bx0, by0, bx1, by1) in enumerate(np.array([speck, sliver, blank_right, blank_top]).astype(int)):
+        in_box[index, by0:by1 + 1, bx0:bx1 + 1] = True
+    pose = load_pose(pose_model(tmp_path / "pose.onnx", keypoints, [x0, y0, x1 - x0, y1 - y0]))
+
+    def detector(name, boxes, masks):
+        scores = [0.99, 0.98, 0.97, 0.6][:len(boxes)]  # the figure, last, scores lowest
+        return load_detector(detector_model(tmp_path / name, boxes, scores, np.stack(masks)))
+
+    everything = detector("all.onnx", [speck, sliver, blank_right, figure], [in_box[0], in_box[1], in_box[2], mask])
+    result = character_from_photo(image, everything, pose, source="photo.png")
+    np.testing.assert_allclose(result.detected_box_xywh, [x0, y0, x1 - x0, y1 - y0])
+    assert result.box_source == "mask" and result.num_detections == 4
+    assert [(c["box_xywh"], c["chosen"]) for c in result.candidates] == [
+        ([590, 60, 400, 600], False), ([x0, y0, x1 - x0, y1 - y0], True)]  # the blank crop ranks first, gives way
+    # A rank the user picks is never replaced: the blank crop's own one-line error.
+    with pytest.raises(SegmentationError, match=r"^photo\.png: segment: no figure found in the 400x600 px crop "
+                                                r"[^\n]*$"):
+        character_from_photo(image, everything, pose, source="photo.png", figure=0)
+    blanks = detector("blanks.onnx", [speck, blank_right, blank_top], [in_box[0], in_box[2], in_box[3]])
+    with pytest.raises(SegmentationError, match=r"^photo\.png: the detector found no figure: none of its 2 "
+                                                r"candidate\(s\) segments one \(the first: segment: no figure found "):
+        character_from_photo(image, blanks, pose, source="photo.png")
+    degenerate = detector("degenerate.onnx", [speck, sliver], [in_box[0], in_box[1]])
+    for segmentation in ("image", "maskrcnn", "auto"):
+        with pytest.raises(SegmentationError, match=r"^photo\.png: the detector found no figure \(its 2 detection\(s\) "
+                                                    r"have boxes under 4 px a side in the photo\)$"):
+            character_from_photo(image, degenerate, pose, segmentation=segmentation, source="photo.png")
+    capsys.readouterr()
+    assert main(["animate", str(tmp_path / "photo.png"), "--detector", str(tmp_path / "degenerate.onnx"), "--pose",
+                 str(tmp_path / "pose.onnx"), "--out", str(tmp_path / "out.gif")]) == 1
+    error = capsys.readouterr().err.strip()
+    assert error.endswith("the detector found no figure (its 2 detection(s) have boxes under 4 px a side in the "
+                          "photo)") and "\n" not in error and "Traceback" not in error
+
+
 def test_wrong_model_role_is_refused(photo, tmp_path):
     _, _, keypoints, _ = photo
     path = pose_model(tmp_path / "pose.onnx", keypoints, [0, 0, 100, 100])

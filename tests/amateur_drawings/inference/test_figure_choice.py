@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from amateur_drawings.inference import Detections
-from amateur_drawings.inference.figure import choose_figure, refine_box
+from amateur_drawings.inference.figure import MIN_FIGURE_SIDE_PX, choose_figure, figure_choices, refine_box
 from amateur_drawings.segment.image_processing import SegmentationParams, segment
 
 HW = (400, 600)
@@ -58,6 +58,61 @@ def test_nothing_detected_is_the_whole_photo():
     choice = choose_figure(_detections(np.zeros((0, 4)), np.zeros(0), np.zeros((0, *HW))))
     assert choice.index == -1 and choice.ranking == ()
     np.testing.assert_allclose(choice.box_xywh, [0, 0, 600, 400])
+
+
+def test_degenerate_boxes_are_never_the_figure_nor_a_candidate():
+    """What an untrained detector gives (the paper-size test's random one chose a 1 x 1 px box): zero-width,
+    sub-pixel and few-pixel boxes, a box outside the photo, a NaN box; each scores higher than the figure."""
+    figure = [230, 100, 370, 300]
+    degenerate = [[300, 200, 300, 260],  # zero width
+                  [100, 100, 101, 101],  # 1 x 1 px
+                  [400, 50, 400.3, 250],  # a 0.3-px sliver
+                  [10, 10, 10 + MIN_FIGURE_SIDE_PX - 0.5, 200],  # just under the limit
+                  [620, 100, 700, 200],  # right of the 600-px photo: its crop is empty
+                  [float("nan")] * 4]
+    boxes, scores = degenerate + [figure], [0.99] * len(degenerate) + [0.6]
+    masks = np.zeros((len(boxes), *HW), np.float32)
+    masks[:, 100:300, 230:370] = 1.0  # every detection's mask on the figure: only the boxes differ
+    detections = _detections(boxes, scores, masks)
+    choice = choose_figure(detections)
+    assert choice.index == 6 and choice.ranking == (6,) and choice.members == (6,)
+    assert choice.degenerate == (0, 1, 2, 3, 4, 5)
+    np.testing.assert_allclose(choice.box_xywh, [230, 100, 140, 200])
+    assert [c["box_xywh"] for c in choice.candidates(detections)] == [[230, 100, 140, 200]]
+    with pytest.raises(IndexError, match="1 candidate"):
+        choose_figure(detections, pick=1)
+    # Exactly at the limit a box is usable; a box reaching past the photo is clipped to it.
+    edges = _detections([[10, 10, 10 + MIN_FIGURE_SIDE_PX, 200], [590, 0, 640, 50]], [0.9, 0.8])
+    edge = choose_figure(edges)
+    assert set(edge.ranking) == {0, 1} and edge.degenerate == ()
+    outside = choose_figure(edges, pick=edge.ranking.index(1))
+    assert outside.index == 1
+    np.testing.assert_allclose(outside.box_xywh, [590, 0, 10, 50])
+    # Nothing usable left: no figure (the photo path's "the detector found no figure"), never the whole photo's box
+    # taken for a figure.
+    none = choose_figure(_detections(degenerate, [0.99] * len(degenerate), masks[:len(degenerate)]))
+    assert none.index == -1 and none.ranking == () and none.members == () and len(none.degenerate) == 6
+    assert list(figure_choices(_detections(degenerate, [0.99] * len(degenerate), masks[:len(degenerate)]))) == []
+
+
+def test_figure_choices_are_choose_figure_at_each_rank():
+    figure, house, blob, speck = [230, 100, 370, 300], [0, 150, 150, 350], [500, 20, 540, 60], [50, 50, 51, 52]
+    detections = _detections([house, figure, blob, speck], [0.7, 0.9, 0.95, 1.0])
+    choices = list(figure_choices(detections))
+    assert [c.index for c in choices] == list(choose_figure(detections).ranking) and len(choices) == 3
+    for rank, choice in enumerate(choices):
+        picked = choose_figure(detections, pick=rank)
+        assert (choice.index, choice.members) == (picked.index, picked.members)
+        np.testing.assert_allclose(choice.members_box_xywh, picked.members_box_xywh)
+
+
+def test_a_speck_of_a_mask_keeps_the_detected_box():
+    speck = np.zeros(HW, bool)
+    speck[200, 300] = True
+    detected = np.array([230.0, 100.0, 140.0, 200.0])
+    refined = refine_box(speck, detected, speck, speck)
+    assert refined.source == "detector" and "1 x 1 px" in refined.reason
+    np.testing.assert_allclose(refined.box_xywh, detected)
 
 
 def _disc(center, radius) -> np.ndarray:
