@@ -1,8 +1,9 @@
 """Benchmark: issue 14's speed goals, each timed against the code before them in the same run.
 
 The baseline is the animation code at commit ``BASELINE_COMMIT`` (before issue 14's speed work), read with
-``git show`` into temporary modules (its BVH parser and forward kinematics, its renderer, its Pillow GIF writer) and,
-for the whole job, extracted with ``git archive`` and run as its own process. Goals (issue 14):
+``git show`` into temporary modules (its BVH parser and forward kinematics, its renderer, its Pillow GIF writer). The
+whole job's baseline is ``JOB_BASELINE_COMMIT`` (main before issue 24's start-up work), extracted with ``git archive``
+and run as its own process. Goals (issue 14):
 
 * BVH parsing of zombie.bvh: at most 10 ms.
 * Drawing a 512-px frame (rasterising, plus GIF or MP4 encoding): at most 2 ms.
@@ -19,13 +20,16 @@ ffmpeg's GIF encoder it replaces, the fallback where no compiler is found), in t
 drawing a frame, and the whole job with ``AMATEUR_DRAWINGS_NATIVE=0``.
 
 Run: ``python bench/bench_animate_speed.py [--runs 5] [--job-runs 5] [--no-job | --job-only] [--stages]
-[--baseline COMMIT]`` (``--stages``: the job's stages in CPU seconds, today's code)
-(needs the git history; ``--baseline`` times another commit's code the same way, e.g. the one before a change).
+[--baseline COMMIT] [--job-baseline COMMIT]`` (``--stages``: the job's stages in CPU seconds, today's code)
+(needs the git history; ``--baseline`` times another commit's parser, renderer and GIF writer the same way, modules
+moved since it aliased by :data:`MOVED_MODULES`; ``--job-baseline`` the commit whose whole job is the baseline,
+default :data:`JOB_BASELINE_COMMIT`, main before issue 24's start-up work).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import io
 import os
 import statistics
@@ -55,6 +59,11 @@ from bench_animate import child_cpu_s, load, timed_samples  # this folder: run a
 REPO_ROOT = Path(__file__).resolve().parents[1]
 #: The last commit before issue 14's speed work: its parser, renderer and GIF writer are the baseline.
 BASELINE_COMMIT = "b921e2c"
+#: The whole job's baseline: main before this session's start-up and stage work for issue 24 (its own tree, run as a
+#: process, so no module of it has to resolve against today's folders).
+JOB_BASELINE_COMMIT = "376f566"
+#: Modules that moved since :data:`BASELINE_COMMIT`: a baseline module importing the old name gets today's module.
+MOVED_MODULES = {"amateur_drawings.fileio": "amateur_drawings.util.fileio"}
 
 
 def baseline_module(path: str) -> types.ModuleType:
@@ -68,7 +77,15 @@ def baseline_module(path: str) -> types.ModuleType:
     module = types.ModuleType(name)
     module.__file__ = f"{BASELINE_COMMIT}:{path}"
     sys.modules[name] = module  # dataclasses look their module up
-    exec(compile(source, module.__file__, "exec"), module.__dict__)
+    # The old module names, aliased to today's modules while the baseline's imports run.
+    aliased = [old for old in MOVED_MODULES if old not in sys.modules]
+    for old in aliased:
+        sys.modules[old] = importlib.import_module(MOVED_MODULES[old])
+    try:
+        exec(compile(source, module.__file__, "exec"), module.__dict__)
+    finally:
+        for old in aliased:
+            del sys.modules[old]
     return module
 
 
@@ -260,12 +277,24 @@ def bench_drawing(runs: int) -> None:
                 f"{ms(with_ffmpeg[0])}, ours {ms(with_ffmpeg[1])})", total_old, total_new, per=frames, goal_ms=2.0)
 
 
-def bench_job(runs: int) -> None:
-    """The whole CLI job as separate processes: today's code against the baseline commit's (git archive)."""
+def installed_environment(pycache: Path, **settings: str) -> dict[str, str]:
+    """This process's environment with ``settings``, byte code cached under ``pycache`` (see :func:`bench_job`)."""
+    environment = dict(os.environ, PYTHONPYCACHEPREFIX=str(pycache), **settings)
+    environment.pop("PYTHONDONTWRITEBYTECODE", None)
+    return environment
+
+
+def bench_job(runs: int, baseline: str = JOB_BASELINE_COMMIT) -> None:
+    """The whole CLI job as separate processes: today's code against the ``baseline`` commit's (git archive).
+
+    Both run as an installed package does: their modules' byte code cached (in a temporary folder,
+    ``PYTHONPYCACHEPREFIX``, written by the first, untimed pair of runs), even where the environment says
+    ``PYTHONDONTWRITEBYTECODE`` (this machine's does: every run then compiled some 60 modules anew, about 0.1 s of
+    CPU that no installed copy spends)."""
     character = sample_character("char1")
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
-        archive = subprocess.run(["git", "archive", BASELINE_COMMIT, "amateur_drawings", "setup.py"], cwd=REPO_ROOT,
+        archive = subprocess.run(["git", "archive", baseline, "amateur_drawings", "setup.py"], cwd=REPO_ROOT,
                                  check=True, capture_output=True).stdout
         with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
             tar.extractall(folder / "baseline", filter="data")
@@ -274,7 +303,7 @@ def bench_job(runs: int) -> None:
         built = subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace"], cwd=folder / "baseline",
                                capture_output=True, text=True)
         extensions = sorted(p.name for p in (folder / "baseline" / "amateur_drawings" / "animate").glob("_*.so"))
-        print(f"baseline {BASELINE_COMMIT}: its C extensions built: {', '.join(extensions) or 'none'}"
+        print(f"baseline {baseline}: its C extensions built: {', '.join(extensions) or 'none'}"
               + ("" if built.returncode == 0 else f" (build failed: {built.stderr.strip().splitlines()[-1:]})"))
         # The baseline package shadows the editable install: its folder first on sys.path, the install's finder off.
         launcher = ("import sys, runpy; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in "
@@ -289,7 +318,7 @@ def bench_job(runs: int) -> None:
                                              str(folder / "fallback.gif")],
         }
         results: dict[str, list[tuple[float, float]]] = {name: [] for name in commands}
-        environment = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
+        environment = installed_environment(folder / "pycache", OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
         for run in range(runs + 1):  # alternate, so drifting load hits both; the first pair warms the caches
             for name, command in commands.items():
                 children, start = child_cpu_s(), time.perf_counter()
@@ -303,7 +332,7 @@ def bench_job(runs: int) -> None:
         fallback_wall, fallback_min, fallback_cpu = summary["ours without the C extension"]
         print(f"char1 dab job, ours without the C extension (AMATEUR_DRAWINGS_NATIVE=0), median of {runs}: "
               f"{fallback_wall:.2f} s wall (min {fallback_min:.2f}), {fallback_cpu:.2f} s cpu incl. children")
-        print(f"char1 dab job to a GIF, whole process, median of {runs}: baseline {old_wall:.2f} s wall (min "
+        print(f"char1 dab job to a GIF, whole process, median of {runs}: baseline ({baseline}) {old_wall:.2f} s wall (min "
               f"{old_min:.2f}), {old_cpu:.2f} s cpu incl. children | ours {new_wall:.2f} s wall (min {new_min:.2f}), "
               f"{new_cpu:.2f} s cpu | {old_wall / new_wall:.2f}x wall, {old_cpu / new_cpu:.2f}x cpu; goals: < 2.5 s "
               f"wall (issue 14): {'met' if new_wall < 2.5 else 'not met'}, <= 1 s wall on 2 idle cores (issue 24): "
@@ -350,10 +379,13 @@ print(f"imports {t1 - t0:.3f}, character + rig {t2 - t1:.3f}, retarget + ARAP {t
 def bench_job_stages(runs: int) -> None:
     """The job's stages, CPU seconds in one thread (today's code): a floor for its wall clock on two idle cores, where
     encoding runs beside rendering (serial stages + the longer of the two, without process start and file writes)."""
-    for run in range(runs):
-        stages = subprocess.run([sys.executable, "-c", STAGES_SCRIPT], check=True, capture_output=True, text=True,
-                                env=dict(os.environ, OMP_NUM_THREADS="1"), cwd=REPO_ROOT).stdout.strip()
-        print(f"char1 dab job stages, CPU s (run {run + 1} of {runs}, load {load()}): {stages}")
+    with tempfile.TemporaryDirectory() as folder:
+        environment = installed_environment(Path(folder), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+        for run in range(runs + 1):  # the first writes the byte code
+            stages = subprocess.run([sys.executable, "-c", STAGES_SCRIPT], check=True, capture_output=True,
+                                    text=True, env=environment, cwd=REPO_ROOT).stdout.strip()
+            if run:
+                print(f"char1 dab job stages, CPU s (run {run} of {runs}, load {load()}): {stages}")
 
 
 def main() -> None:
@@ -365,6 +397,8 @@ def main() -> None:
     parser.add_argument("--job-only", action="store_true", help="only the whole-job processes (e.g. with --baseline "
                         "main, to time a change's start-up)")
     parser.add_argument("--stages", action="store_true", help="also the job's stages, CPU seconds (today's code)")
+    parser.add_argument("--job-baseline", default=JOB_BASELINE_COMMIT,
+                        help=f"the commit whose whole job ours is timed against (default {JOB_BASELINE_COMMIT})")
     parser.add_argument("--baseline", default=BASELINE_COMMIT,
                         help=f"the commit to time against (default {BASELINE_COMMIT}, before issue 14's speed work)")
     args = parser.parse_args()
@@ -375,7 +409,7 @@ def main() -> None:
         bench_bvh(max(args.runs, 15))
         bench_drawing(args.runs)
     if not args.no_job:
-        bench_job(args.job_runs)
+        bench_job(args.job_runs, args.job_baseline)
     if args.stages:
         bench_job_stages(args.job_runs)
     print(f"load average after: {load()}")
