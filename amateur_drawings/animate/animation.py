@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import collections
+import itertools
 import logging
 import os
 import queue
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -223,11 +226,18 @@ def animate(
     return Clip(frames=frames, fps=fps, retargeted=results, camera=camera, num_frames=len(indices), size_wh=size_wh)
 
 
+#: Threads drawing a streamed clip's frames (the C renderer releases the GIL): with the encoding thread beside them,
+#: two cores share rendering and encoding instead of one core rendering while the other encodes part of the time.
+RENDER_THREADS = 2
+#: Frames drawn ahead of the one handed to the writers at most (each holds a buffer of a streamed clip's pool).
+RENDER_AHEAD = 4
+
+
 class _FramePool:
     """Frame buffers drawn over again once every writer is done with them (:meth:`FrameSink.write`'s ``done``):
     a streamed clip that is not kept needs a few frames of memory instead of all of them."""
 
-    def __init__(self, shape: tuple[int, int, int], count: int = FrameSink.QUEUE_FRAMES + 3):
+    def __init__(self, shape: tuple[int, int, int], count: int = FrameSink.QUEUE_FRAMES + 3 + RENDER_AHEAD):
         self._free: queue.Queue = queue.Queue()
         for _ in range(count):
             self._free.put(np.zeros(shape, np.uint8))
@@ -259,31 +269,49 @@ def stream_frames(frames: list[np.ndarray], render, sinks, pool: _FramePool | No
     """Render every frame into ``frames`` and hand each to the writers as it is made: ``sinks(samples)`` gets the
     frames :func:`gif_palette_samples` picks (rendered first, for a GIF's palette) and returns the open
     :class:`FrameSink` writers. With a ``pool``, the other frames are drawn into its buffers; with ``keep=False``
-    none is kept in ``frames``. Returns the frames' (width, height)."""
+    none is kept in ``frames``. Frames are drawn by :data:`RENDER_THREADS` threads, up to :data:`RENDER_AHEAD`
+    ahead of the writers (the first ones while the palette is chosen), and written in order. Returns the frames'
+    (width, height)."""
     if not frames:
         raise AnimationError("animate: the motion gives no frames to write")
-    samples = {f: render(f) for f in gif_palette_samples(len(frames))}
-    opened = sinks([samples[f] for f in sorted(samples)])
-    try:
-        for f in range(len(frames)):
-            done = None
-            if f in samples:
-                frame = samples.pop(f)
-            elif pool is not None:
-                buffer = pool.acquire()
-                frame, done = render(f, out=buffer), pool.releaser(buffer, len(opened))
-            else:
-                frame = render(f)
-            frames[f] = frame if keep else None
+    with ThreadPoolExecutor(RENDER_THREADS, thread_name_prefix="render") as threads:
+        numbers = gif_palette_samples(len(frames))
+        samples = dict(zip(numbers, threads.map(render, numbers)))
+
+        def drawn(f: int):
+            if pool is None:
+                return render(f), None
+            buffer = pool.acquire()
+            return render(f, out=buffer), buffer
+
+        rest = (f for f in range(len(frames)) if f not in samples)
+        ahead: collections.deque = collections.deque(
+            (f, threads.submit(drawn, f)) for f in itertools.islice(rest, RENDER_AHEAD))
+        opened = []
+        try:
+            opened = sinks([samples[f] for f in sorted(samples)])
+            for f in range(len(frames)):
+                done = None
+                if f in samples:
+                    frame = samples.pop(f)
+                else:
+                    _, future = ahead.popleft()
+                    frame, buffer = future.result()
+                    if buffer is not None:
+                        done = pool.releaser(buffer, len(opened))
+                    ahead.extend((f, threads.submit(drawn, f)) for f in itertools.islice(rest, 1))
+                frames[f] = frame if keep else None
+                for sink in opened:
+                    sink.write(frame, done)
             for sink in opened:
-                sink.write(frame, done)
-        for sink in opened:
-            sink.close()
-        return frame.shape[1], frame.shape[0]
-    except BaseException as error:
-        for sink in opened:
-            sink.abort(error)
-        raise
+                sink.close()
+            return frame.shape[1], frame.shape[0]
+        except BaseException as error:
+            for _, future in ahead:
+                future.cancel()
+            for sink in opened:
+                sink.abort(error)
+            raise
 
 
 def animate_to(

@@ -64,7 +64,9 @@ def reverse_cuthill_mckee(n: int, rows: np.ndarray, cols: np.ndarray) -> np.ndar
     connected piece in turn, reversed. It keeps a mesh's nonzeros near the diagonal, so an envelope (skyline)
     Cholesky factor stays small."""
     keep = rows != cols
-    pairs = np.unique(np.concatenate([rows[keep] * n + cols[keep], cols[keep] * n + rows[keep]]))
+    # The distinct pairs, sorted (np.unique's result, without the numpy.ma import it brings: 15 ms of start-up).
+    pairs = np.sort(np.concatenate([rows[keep] * n + cols[keep], cols[keep] * n + rows[keep]]))
+    pairs = pairs[np.concatenate([[True], pairs[1:] != pairs[:-1]])] if len(pairs) else pairs
     heads, tails = pairs // n, pairs % n
     degree = np.bincount(heads, minlength=n)
     starts = np.concatenate([[0], np.cumsum(degree)])

@@ -94,7 +94,8 @@ def _counter_clockwise_on_screen(vertices: np.ndarray, triangles: np.ndarray) ->
 
 
 def _drop_unused(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    used = np.unique(triangles)
+    # The used indices, sorted (np.unique's, without the numpy.ma import it brings: 15 ms of start-up).
+    used = np.flatnonzero(np.bincount(triangles.ravel(), minlength=len(vertices)))
     remap = np.full(len(vertices), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return vertices[used], remap[triangles]

@@ -226,6 +226,34 @@ def test_streamed_clip_not_kept_writes_the_same_files(tmp_path):
         animate(rigged, "dab", keep_frames=False, **options)
 
 
+@needs_native
+def test_frames_drawn_by_several_threads_are_the_frames_drawn_in_order(tmp_path):
+    """A streamed clip's frames are drawn by RENDER_THREADS threads, ahead of the writers: each is the frame the
+    single-threaded drawing of a clip without writers gives, in its place."""
+    from amateur_drawings.animate import animation
+    from amateur_drawings.animate.animation import animate_to
+
+    assert animation.RENDER_THREADS > 1
+    rigged = rig_character(load_character(sample_character("char1")))
+    options = dict(fps=gif_fps(25.0), max_frames=40, max_size_px=200)
+    serial = animate(rigged, "dab", **options)
+    streamed, _ = animate_to(rigged, "dab", [tmp_path / "x.gif"], **options)
+    assert len(streamed.frames) == len(serial.frames) == 40
+    for number, (a, b) in enumerate(zip(serial.frames, streamed.frames)):
+        assert np.array_equal(a, b), f"frame {number}"
+
+
+def test_the_character_job_imports_no_module_it_does_not_use():
+    """Start-up is a third of the job: NumPy's masked arrays (np.unique's import) stay out of it."""
+    code = ("import sys; from amateur_drawings.animate.animation import pose, rig_character; "
+            "from amateur_drawings.animate.character import load_character; "
+            "from amateur_drawings.sample_data import sample_character; "
+            "rigged = rig_character(load_character(sample_character('char1'))); "
+            "rigged.deform(pose(rigged, 'dab', max_frames=3)[0].joint_positions); "
+            "unused = [m for m in ('numpy.ma', 'scipy', 'torch') if m in sys.modules]; assert not unused, unused")
+    subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ, AMATEUR_DRAWINGS_NATIVE="1"))
+
+
 def test_a_writer_failing_mid_stream_with_reused_buffers_raises_and_leaves_nothing(tmp_path, monkeypatch):
     """keep_frames=False hands buffers back through every writer's ``done``: a writer whose encoder dies mid-clip
     must not leave the renderer waiting for a buffer, nor any file behind."""
