@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import os
 from pathlib import Path
@@ -28,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.util.fileio import atomic_path, atomic_write_text, read_json_file
 from amateur_drawings.viz.plots import BLACK, FONT, draw_log_size_axes
 from amateur_drawings.coco.evaluation import EvaluationError
 from training.sweep import TABLE_COLUMNS, collect, summarize
@@ -84,8 +83,8 @@ def read_success(sweep_dir: str | os.PathLike) -> list[dict]:
         if not file.is_file():
             continue
         try:
-            rates = json.loads(file.read_text(encoding="utf-8"))["rates"]
-        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as error:
+            rates = read_json_file(file, "success record", EvaluationError)["rates"]
+        except (KeyError, TypeError) as error:
             raise EvaluationError(f"{file}: expected {{\"rates\": {{...}}}} JSON: {error!r}") from None
         row = merged.setdefault((train_set, seed), {"train_set": train_set, "seed": seed})
         for key, value in rates.items():

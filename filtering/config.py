@@ -7,7 +7,6 @@ near-duplicates under a Euclidean distance of 0.5, seven manual-review reasons. 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
@@ -15,6 +14,7 @@ from pydantic import Field, field_validator, model_validator
 
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import ConfigError
+from amateur_drawings.util.fileio import read_json_file
 
 TrunkName = Literal["resnet50", "resnet18", "tiny"]
 
@@ -345,5 +345,4 @@ def read_stage_record(path: Path, missing: str, required: bool = True) -> dict |
         if required:
             raise ConfigError(f"{path}: {missing}")
         return None
-    with open(path, encoding="utf-8") as handle:
-        return json.load(handle)
+    return read_json_file(path, "stage record", ConfigError)

@@ -30,7 +30,7 @@ import torch
 from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.errors import ConfigError, ImageLoadError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_json
+from amateur_drawings.util.fileio import atomic_path, atomic_write_json, read_json_file
 from filtering.config import EngineConfig, ExtractConfig
 from filtering.embed_model import build_trunk, eval_transform, grid_features
 from filtering.engine import run_shards
@@ -65,8 +65,7 @@ def _shard_paths(out_dir: Path, shard: int) -> tuple[Path, Path]:
 def _check_meta(out_dir: Path, meta: dict) -> None:
     path = out_dir / META_FILE
     if path.exists():
-        with open(path, encoding="utf-8") as handle:
-            existing = json.load(handle)
+        existing = read_json_file(path, "embedding settings", ConfigError)
         if existing != meta:
             changed = sorted(k for k in set(existing) | set(meta) if existing.get(k) != meta.get(k))
             raise ConfigError(f"{path}: embeddings in this folder were made with other settings ({', '.join(changed)}"
@@ -182,8 +181,7 @@ def write_manifest(out_dir: Path, items: list[Item], meta: dict, num_shards: int
     deleted; their records stay) and ``manifest.json``, written last."""
     entries, failures, index = [], [], 0
     for shard in range(num_shards):
-        with open(_shard_paths(out_dir, shard)[1], encoding="utf-8") as handle:
-            info = json.load(handle)
+        info = read_json_file(_shard_paths(out_dir, shard)[1], "embedding shard record", ConfigError)
         failures += info["failures"]
         for offset, (row, (width, height)) in enumerate(zip(info["rows"], info["sizes_wh"])):
             entries.append({"index": index, "shard": shard, "offset": offset, **items[row].to_dict(),
@@ -219,8 +217,7 @@ def load_embeddings(out_dir: str | os.PathLike) -> tuple[np.ndarray, dict]:
     path = out_dir / MANIFEST_FILE
     if not path.exists():
         raise ConfigError(f"{path}: no embedding manifest; run `amateur-drawings filter embed` first")
-    with open(path, encoding="utf-8") as handle:
-        manifest = json.load(handle)
+    manifest = read_json_file(path, "embedding manifest", ConfigError)
     if (out_dir / ARRAY_FILE).exists():
         array = np.load(out_dir / ARRAY_FILE, mmap_mode="r")
     else:  # a folder written before the shards were joined into one file

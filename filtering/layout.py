@@ -17,10 +17,10 @@ Every ``retained.json`` / ``final.json`` is a manifest: the embedding rows kept 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from amateur_drawings.errors import ConfigError
+from amateur_drawings.util.fileio import read_json_file
 
 
 class Paths:
@@ -42,5 +42,4 @@ class Paths:
 def read_json(path: Path, what: str) -> dict:
     if not path.exists():
         raise ConfigError(f"{path}: no {what} yet; run the earlier stage first")
-    with open(path, encoding="utf-8") as handle:
-        return json.load(handle)
+    return read_json_file(path, what, ConfigError)

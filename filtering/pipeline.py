@@ -16,6 +16,7 @@ import faiss
 import numpy as np
 
 from amateur_drawings.errors import ConfigError, ImageLoadError
+from amateur_drawings.review.decisions import decision_log_keys
 from amateur_drawings.util.fileio import atomic_write_json, replace_file
 from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.viz.overlays import make_gallery, save_png
@@ -318,8 +319,7 @@ def _image_log(log: Path, page_id: str) -> dict[int, dict]:
     """The latest decision per row for ``page_id`` (a log made for an earlier page is started afresh: the page
     changes when the cluster decisions do)."""
     if log.exists():
-        with open(log, encoding="utf-8") as handle:
-            ids = {json.loads(line).get("page_id") for line in handle if line.strip()}
+        ids = decision_log_keys(log, "page_id")
         if ids - {page_id}:
             replace_file(log, log.with_name(f"decisions.{sorted(ids - {page_id})[0]}.jsonl"))
     return read_decision_log(log, "page_id", page_id, "row")

@@ -32,7 +32,7 @@ from pydantic import Field, model_validator
 from amateur_drawings.config import ResolvedConfig, StrictModel, dump_resolved, load_config
 from amateur_drawings.config.shipped import shipped_config
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json, read_json_file
 from amateur_drawings.util.progress import progress_bar
 
 logger = logging.getLogger(__name__)
@@ -119,8 +119,8 @@ class _Record:
     def __init__(self, path: Path):
         self.path = path
         try:
-            self.steps = json.loads(path.read_text(encoding="utf-8")).get("steps", {})
-        except (FileNotFoundError, json.JSONDecodeError, AttributeError):
+            self.steps = read_json_file(path, "models build record", ConfigError).get("steps", {})
+        except (ConfigError, AttributeError):  # none yet, or damaged: every step runs again
             self.steps = {}
 
     def done(self, step: str, inputs) -> bool:
@@ -341,7 +341,7 @@ def build_models(resolved: ResolvedConfig[ModelsBuildConfig], out_dir: str | os.
         eval_dir = out / "eval_real"
         inputs = {name: _content(path) for name, path in models.items()}
         if record.done("eval real", inputs) and (eval_dir / "summary.json").is_file():
-            evaluation = json.loads((eval_dir / "summary.json").read_text(encoding="utf-8"))
+            evaluation = read_json_file(eval_dir / "summary.json", "eval real summary", ConfigError)
         else:
             evaluation = evaluate(list(sample_characters().values()), models["detector"], models["pose"], eval_dir)
             record.finish("eval real", inputs)

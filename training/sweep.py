@@ -33,7 +33,7 @@ from pydantic import Field, field_validator
 from amateur_drawings.config import ResolvedConfig, StrictModel, dump_resolved, load_config
 from amateur_drawings.config.shipped import resolve_config_path
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.util.fileio import atomic_path, atomic_write_text
+from amateur_drawings.util.fileio import atomic_path, atomic_write_text, read_json_file
 from amateur_drawings.viz.plots import BLACK, FONT, draw_log_size_axes
 from amateur_drawings.dataset_tools.splits import SplitConfig
 from training import TASKS
@@ -236,7 +236,7 @@ def _read_results(run: Run) -> dict | None:
     path = run.files.results
     if not path.is_file():
         return None
-    return json.loads(path.read_text(encoding="utf-8"))
+    return read_json_file(path, "run results", ConfigError)
 
 
 def collect(runs: list[Run]) -> list[dict]:

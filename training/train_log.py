@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.util.fileio import append_text, atomic_path, atomic_write_text
+from amateur_drawings.util.fileio import append_text, atomic_path, atomic_write_text, read_bounded_text
 from amateur_drawings.viz.plots import BLACK, FONT, GREY
 from training.sweep_layout import RunLayout
 
@@ -38,7 +38,7 @@ def truncate_after(path: Path, iteration: int) -> None:
     a line cut short by a kill is dropped too."""
     if not path.is_file():
         return
-    lines = path.read_text(encoding="utf-8").splitlines()
+    lines = read_bounded_text(path, "training log").splitlines()
     kept: list[str] = []
     if path.suffix == ".csv":
         if not lines:
@@ -62,7 +62,7 @@ def read_train_log(path: Path) -> list[dict]:
     """The rows of a ``train_log.jsonl`` (unparsable lines skipped)."""
     rows = []
     if path.is_file():
-        for line in path.read_text(encoding="utf-8").splitlines():
+        for line in read_bounded_text(path, "training log").splitlines():
             with contextlib.suppress(json.JSONDecodeError):
                 rows.append(json.loads(line))
     return rows

@@ -57,7 +57,7 @@ from amateur_drawings.util.progress import progress_bar
 
 from amateur_drawings.config import ResolvedConfig, dump_resolved
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.util.fileio import append_jsonl, atomic_path, atomic_write_json, atomic_write_text
+from amateur_drawings.util.fileio import append_jsonl, atomic_path, atomic_write_json, atomic_write_text, read_bounded_text
 from training import distributed
 from training.config import TrainConfig
 from training.sweep_layout import RunLayout
@@ -264,8 +264,8 @@ def _truncate_metrics(path: Path, iteration: int) -> None:
     if not path.is_file():
         return
     kept = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        with contextlib.suppress(json.JSONDecodeError):
+    for line in read_bounded_text(path, "metrics log", AmateurDrawingsError).splitlines():
+        with contextlib.suppress(json.JSONDecodeError, AttributeError):
             if json.loads(line).get("iteration", 0) <= iteration:
                 kept.append(line)
     atomic_write_text(path, "".join(line + "\n" for line in kept))

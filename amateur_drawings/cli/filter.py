@@ -15,6 +15,8 @@ import sys
 from pathlib import Path
 
 from amateur_drawings.cli.common import add_overrides_argument, note_old_spelling
+from amateur_drawings.errors import ConfigError
+from amateur_drawings.util.fileio import read_json_file
 
 #: ``filter review ACTION CONFIG``, the old spelling of the manual review's three steps, and the new command of each.
 OLD_REVIEW_ACTIONS = {"export": "review", "import": "review-import", "finalize": "review-import"}
@@ -191,7 +193,7 @@ def _next_steps(args: argparse.Namespace, work: Path, after: str) -> list[str]:
     image_page = work / "image_review" / "images.html"
     image_retained = work / "image_review" / "retained.json"
     if after == "run" and image_page.is_file() and image_retained.is_file():
-        pending = json.loads(image_retained.read_text(encoding="utf-8")).get("pending", 0)
+        pending = read_json_file(image_retained, "image page record", ConfigError).get("pending", 0)
         if pending:
             lines += [f"image page: {image_page} ({pending} images undecided: k keep, d discard, e export), then "
                       + _command(args, "run", "--set image_review.decisions_file=EXPORT.json")]

@@ -9,14 +9,13 @@ in ``chain.json``).
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from amateur_drawings.errors import AmateurDrawingsError
-from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json, read_json_file
 from amateur_drawings.dataset_tools.quickstart import ChainConfig, QuickstartResult
 from amateur_drawings.sample_data import sample_characters
 
@@ -49,8 +48,8 @@ def run_chain(data: QuickstartResult, chain: ChainConfig, workers: int, progress
     sweep_dir = out / "sweep"
     record_path = out / RECORD_FILE
     try:
-        record = json.loads(record_path.read_text(encoding="utf-8"))
-    except (FileNotFoundError, json.JSONDecodeError):
+        record = read_json_file(record_path, "quickstart chain record")
+    except AmateurDrawingsError:  # none yet, or damaged: every step runs again
         record = {}
     timings: dict[str, float] = {}
 
@@ -199,7 +198,7 @@ def _eval_real(models: dict[str, Path], out_dir: Path, previous: dict) -> tuple[
               "characters": [_stamp(p) for folder in folders for p in sorted(folder.iterdir()) if p.is_file()]}
     summary_path = out_dir / "summary.json"
     if previous.get("inputs") == inputs and summary_path.is_file():
-        return json.loads(summary_path.read_text(encoding="utf-8")), previous
+        return read_json_file(summary_path, "eval real summary"), previous
     return evaluate_real(folders, models["detector"], models["pose"], out_dir), {"inputs": inputs}
 
 

@@ -6,7 +6,6 @@ same resolved config (the synthetic generator itself resumes image by image).
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 from dataclasses import dataclass
@@ -15,7 +14,8 @@ from pathlib import Path
 from pydantic import Field
 
 from amateur_drawings.config import ResolvedConfig, StrictModel, dump_resolved
-from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text
+from amateur_drawings.errors import AmateurDrawingsError
+from amateur_drawings.util.fileio import atomic_write_json, atomic_write_text, read_json_file
 from amateur_drawings.dataset_tools.splits import SplitConfig
 from amateur_drawings.synth import SynthConfig
 
@@ -145,7 +145,7 @@ def run_quickstart(out_dir: str | os.PathLike, resolved: ResolvedConfig) -> Quic
 
     report = out_dir / "report.md"
     stats = dataset_stats(dataset)
-    validation = json.loads(validation_report.read_text())
+    validation = read_json_file(validation_report, "validation report")
     atomic_write_text(report, _report_markdown(out_dir, resolved, stats, validation))
     return QuickstartResult(out_dir, annotations, images_dir, validation_report, stats_md, splits_index, gallery,
                             report, tuple(reused))
@@ -165,8 +165,8 @@ def _results_key(resolved: ResolvedConfig) -> str:
 
 def _read_stamp(path: Path, config_sha256: str) -> set[str]:
     try:
-        stamp = json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        stamp = read_json_file(path, "quickstart stamp")
+    except AmateurDrawingsError:  # none yet, or damaged: every step runs again
         return set()
     if stamp.get("results_sha256") != config_sha256:
         log.warning("%s: config changed since the last run; recomputing every step", path)

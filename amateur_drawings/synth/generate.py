@@ -16,7 +16,6 @@ sidecar, which is simply made again.
 
 from __future__ import annotations
 
-import json
 import logging
 import multiprocessing
 import os
@@ -29,7 +28,7 @@ from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.coco.schema import CATEGORY_ID, category_dict
 from amateur_drawings.errors import ConfigError
 from amateur_drawings.images.jpeg import encode_jpeg
-from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json, read_json_file
 from amateur_drawings.synth.config import SynthConfig
 from amateur_drawings.synth.label_noise import apply_label_noise
 from amateur_drawings.coco.masks import mask_to_polygon
@@ -117,8 +116,8 @@ def _load_part(out: Path, index: int, seed: int, config_hash: str) -> dict | Non
     if not path.is_file() or not (out / IMAGE_DIR / image_file_name(index)).is_file():
         return None
     try:
-        part = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
+        part = read_json_file(path, "generator part", ConfigError)
+    except ConfigError:  # damaged: the sample is made again
         return None
     if part.get("config_hash") != config_hash or part.get("seed") != seed or part.get("index") != index:
         return None
@@ -129,9 +128,9 @@ def _check_run_config(out: Path, seed: int, config: SynthConfig, config_hash: st
     path = out / CONFIG_FILE
     if path.is_file():
         try:
-            previous = json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as error:
-            raise ConfigError(f"{path}: unreadable ({error}); remove it or use a fresh output folder") from error
+            previous = read_json_file(path, "generator run record", ConfigError)
+        except ConfigError as error:
+            raise ConfigError(f"{error}; remove it or use a fresh output folder") from None
         if previous.get("config_hash") != config_hash or previous.get("seed") != seed:
             raise ConfigError(
                 f"{path}: this folder holds a dataset made with seed {previous.get('seed')} and config hash "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 from collections import defaultdict
@@ -12,7 +11,7 @@ from typing import Sequence
 from amateur_drawings.coco import load_coco
 from amateur_drawings.coco.evaluation import EvaluationError
 from amateur_drawings.segment.selector import SelectorParams
-from amateur_drawings.util.fileio import atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_json, read_json_file
 from eval.criteria import SuccessCriteria
 from eval.success.names import GT
 from eval.success.run import evaluate_run, image_ids_of, run_inputs
@@ -91,16 +90,16 @@ def evaluate_sweep(
         existing = out / SUCCESS_FILE
         if not force and existing.is_file():
             try:
-                if json.loads(existing.read_text(encoding="utf-8")).get("inputs") == wanted:
+                if read_json_file(existing, "success record", EvaluationError).get("inputs") == wanted:
                     report.append({"train_set": train_set, "seed": seed, "out_dir": str(out), "status": "up to date"})
                     continue
-            except (json.JSONDecodeError, UnicodeDecodeError):
+            except (EvaluationError, AttributeError):  # damaged: evaluated again
                 pass
         logger.info("success evaluation: %s seed %d (detector %s, pose %s)", train_set, seed, detector, pose)
         evaluation = evaluate_run(out, annotations, images_dir, detector=detector, pose=pose, image_ids=ids,
                                   criteria=criteria, workers=workers)
         if "detector" not in models or "pose" not in models:  # ground truth stood in: keep only the judged stages
-            content = json.loads(evaluation.paths["success"].read_text(encoding="utf-8"))
+            content = read_json_file(evaluation.paths["success"], "success record", EvaluationError)
             judged = set()
             if "detector" in models:
                 judged |= {"detection", "segmentation_maskrcnn", "segmentation_image_processing"}

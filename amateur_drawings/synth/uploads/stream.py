@@ -3,7 +3,6 @@ the rendering of one record and the writer and reader of its folder (:func:`writ
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -13,7 +12,7 @@ from pydantic import Field, model_validator
 
 from amateur_drawings.config.base import StrictModel
 from amateur_drawings.errors import ConfigError
-from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json
+from amateur_drawings.util.fileio import atomic_write_bytes, atomic_write_json, read_json_file
 from amateur_drawings.images.load import load_image
 from amateur_drawings.util.progress import progress_bar
 from amateur_drawings.synth import SynthConfig, generate_sample
@@ -276,8 +275,7 @@ def write_upload_stream(out_dir: str | os.PathLike, num_images: int, seed: int =
             data, entry = render_record(record, seed, synth_config, textures, last_original)
             atomic_write_bytes(path, data)
             atomic_write_json(sidecar, entry)  # written last: marks the file complete
-        with open(sidecar, encoding="utf-8") as handle:
-            entries[position] = json.load(handle)
+        entries[position] = read_json_file(sidecar, "upload box record", ConfigError)
     coco = {"info": {"description": "synthetic upload stream (amateur_drawings.synth.uploads)", "seed": seed},
             "images": [{"id": i + 1, "file_name": r["file_name"], "width": e["width"], "height": e["height"]}
                        for i, (r, e) in enumerate(zip(records, entries))],
@@ -304,9 +302,8 @@ def load_truth(path: str | os.PathLike) -> dict[str, dict]:
         path = path / TRUTH_FILE
     if not path.exists():
         raise ConfigError(f"{path}: no upload-stream truth file")
-    with open(path, encoding="utf-8") as handle:
-        try:
-            images = json.load(handle)["images"]
-        except (json.JSONDecodeError, KeyError, TypeError) as error:
-            raise ConfigError(f"{path}: not an upload-stream truth file ({error})") from None
+    try:
+        images = read_json_file(path, "upload-stream truth file", ConfigError)["images"]
+    except (KeyError, TypeError) as error:
+        raise ConfigError(f"{path}: not an upload-stream truth file (no {error})") from None
     return {record["file_name"]: record for record in images}
