@@ -11,6 +11,7 @@ line and each file read through these readers is an input, and every write helpe
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import re
@@ -26,14 +27,35 @@ from amateur_drawings.safety.names import printable
 
 # --- No command writes over its own input ----------------------------------------------------------------------
 
-#: The inputs of the running command, by (device, inode) so that another spelling, a symlink or a hard link of one
-#: is the same file; empty outside :func:`guard_inputs`.
-_INPUTS: dict[tuple[int, int], str] = {}
-#: The input folders named on its command line (real paths): a file read from under one is an input too.
-_INPUT_FOLDERS: list[str] = []
-#: Its output options: (how the option is written, e.g. ``--out``; the path it names).
-_OUTPUTS: list[tuple[str, str]] = []
-_GUARDING: list[bool] = []
+@dataclasses.dataclass(eq=False)  # one guard is one entry: compared by identity
+class _Guard:
+    """What the running command must not write over (see :func:`guard_inputs`)."""
+
+    #: Its input files, by (device, inode) so that another spelling, a symlink or a hard link of one is the same
+    #: file.
+    inputs: dict[tuple[int, int], str] = dataclasses.field(default_factory=dict)
+    #: The input folders named on its command line (real paths): a file read from under one is an input too.
+    folders: list[str] = dataclasses.field(default_factory=list)
+    #: Its output options: (how the option is written, e.g. ``--out``; the path it names).
+    outputs: list[tuple[str, str]] = dataclasses.field(default_factory=list)
+
+    def note(self, path: str | os.PathLike) -> None:
+        try:
+            stat = os.stat(path)
+        except (OSError, ValueError):
+            return
+        if not os.path.isdir(path):
+            self.inputs.setdefault((stat.st_dev, stat.st_ino), os.fspath(path))
+
+
+#: The guards entered, innermost last (each holds its outer one's inputs too); empty outside :func:`guard_inputs`.
+#: Module state, not a context variable: the threads a command starts (encoders, thread pools) write under its guard.
+_GUARDS: list[_Guard] = []
+
+
+def _current() -> _Guard | None:
+    """The innermost guard, or None outside :func:`guard_inputs`."""
+    return _GUARDS[-1] if _GUARDS else None
 
 
 @contextlib.contextmanager
@@ -44,48 +66,37 @@ def guard_inputs(inputs: Iterable[str | os.PathLike], outputs: Iterable[tuple[st
     replace any of them. Files a command keeps in its own output or work folder (a log it appends to, a state file
     it rewrites) are not inputs. ``outputs`` are the command's output options (``("--out", path)``), named in the
     refusal."""
-    saved = (dict(_INPUTS), list(_INPUT_FOLDERS), list(_OUTPUTS))
-    _GUARDING.append(True)
-    _OUTPUTS.extend((option, os.fspath(path)) for option, path in outputs)
+    outer = _current() or _Guard()
+    guard = _Guard(dict(outer.inputs), list(outer.folders),
+                   outer.outputs + [(option, os.fspath(path)) for option, path in outputs])
+    _GUARDS.append(guard)
     try:
         for path in inputs:
             if os.path.isdir(path):
-                _INPUT_FOLDERS.append(os.path.realpath(path))
+                guard.folders.append(os.path.realpath(path))
             else:
-                _note(path)
+                guard.note(path)
         yield
     finally:
-        _GUARDING.pop()
-        _INPUTS.clear()
-        _INPUTS.update(saved[0])
-        _INPUT_FOLDERS[:] = saved[1]
-        _OUTPUTS[:] = saved[2]
-
-
-def _note(path: str | os.PathLike) -> None:
-    try:
-        stat = os.stat(path)
-    except (OSError, ValueError):
-        return
-    if not os.path.isdir(path):
-        _INPUTS.setdefault((stat.st_dev, stat.st_ino), os.fspath(path))
+        _GUARDS.remove(guard)
 
 
 def note_input(path: str | os.PathLike) -> None:
     """Within :func:`guard_inputs`, mark the file ``path`` the command has read as one of its inputs when it lies
     under an input folder of the command line (no-op otherwise)."""
-    if not _GUARDING or not _INPUT_FOLDERS:
+    guard = _current()
+    if guard is None or not guard.folders:
         return
     real = os.path.realpath(path)
-    if any(real.startswith(folder.rstrip(os.sep) + os.sep) for folder in _INPUT_FOLDERS):
-        _note(path)
+    if any(real.startswith(folder.rstrip(os.sep) + os.sep) for folder in guard.folders):
+        guard.note(path)
 
 
-def _output_option(path: str) -> tuple[str, str] | None:
-    """The output option ``path`` is under (the deepest one), as ``(option, its path)``."""
+def _output_option(path: str, outputs: list[tuple[str, str]]) -> tuple[str, str] | None:
+    """The output option of ``outputs`` that ``path`` is under (the deepest one), as ``(option, its path)``."""
     target = os.path.abspath(path)
     best = None
-    for option, named in _OUTPUTS:
+    for option, named in outputs:
         folder = os.path.abspath(named)
         if (target == folder or target.startswith(folder.rstrip(os.sep) + os.sep)) and (
                 best is None or len(folder) > len(os.path.abspath(best[1]))):
@@ -96,17 +107,18 @@ def _output_option(path: str) -> tuple[str, str] | None:
 def check_not_input(path: str | os.PathLike) -> None:
     """Refuse (:class:`OutputError`, one line naming the file and the option) to write ``path`` when it is an
     input of the running command (see :func:`guard_inputs`); nothing to check outside one."""
-    if not _INPUTS:
+    guard = _current()
+    if guard is None or not guard.inputs:
         return
     try:
         stat = os.stat(path)
     except (OSError, ValueError):
         return
-    source = _INPUTS.get((stat.st_dev, stat.st_ino))
+    source = guard.inputs.get((stat.st_dev, stat.st_ino))
     if source is None:
         return
     path = os.fspath(path)
-    option = _output_option(path)
+    option = _output_option(path, guard.outputs)
     if option is None:
         where = f"{printable(path)}: is"
     elif os.path.abspath(option[1]) == os.path.abspath(path):

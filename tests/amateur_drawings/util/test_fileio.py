@@ -94,3 +94,30 @@ def test_a_small_folder_is_scanned_on_every_write(tmp_path, monkeypatch):
     later.write_bytes(b"killed writer")
     fileio.atomic_write_bytes(tmp_path / "a.jpg", b"a")
     assert not later.exists() and fileio._BIG_FOLDER_TEMPORARIES == {}
+
+
+def test_guards_nest_and_each_forgets_its_inputs_when_it_ends(tmp_path):
+    """An inner guard adds to the outer one's inputs (and output options) while it lasts; when it ends the outer
+    one's stand as they were, files noted inside it included; outside every guard nothing is refused."""
+    from amateur_drawings.errors import OutputError
+    from amateur_drawings.util.fileio import atomic_write_text, guard_inputs, read_json_file
+
+    outer_file, inner_file = tmp_path / "outer.txt", tmp_path / "inner.txt"
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    (folder / "read.json").write_text("{}")
+    for path in (outer_file, inner_file):
+        path.write_text("x")
+    with guard_inputs([outer_file], [("--out", tmp_path)]):
+        with guard_inputs([inner_file, folder], [("--report", folder)]):
+            read_json_file(folder / "read.json")
+            for path, option in ((outer_file, "--out"), (inner_file, "--out"), (folder / "read.json", "--report")):
+                with pytest.raises(OutputError, match=f"^{option} "):
+                    atomic_write_text(path, "y")
+        with pytest.raises(OutputError):
+            atomic_write_text(outer_file, "y")
+        atomic_write_text(inner_file, "inner, written")
+        atomic_write_text(folder / "read.json", "[]")
+    atomic_write_text(outer_file, "outer, written")
+    assert [path.read_text() for path in (outer_file, inner_file, folder / "read.json")] == [
+        "outer, written", "inner, written", "[]"]
