@@ -393,9 +393,11 @@ def finish_pending_writes(folder: str | os.PathLike) -> None:
     journal = folder / JOURNAL_FILE
     if journal.is_file():
         try:
+            if journal.stat().st_size > MAX_JSON_FILE_BYTES:  # not read through read_json_file: not an input
+                raise ValueError("too large")
             pending = json.loads(journal.read_text(encoding="utf-8"))["replace"]
             items = [(str(name), str(tmp)) for name, tmp in pending.items()]
-        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
             items = None  # a journal is written atomically: an unreadable one is not ours
         if items is not None:
             for name, tmp_name in items:

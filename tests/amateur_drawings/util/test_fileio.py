@@ -121,3 +121,19 @@ def test_guards_nest_and_each_forgets_its_inputs_when_it_ends(tmp_path):
     atomic_write_text(outer_file, "outer, written")
     assert [path.read_text() for path in (outer_file, inner_file, folder / "read.json")] == [
         "outer, written", "inner, written", "[]"]
+
+
+def test_a_write_journal_above_the_json_limit_is_not_read(tmp_path, monkeypatch):
+    """A folder's write journal (``write_files_together``) larger than ``MAX_JSON_FILE_BYTES`` is not ours (ours
+    list a few names): it is left as it is, unread, like any journal that does not parse."""
+    from pathlib import Path
+
+    from amateur_drawings.safety.limits import MAX_JSON_FILE_BYTES
+    from amateur_drawings.util.fileio import JOURNAL_FILE, finish_pending_writes
+
+    journal = tmp_path / JOURNAL_FILE
+    journal.write_text('{"replace": {}}')
+    os.truncate(journal, MAX_JSON_FILE_BYTES + 1)
+    monkeypatch.setattr(Path, "read_text", lambda self, *args, **kwargs: pytest.fail(f"read {self}"))
+    finish_pending_writes(tmp_path)
+    assert journal.stat().st_size == MAX_JSON_FILE_BYTES + 1
