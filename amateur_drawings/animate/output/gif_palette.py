@@ -3,6 +3,7 @@ quantises an RGBA frame by one lookup."""
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -106,25 +107,42 @@ def gif_palette_samples(frames: int, samples: int = 8) -> list[int]:
 
 def clip_colours(frames: Sequence[np.ndarray], opaque: np.ndarray, tolerance: float = DEFAULT_TOLERANCE,
                  max_pixels: int = 1 << 14) -> int:
+    """:func:`_chosen_colours`'s number of colours."""
+    return _chosen_colours(frames, opaque, tolerance, max_pixels)[0]
+
+
+def _chosen_colours(frames: Sequence[np.ndarray], opaque: np.ndarray, tolerance: float = DEFAULT_TOLERANCE,
+                    max_pixels: int = 1 << 14) -> tuple[int, np.ndarray | None]:
     """How many colours a clip's palette gets (``frames``: the palette's sample frames, ``opaque``: their opaque
     pixels): starting from the first size of :data:`COLOUR_LADDER`, the colours are doubled while the doubling buys
     at least :data:`MSE_PER_BIT` of quantisation error (mean squared, per opaque pixel) per extra bit per opaque
     pixel of the sample frames' LZW data (encoded as the GIF will be, lossy included). A rate-distortion rule: a
     drawing in a few inks on grainy paper (char1) stays at 16, since more colours go on the grain, which costs
-    LZW far more than it removes; a crayon drawing (char3) goes to 64 (``bench/bench_gif_size.py``)."""
+    LZW far more than it removes; a crayon drawing (char3) goes to 64 (``bench/bench_gif_size.py``). Also returns
+    the chosen size's median cut of every k-th opaque pixel (at most ``max_pixels``; None where the size was not
+    chosen by trial), which :func:`gif_palette` refines."""
     from amateur_drawings.animate.native import native
 
     if native is None or len(opaque) < 2:
-        return DEFAULT_COLOURS
+        return DEFAULT_COLOURS, None
     fewer = opaque[:: max(1, -(-len(opaque) // max_pixels))]
     pixels = fewer.astype(np.float32)
 
+    contiguous = [np.ascontiguousarray(f) for f in frames]
+
+    def encoded_bytes(frame: np.ndarray, lookup: np.ndarray, near: np.ndarray | None) -> int:
+        return len(native.gif_frame(frame, frame.shape[1], frame.shape[0], lookup, near)[4])
+
+    cuts: dict[int, np.ndarray] = {}
+
     def cost(count: int) -> tuple[float, float]:
-        palette = _refined(_median_cut(fewer, count), pixels, 2)
+        cuts[count] = _median_cut(fewer, count)
+        palette = _refined(cuts[count], pixels, 2)
         lookup = _lookup(palette)
         near = near_table(palette, tolerance)
-        bits = sum(len(native.gif_frame(np.ascontiguousarray(f), f.shape[1], f.shape[0], lookup, near)[4])
-                   for f in frames) * 8.0
+        # The trial encodings release the GIL: two threads, where the job's second core would otherwise wait.
+        with ThreadPoolExecutor(2) as pool:
+            bits = sum(pool.map(encoded_bytes, contiguous, [lookup] * len(frames), [near] * len(frames))) * 8.0
         error = pixels - palette.astype(np.float32)[_nearest(palette.astype(np.float32), pixels)]
         return bits / len(opaque), float((error ** 2).sum(axis=1).mean())
 
@@ -134,7 +152,7 @@ def clip_colours(frames: Sequence[np.ndarray], opaque: np.ndarray, tolerance: fl
         if more_bits <= bits or (error - less_error) / (more_bits - bits) < MSE_PER_BIT:
             break
         chosen, bits, error = count, more_bits, less_error
-    return chosen
+    return chosen, cuts[chosen]
 
 
 def _median_cut(pixels: np.ndarray, colours: int) -> np.ndarray:
@@ -145,10 +163,11 @@ def _median_cut(pixels: np.ndarray, colours: int) -> np.ndarray:
 
 
 def gif_palette(frames: Sequence[np.ndarray], colours: int | None = None, samples: int = 8,
-                max_pixels: int = 1 << 16, refine_steps: int = 6, tolerance: float = DEFAULT_TOLERANCE) -> GifPalette:
+                max_pixels: int = 1 << 14, refine_steps: int = 6, tolerance: float = DEFAULT_TOLERANCE) -> GifPalette:
     """One palette for the whole clip (a character's colours do not change): median cut of the opaque pixels of
-    ``samples`` frames spread over the clip (every k-th pixel, at most ``max_pixels``), refined by up to
-    ``refine_steps`` k-means (Lloyd) steps on a quarter of them, and each 5-5-5 RGB cell's nearest palette colour.
+    ``samples`` frames spread over the clip (every k-th pixel, at most ``max_pixels``: Pillow's median cut takes
+    super-linear time, 4 times the pixels about 7 times as long), refined by up to ``refine_steps`` k-means (Lloyd)
+    steps on the same pixels, and each 5-5-5 RGB cell's nearest palette colour.
 
     Median cut alone splits boxes by population, so the paper's grain gets many near-white colours and a
     drawing's few saturated ones too few; the k-means steps move the colours to the means of the pixels they
@@ -156,16 +175,24 @@ def gif_palette(frames: Sequence[np.ndarray], colours: int | None = None, sample
     ``colours``: at most 255; None: :func:`clip_colours` of those pixels. ``tolerance``: the lossy LZW's
     (:func:`near_table`; 0: exact)."""
     picked = [frames[i] for i in gif_palette_samples(len(frames), samples)]
-    opaque = np.concatenate([f[..., :3][f[..., 3] >= 128] for f in picked])
+    opaque = np.concatenate([opaque_rgb(f) for f in picked])
     if len(opaque) == 0:
         opaque = np.zeros((1, 3), np.uint8)
-    colours = clip_colours(picked, opaque, tolerance) if colours is None else colours
-    opaque = opaque[:: max(1, -(-len(opaque) // max_pixels))]
-    palette = _median_cut(opaque, colours)
-    # Lloyd steps on a quarter of those pixels at most: as close a palette, in a quarter of the time.
-    fewer = opaque[:: max(1, -(-len(opaque) // (max_pixels // 4)))]
-    palette = _refined(palette, fewer.astype(np.float32), refine_steps)
+    cut = None
+    if colours is None:
+        colours, cut = _chosen_colours(picked, opaque, tolerance, max_pixels)
+    fewer = opaque[:: max(1, -(-len(opaque) // max_pixels))]
+    palette = _refined(_median_cut(fewer, colours) if cut is None else cut, fewer.astype(np.float32), refine_steps)
     return GifPalette(colours=palette, lookup=_lookup(palette), near=near_table(palette, tolerance), tolerance=float(tolerance))
+
+
+def opaque_rgb(frame: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` uint8: the RGB of an ``(H, W, 4)`` RGBA frame's opaque pixels (alpha >= 128), in row order; the
+    pixels picked as whole 32-bit words (a boolean index of the frame's RGB view takes several times longer)."""
+    frame = np.ascontiguousarray(frame)
+    words = frame.view(np.uint32).reshape(-1)
+    picked = words[frame[..., 3].reshape(-1) >= 128]
+    return picked.view(np.uint8).reshape(-1, 4)[:, :3]
 
 
 #: The centre of each 5-5-5 RGB cell, in key order (r5 << 10 | g5 << 5 | b5).

@@ -246,6 +246,16 @@ def test_gif_palette_lookup_is_the_nearest_colour_of_each_cell():
     np.testing.assert_array_equal(chosen, distances.min(axis=1))
 
 
+def test_opaque_rgb_is_every_opaque_pixels_colour_in_row_order():
+    from amateur_drawings.animate.output.gif_palette import opaque_rgb
+
+    rng = np.random.default_rng(1)
+    frame = rng.integers(0, 256, (33, 47, 4), dtype=np.uint8)
+    for view in (frame, frame[:, 3:40]):  # a contiguous frame and a strided view of one
+        np.testing.assert_array_equal(opaque_rgb(view), view[..., :3][view[..., 3] >= 128])
+    assert opaque_rgb(np.zeros((4, 5, 4), np.uint8)).shape == (0, 3)
+
+
 def test_refined_palette_quantises_a_real_drawing_closer_than_median_cut(rigged):
     """The k-means steps lower the error of the clip's own pixels against the median cut they start from."""
     from amateur_drawings.animate.output.gif_palette import gif_palette
