@@ -16,6 +16,8 @@ joints need not be mesh vertices.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from amateur_drawings.animate.errors import AnimationError
@@ -155,6 +157,10 @@ class SpdSystem:
         return out.reshape(-1) if vector else out
 
 
+#: Frames :meth:`ArapDeformer.deform` deforms together (a longer clip goes in chunks of this many, two at once).
+DEFORM_CHUNK_FRAMES = 32
+
+
 class ArapDeformer:
     """Deforms one rest mesh; build once per character, then call :meth:`deform` per frame (or for many frames)."""
 
@@ -226,8 +232,18 @@ class ArapDeformer:
                             float(max_stretch))
 
     def deform(self, handles: np.ndarray) -> np.ndarray:
-        """``(V, 2)`` vertex positions for handle positions ``(H, 2)``, or ``(F, V, 2)`` for ``(F, H, 2)``."""
-        return self._deform(handles, lambda columns: self._fit_response @ columns, self._step2.solve)
+        """``(V, 2)`` vertex positions for handle positions ``(H, 2)``, or ``(F, V, 2)`` for ``(F, H, 2)``.
+
+        Frames are independent: a clip's are deformed :data:`DEFORM_CHUNK_FRAMES` at a time on two threads (the
+        products and the C substitutions release the GIL; chunks also keep the temporaries a few MB, where a whole
+        clip's are tens of MB of fresh pages to fault in)."""
+        handles = np.asarray(handles, dtype=np.float64)
+        one = lambda part: self._deform(part, lambda columns: self._fit_response @ columns, self._step2.solve)
+        if handles.ndim != 3 or len(handles) <= DEFORM_CHUNK_FRAMES:
+            return one(handles)
+        chunks = [handles[start:start + DEFORM_CHUNK_FRAMES] for start in range(0, len(handles), DEFORM_CHUNK_FRAMES)]
+        with ThreadPoolExecutor(2) as pool:
+            return np.concatenate(list(pool.map(one, chunks)))
 
     def deform_resolving(self, handles: np.ndarray) -> np.ndarray:
         """The same two steps solved from scratch by SciPy (``spsolve``, no reused factorisation): the benchmark

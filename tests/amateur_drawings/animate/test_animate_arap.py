@@ -52,6 +52,20 @@ def test_the_envelope_cholesky_solves_as_numpy_does(monkeypatch):
                                atol=1e-9)
 
 
+def test_a_clip_deformed_in_chunks_on_two_threads_is_each_frame_deformed_alone(sample_data_dir):
+    """deform() takes a long clip DEFORM_CHUNK_FRAMES frames at a time on two threads: every frame as if alone."""
+    character = load_character(sample_data_dir / "characters" / "char2")
+    mesh = build_mesh(character.mask, character.skeleton, target_vertices=300)
+    deformer = arap.ArapDeformer(mesh.vertices, mesh.triangles, character.skeleton.positions)
+    frames = 2 * arap.DEFORM_CHUNK_FRAMES + 5  # two whole chunks and a short one
+    rng = np.random.default_rng(4)
+    handles = character.skeleton.positions[None] + rng.normal(scale=8.0, size=(frames, *character.skeleton.positions.shape))
+    together = deformer.deform(handles)
+    assert together.shape == (frames, len(mesh.vertices), 2)
+    alone = np.stack([deformer.deform(h) for h in handles])
+    np.testing.assert_allclose(together, alone, rtol=0, atol=1e-9)
+
+
 def test_the_c_sparse_product_is_scipys():
     rng = np.random.default_rng(2)
     rows, cols = rng.integers(0, 40, 300), rng.integers(0, 25, 300)
