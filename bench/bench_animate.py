@@ -46,7 +46,7 @@ from amateur_drawings.animate.render import (
     MeshRenderer, fit_canvas, rasterize_triangles, rasterize_triangles_reference,
 )
 from amateur_drawings.animate.retarget import prepare_motion, resample_indices, retarget
-from amateur_drawings.animate.retarget_plan import config_for_motion
+from amateur_drawings.animate.retarget_config import config_for_motion
 from amateur_drawings.sample_data import CHARACTERS_DIR
 
 CLIP_FRAMES, CLIP_FPS = 125, 25.0  # a 5 s clip

@@ -12,7 +12,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -30,7 +30,10 @@ from amateur_drawings.animate.output.sink import FrameSink
 from amateur_drawings.animate.render import MeshRenderer, composite, fit_canvas, side_by_side
 from amateur_drawings.sample_data import MOTIONS_DIR  # the shipped clips live with the sample data
 from amateur_drawings.animate.retarget import Facing, Projection, Retargeted, prepare_motion, resample_indices, retarget
-from amateur_drawings.animate.retarget_plan import MotionSettings, RetargetConfig, RetargetPlan, plan_for_character
+from amateur_drawings.animate.retarget_plan import MotionSettings, RetargetPlan, plan_for_character
+
+if TYPE_CHECKING:
+    from amateur_drawings.animate.retarget_config import RetargetConfig
 
 logger = logging.getLogger(__name__)
 
@@ -45,8 +48,6 @@ def builtin_motions() -> dict[str, Path]:
 def resolve_motion(name_or_path: str | os.PathLike) -> Path:
     """A built-in clip's path from its name, or an existing BVH (or motion config YAML) path; a motion config may also
     be named as in the reference's tree (``examples/config/motion/dab.yaml``)."""
-    from amateur_drawings.animate.reference_configs import reference_example
-
     text = str(name_or_path)
     motions = builtin_motions()
     if text in motions:
@@ -54,6 +55,8 @@ def resolve_motion(name_or_path: str | os.PathLike) -> Path:
     path = Path(text)
     if path.is_file():
         return path
+    from amateur_drawings.animate.reference_configs import reference_example
+
     example = reference_example(text)
     if example is not None:
         return example
@@ -69,14 +72,15 @@ class Motion:
     settings: MotionSettings | None = None
 
 
+def is_motion_config(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a motion config (YAML) rather than a BVH file."""
+    return Path(path).suffix.lower() in (".yaml", ".yml")
+
+
 def load_motion(motion: "BvhMotion | Motion | str | os.PathLike", stand_ins: bool = False) -> Motion:
     """A built-in name, a BVH path or a reference motion config (``.yaml``: its ``filepath`` resolved as the
     reference's users expect, the project's stand-in clip only with ``stand_ins``; its frame range, scale, up axis
     and forward joints kept as :class:`MotionSettings`)."""
-    from amateur_drawings.animate.reference_configs import (
-        is_motion_config, load_motion_config, resolve_reference_path,
-    )
-
     if isinstance(motion, Motion):
         return motion
     if isinstance(motion, BvhMotion):
@@ -84,6 +88,8 @@ def load_motion(motion: "BvhMotion | Motion | str | os.PathLike", stand_ins: boo
     path = resolve_motion(motion)
     if not is_motion_config(path):
         return Motion(load_bvh(path))
+    from amateur_drawings.animate.reference_configs import load_motion_config, resolve_reference_path
+
     config = load_motion_config(path)
     bvh = load_bvh(resolve_reference_path(config.filepath, path, "filepath", stand_ins=stand_ins))
     return Motion(bvh, MotionSettings.from_config(config, str(path)))

@@ -212,11 +212,6 @@ def is_reference_retarget(path: str | os.PathLike) -> bool:
         return False
 
 
-def is_motion_config(path: str | os.PathLike) -> bool:
-    """Whether ``path`` names a motion config (YAML) rather than a BVH file."""
-    return Path(path).suffix.lower() in (".yaml", ".yml")
-
-
 # --- Paths ---------------------------------------------------------------------------------------------------
 
 

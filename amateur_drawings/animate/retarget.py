@@ -22,19 +22,21 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, replace
-from typing import Literal, Sequence
+from typing import TYPE_CHECKING, Literal, Sequence
 
 import numpy as np
 
 from amateur_drawings.animate.bvh import BvhMotion, detect_up_axis, up_axis_rotation
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.retarget_plan import (
-    MotionSettings, RetargetConfig, RetargetPlan, check_plan_joints, as_plan, check_character, draw_group_members,
-    runtime_unmapped,
+    MotionSettings, RetargetPlan, check_plan_joints, as_plan, check_character, draw_group_members, runtime_unmapped,
 )
 from amateur_drawings.animate.rig import Skeleton
 from amateur_drawings.animate.rig_rules import RIG_RULES, RigRules, drawn_rig, facing_of, fan_offsets, reference_rig
 from amateur_drawings.safety.limits import MAX_OUTPUT_FRAMES, LimitError, check_fps, checked_int
+
+if TYPE_CHECKING:
+    from amateur_drawings.animate.retarget_config import RetargetConfig
 
 logger = logging.getLogger(__name__)
 

@@ -3,40 +3,42 @@ by projection plane, character bones grouped into draw passes ordered by the dep
 chains that scale the root motion), and the formats it is read from.
 
 The AnimatedDrawings reference's retarget files become plans through :func:`plan_from_reference`; our own shorter
-format (:class:`RetargetConfig`, YAML in ``configs/``, or derived from standard joint names by :func:`auto_config`)
-through :func:`plan_from_config`. :func:`plan_for_character` picks and checks a plan for one character and clip;
+format (:class:`~amateur_drawings.animate.retarget_config.RetargetConfig`, YAML in ``configs/``, or derived from
+standard joint names by :func:`~amateur_drawings.animate.retarget_config.auto_config`) through
+:func:`plan_from_config`, the shipped configs' plans read back from ``configs/plans.json`` (:func:`shipped_plans`)
+without pydantic. :func:`plan_for_character` picks and checks a plan for one character and clip;
 :mod:`amateur_drawings.animate.retarget` poses the character by it.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import os
-import re
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
-from pydantic import Field, ValidationError
 
 from amateur_drawings.animate.bvh import BvhMotion
 from amateur_drawings.animate.errors import AnimationError
-from amateur_drawings.animate.reference_configs import (
-    CharBodypartGroup, is_reference_retarget, load_reference_retarget, reference_example,
-)
 from amateur_drawings.animate.rig import Skeleton
 from amateur_drawings.animate.rig_rules import RigRules
-from amateur_drawings.config.base import StrictModel
-from amateur_drawings.config.loader import read_yaml_file
-from amateur_drawings.errors import ConfigError
+from amateur_drawings.errors import AmateurDrawingsError
+from amateur_drawings.util.fileio import read_bounded_text
+
+if TYPE_CHECKING:
+    from amateur_drawings.animate.retarget_config import RetargetConfig
 
 logger = logging.getLogger(__name__)
 
 CONFIG_DIR = Path(__file__).with_name("configs")
-
-#: BVH joints of one limb, root first (shoulder, elbow, wrist).
-LimbChain = Annotated[tuple[str, ...], Field(min_length=2)]
+#: The shipped configs' plans, validated (:func:`shipped_plans`; written by
+#: :func:`~amateur_drawings.animate.retarget_config.write_shipped_plans`).
+SHIPPED_PLANS_FILE = CONFIG_DIR / "plans.json"
 
 #: Bones (named by their child joint) that always take the frontal projection: in a side view the shoulder and hip
 #: girdles have almost no length to orient.
@@ -44,70 +46,6 @@ GIRDLE_BONES = ("right_shoulder", "left_shoulder", "right_hip", "left_hip")
 ARM_BONES = ("right_elbow", "right_hand", "left_elbow", "left_hand")
 LEG_BONES = ("right_knee", "right_foot", "left_knee", "left_foot")
 TRUNK_BONES = ("torso", "neck")
-
-
-class RetargetConfig(StrictModel):
-    """Which BVH joints drive the character, for one BVH skeleton."""
-
-    name: str
-    #: The BVH's up axis, e.g. "+y" (CMU, Mixamo) or "+z" (the fair1 clips); None: detected over the clip.
-    up_axis: Literal["+x", "-x", "+y", "-y", "+z", "-z"] | None = None
-    #: The BVH joint whose position is the character's root.
-    root: str
-    #: Character joint -> [BVH joint at the bone's start, BVH joint at its end]: the character bone ending at that
-    #: joint takes the 2D orientation of that BVH segment.
-    bones: dict[str, tuple[str, str]]
-    #: BVH joints [left, right] of the shoulders and of the hips, for the forward vector.
-    shoulders: tuple[str, str]
-    hips: tuple[str, str]
-    #: BVH joints [left hip, left knee, left ankle, right hip, right knee, right ankle] for the leg-length ratio.
-    legs: tuple[str, str, str, str, str, str]
-    #: The limbs whose point clouds decide the plane of the arms, and of the legs: one chain per limb, root first
-    #: (e.g. [[LeftArm, LeftForeArm, LeftHand], [RightArm, RightForeArm, RightHand]]).
-    upper_limbs: tuple[LimbChain, ...] = Field(min_length=1)
-    lower_limbs: tuple[LimbChain, ...] = Field(min_length=1)
-    #: For characters other than the 16-joint human (six arms, four legs ...), as in the reference's files: the draw
-    #: passes (default: trunk, each arm, each leg), which plane class each character bone takes ("trunk", "arms",
-    #: "legs", "girdle"; default by the human names, others "trunk") and the character's chains that scale the root
-    #: motion against ``legs`` (default: the human legs, foot first).
-    char_bodypart_groups: tuple[CharBodypartGroup, ...] | None = None
-    bone_planes: dict[str, Literal["trunk", "arms", "legs", "girdle"]] | None = None
-    char_root_chains: tuple[Annotated[tuple[str, ...], Field(min_length=2)], ...] | None = None
-    #: How the orientations pose the rig (:data:`RigRules`); our format's default is "drawn", the reference's files
-    #: always get "reference" (both overridden by ``animate --rig-rules``).
-    rig_rules: RigRules = "drawn"
-
-
-def load_retarget_config(path: str | os.PathLike) -> RetargetConfig:
-    path = Path(path)
-    try:
-        tree = read_yaml_file(path)
-    except ConfigError as error:
-        raise AnimationError(f"cannot read retarget config: {error}") from None
-    try:
-        return RetargetConfig.model_validate(tree)
-    except ValidationError as error:
-        first = error.errors()[0]
-        field = ".".join(str(part) for part in first["loc"])
-        raise AnimationError(f"{path}: retarget config field {field!r}: {first['msg']}") from None
-
-
-def builtin_configs() -> dict[str, RetargetConfig]:
-    return {path.stem: load_retarget_config(path) for path in sorted(CONFIG_DIR.glob("*.yaml"))}
-
-
-def config_for_motion(motion: BvhMotion, path: str | os.PathLike | None = None) -> RetargetConfig:
-    """The explicit config at ``path``, else the first shipped config whose joints the motion has, else one
-    derived from the motion's joint names."""
-    if path is not None:
-        config = load_retarget_config(path)
-        _check_joints(config, motion, str(path))
-        return config
-    names = set(motion.joint_names)
-    for config in builtin_configs().values():
-        if _config_joints(config) <= names:
-            return config
-    return auto_config(motion)
 
 
 def plan_for_motion(
@@ -119,134 +57,82 @@ def plan_for_motion(
     reference's is recognised by its ``char_joint_bvh_joints_mapping``), else the shipped config whose joints the
     motion has, else one derived from its joint names. A reference config without a motion config's
     ``forward_perp_joint_vectors`` takes the shoulder and hip pairs of the motion's own config."""
-    if isinstance(retarget, (str, os.PathLike)):
-        retarget = reference_example(str(retarget)) or retarget
-    if isinstance(retarget, RetargetPlan):
+    if retarget is None:
+        plan = default_plan(motion)
+    elif isinstance(retarget, RetargetPlan):
         plan = retarget
-    elif isinstance(retarget, RetargetConfig):
-        plan = plan_from_config(retarget)
-    elif retarget is not None and is_reference_retarget(retarget):
-        plan = plan_from_reference(load_reference_retarget(retarget), str(retarget))
     else:
-        plan = plan_from_config(config_for_motion(motion, retarget))
-        if retarget is not None:
-            plan = replace(plan, source=str(retarget))
+        from amateur_drawings.animate.reference_configs import (
+            is_reference_retarget, load_reference_retarget, reference_example,
+        )
+        from amateur_drawings.animate.retarget_config import RetargetConfig, config_for_motion
+
+        if isinstance(retarget, (str, os.PathLike)):
+            retarget = reference_example(str(retarget)) or retarget
+        if isinstance(retarget, RetargetConfig):
+            plan = plan_from_config(retarget)
+        elif is_reference_retarget(retarget):
+            plan = plan_from_reference(load_reference_retarget(retarget), str(retarget))
+        else:
+            plan = replace(plan_from_config(config_for_motion(motion, retarget)), source=str(retarget))
     if settings is not None and settings.forward_pairs:
         plan = replace(plan, forward_pairs=settings.forward_pairs)
     if not plan.forward_pairs:
-        own = config_for_motion(motion)
-        plan = replace(plan, forward_pairs=(tuple(own.shoulders), tuple(own.hips)))
+        plan = replace(plan, forward_pairs=default_plan(motion).forward_pairs)
     check_plan_joints(plan, motion)
     return plan
 
 
-def _config_joints(config: RetargetConfig) -> set[str]:
-    joints = {config.root, *config.shoulders, *config.hips, *config.legs}
-    for chain in (*config.upper_limbs, *config.lower_limbs):
-        joints |= set(chain)
-    for start, end in config.bones.values():
-        joints |= {start, end}
-    return joints
+def default_plan(motion: BvhMotion) -> RetargetPlan:
+    """The plan of the first shipped config whose BVH joints the motion has (``configs/``, by file name), else of the
+    config derived from its joint names (:func:`~amateur_drawings.animate.retarget_config.auto_config`). A shipped
+    config's plan comes from :func:`shipped_plans` while its file is the one the plan was made from."""
+    names = set(motion.joint_names)
+    stored = shipped_plans()
+    for path in sorted(CONFIG_DIR.glob("*.yaml")):
+        entry = stored.get(path.name)
+        if entry is not None and entry[0] == hashlib.sha256(path.read_bytes()).hexdigest():
+            joints, plan = entry[1], entry[2]
+        else:
+            from amateur_drawings.animate.retarget_config import load_retarget_config, shipped_config_joints
+
+            config = load_retarget_config(path)
+            joints, plan = frozenset(shipped_config_joints(config)), plan_from_config(config)
+        if joints <= names:
+            return plan
+    from amateur_drawings.animate.retarget_config import auto_config
+
+    return plan_from_config(auto_config(motion))
 
 
-def _check_joints(config: RetargetConfig, motion: BvhMotion, source: str) -> None:
-    missing = sorted(_config_joints(config) - set(motion.joint_names))
-    if missing:
-        raise AnimationError(f"{source}: retarget config {config.name!r} names joints that {motion.source} lacks: "
-                             f"{', '.join(missing)}")
+@lru_cache(maxsize=1)
+def shipped_plans() -> dict[str, tuple[str, frozenset[str], RetargetPlan]]:
+    """``configs/plans.json``: per shipped config file name, (its SHA-256, its BVH joints, its plan); empty when the
+    file is missing or unreadable (then every config is validated from its YAML)."""
+    try:
+        data = json.loads(read_bounded_text(SHIPPED_PLANS_FILE, "shipped plans file"))
+        return {name: (entry["sha256"], frozenset(entry["joints"]), plan_from_dict(entry["plan"]))
+                for name, entry in data["configs"].items()}
+    except (AmateurDrawingsError, ValueError, KeyError, TypeError) as error:
+        logger.warning("%s: not used (%s); the shipped retarget configs are validated from their YAML files",
+                       SHIPPED_PLANS_FILE, error)
+        return {}
 
 
-# Standard names of each role, compared after lower-casing and removing '_', '-', ' ', '.' (CMU, Mixamo, Rokoko
-# and fair1 styles). Sides are matched as prefixes "left"/"l" and suffixes "left"/"l".
-
-
-# Standard names of each role, compared after lower-casing and removing '_', '-', ' ', '.' (CMU, Mixamo, Rokoko
-# and fair1 styles). Sides are matched as prefixes "left"/"l" and suffixes "left"/"l".
-_ROLE_NAMES = {
-    "upper_arm": ("arm", "upperarm", "shoulder"),
-    "lower_arm": ("forearm", "elbow", "lowerarm"),
-    "hand": ("hand", "wrist"),
-    "upper_leg": ("upleg", "thigh", "upperleg", "hip"),
-    "lower_leg": ("leg", "knee", "shin", "lowerleg", "calf"),
-    "foot": ("foot", "ankle"),
-}
-_HIPS_NAMES = ("hips", "pelvis", "hip", "root")
-_HEAD_NAMES = ("head",)
-
-
-def _normalise(name: str) -> str:
-    return re.sub(r"[_\-\s.]", "", name.rsplit(":", 1)[-1].lower())
-
-
-def auto_config(motion: BvhMotion) -> RetargetConfig:
-    """A retarget config from standard joint names (CMU ``LeftArm``/``LeftShoulder``, Mixamo ``mixamorig:LeftArm``,
-    Rokoko ``LeftThigh``/``LeftShin``, ``l_forearm`` ...). Raises :class:`AnimationError` naming missing roles."""
-    lookup: dict[str, str] = {}
-    for name in motion.joint_names:
-        lookup.setdefault(_normalise(name), name)
-
-    def find(candidates: list[str]) -> str | None:
-        return next((lookup[c] for c in candidates if c in lookup), None)
-
-    found: dict[str, str] = {}
-    missing: list[str] = []
-    hips = find(list(_HIPS_NAMES)) or motion.joint_names[0]
-    for side, prefixes in (("left", ("left", "l")), ("right", ("right", "r"))):
-        used: set[str] = set()
-        for role, parts in _ROLE_NAMES.items():
-            # Whole side words before short ones: CMU's ``LeftWrist`` is the wrist, its ``lhand`` the hand's end.
-            candidates = [f"{prefix}{part}" for prefix in prefixes for part in parts]
-            candidates += [f"{part}{prefix}" for prefix in prefixes for part in parts]
-            joint = next((lookup[c] for c in candidates if c in lookup and lookup[c] not in used), None)
-            if joint is None:
-                missing.append(f"{side} {role.replace('_', ' ')}")
-            else:
-                used.add(joint)
-                found[f"{side}_{role}"] = joint
-    head = find(list(_HEAD_NAMES))
-    if head is None:
-        missing.append("head")
-    if missing:
-        raise AnimationError(
-            f"{motion.source}: cannot map the skeleton automatically: no joint found for {', '.join(missing)} "
-            f"(joints: {', '.join(motion.joint_names)}); write a retarget config "
-            "(see amateur_drawings/animate/configs/)"
-        )
-    chest = _common_ancestor(motion, found["left_upper_arm"], found["right_upper_arm"])
-    bones = {
-        "torso": (hips, chest),
-        "neck": (chest, head),
-    }
-    for side in ("left", "right"):
-        bones[f"{side}_shoulder"] = (chest, found[f"{side}_upper_arm"])
-        bones[f"{side}_elbow"] = (found[f"{side}_upper_arm"], found[f"{side}_lower_arm"])
-        bones[f"{side}_hand"] = (found[f"{side}_lower_arm"], found[f"{side}_hand"])
-        bones[f"{side}_hip"] = (hips, found[f"{side}_upper_leg"])
-        bones[f"{side}_knee"] = (found[f"{side}_upper_leg"], found[f"{side}_lower_leg"])
-        bones[f"{side}_foot"] = (found[f"{side}_lower_leg"], found[f"{side}_foot"])
-    arms = tuple(tuple(found[f"{s}_{r}"] for r in ("upper_arm", "lower_arm", "hand")) for s in ("left", "right"))
-    legs = tuple(tuple(found[f"{s}_{r}"] for r in ("upper_leg", "lower_leg", "foot")) for s in ("left", "right"))
-    return RetargetConfig(
-        name=f"auto:{Path(motion.source).stem}", root=hips, bones=bones,
-        shoulders=(found["left_upper_arm"], found["right_upper_arm"]),
-        hips=(found["left_upper_leg"], found["right_upper_leg"]),
-        legs=legs[0] + legs[1], upper_limbs=arms, lower_limbs=legs,
+def plan_from_dict(data: dict) -> RetargetPlan:
+    """A plan from ``dataclasses.asdict(plan)`` read back from JSON (lists back to tuples)."""
+    pairs = lambda rows: tuple(tuple(row) for row in rows)  # noqa: E731
+    return RetargetPlan(
+        name=data["name"], bones={joint: tuple(pair) for joint, pair in data["bones"].items()},
+        groups=tuple(PlanGroup(g["name"], g["method"], tuple(g["joints"]), pairs(g["limbs"]), g["fixed"])
+                     for g in data["groups"]),
+        draw_groups=tuple(DrawGroup(tuple(g["char_joints"]), tuple(g["drivers"])) for g in data["draw_groups"]),
+        root_bvh_chains=pairs(data["root_bvh_chains"]), root_char_chains=pairs(data["root_char_chains"]),
+        root_group=data["root_group"], forward_pairs=pairs(data["forward_pairs"]),
+        runtime_checks=pairs(data["runtime_checks"]), bone_groups=dict(data["bone_groups"]),
+        start_location=tuple(float(v) for v in data["start_location"]), up=data["up"], root_joint=data["root_joint"],
+        source=data["source"], rig_rules=data["rig_rules"],
     )
-
-
-def _common_ancestor(motion: BvhMotion, first: str, second: str) -> str:
-    def chain(index: int) -> list[int]:
-        out = []
-        while index >= 0:
-            out.append(index)
-            index = int(motion.parents[index])
-        return out
-
-    ancestors = set(chain(motion.joint_index(first)))
-    for index in chain(motion.joint_index(second)):
-        if index in ancestors:
-            return motion.joint_names[index]
-    return motion.joint_names[0]
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,6 @@ from pathlib import Path
 from types import NoneType, UnionType
 from typing import Any, Generic, TypeVar
 
-import pydantic
 import yaml
 
 from amateur_drawings.errors import ConfigError
@@ -55,7 +54,8 @@ BASE_KEY = "_base_"
 DELETE_KEY = "_delete_"
 RESOLVED_FILE_NAME = "config.resolved.yaml"
 
-ModelT = TypeVar("ModelT", bound=pydantic.BaseModel)
+# pydantic is imported where a config is validated: reading a YAML file (a character's char_cfg.yaml) needs none of it.
+ModelT = TypeVar("ModelT", bound="pydantic.BaseModel")
 PathLike = str | os.PathLike
 
 
@@ -424,11 +424,15 @@ def _union_members(annotation: Any) -> list:
 
 
 def _is_model(annotation: Any) -> bool:
+    import pydantic
+
     return isinstance(annotation, type) and issubclass(annotation, pydantic.BaseModel)
 
 
 def _union_member_for_tag(members: list, tag: Any) -> tuple[Any, str]:
     """Pick the union member pydantic tagged an error with; returns it (None if unknown) and a note."""
+    import pydantic
+
     for member in members:  # discriminated unions tag with the discriminator value the user wrote: no note
         metadata = getattr(member, "__metadata__", ())
         if any(isinstance(item, pydantic.Tag) and item.tag == tag for item in metadata):
@@ -517,6 +521,8 @@ def _origin(origins: Mapping[tuple, str], path: tuple, fallback: str | None) -> 
 
 
 def _validate(layer: _Layer, model_cls: type[ModelT], fallback: str | None) -> ModelT:
+    import pydantic
+
     try:
         return model_cls.model_validate(layer.data)
     except pydantic.ValidationError as validation_error:

@@ -244,13 +244,15 @@ def test_frames_drawn_by_several_threads_are_the_frames_drawn_in_order(tmp_path)
 
 
 def test_the_character_job_imports_no_module_it_does_not_use():
-    """Start-up is a third of the job: NumPy's masked arrays (np.unique's import) stay out of it."""
+    """Start-up is a third of the job: pydantic (a shipped clip's retarget config comes from configs/plans.json) and
+    NumPy's masked arrays (np.unique's import) stay out of it."""
     code = ("import sys; from amateur_drawings.animate.animation import pose, rig_character; "
             "from amateur_drawings.animate.character import load_character; "
             "from amateur_drawings.sample_data import sample_character; "
             "rigged = rig_character(load_character(sample_character('char1'))); "
             "rigged.deform(pose(rigged, 'dab', max_frames=3)[0].joint_positions); "
-            "unused = [m for m in ('numpy.ma', 'scipy', 'torch') if m in sys.modules]; assert not unused, unused")
+            "unused = [m for m in ('pydantic', 'numpy.ma', 'scipy', 'torch') if m in sys.modules]; "
+            "assert not unused, unused")
     subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ, AMATEUR_DRAWINGS_NATIVE="1"))
 
 

@@ -164,7 +164,7 @@ def test_render_agrees_with_an_id_buffer_render_on_overlapping_parts(rigged):
     order decides which part is on top, so a wrong write order shows as a part drawn under the other)."""
     from amateur_drawings.animate.render import fit_canvas
     from amateur_drawings.animate.retarget import prepare_motion, resample_indices, retarget
-    from amateur_drawings.animate.retarget_plan import config_for_motion
+    from amateur_drawings.animate.retarget_config import config_for_motion
     from amateur_drawings.animate.bvh import load_bvh
 
     item = rigged["char1"]

@@ -10,7 +10,7 @@ from amateur_drawings.animate.bvh import load_bvh, parse_bvh
 from amateur_drawings.animate.character import load_character
 from amateur_drawings.animate.errors import AnimationError
 from amateur_drawings.animate.retarget import prepare_motion, project, resample_indices, retarget
-from amateur_drawings.animate.retarget_plan import auto_config, builtin_configs, config_for_motion
+from amateur_drawings.animate.retarget_config import auto_config, builtin_configs, config_for_motion
 
 # A Y-up actor facing +Z (its left is +X), in Rokoko-style names (Thigh / Shin).
 _JOINTS = [  # name, parent, offset
@@ -164,6 +164,50 @@ def test_standard_names_map_automatically():
         assert config_for_motion(load_bvh(clip)).name == name
 
 
+def test_the_stored_plans_of_the_shipped_configs_are_current_and_what_validation_gives():
+    """configs/plans.json (read without pydantic) holds, per shipped config, its file's hash, its joints and the plan
+    validating the YAML gives; after editing a shipped config, rewrite it:
+    python -c 'from amateur_drawings.animate.retarget_config import write_shipped_plans; write_shipped_plans()'."""
+    import hashlib
+    from dataclasses import asdict
+
+    from amateur_drawings.animate.retarget_config import load_retarget_config, shipped_config_joints
+    from amateur_drawings.animate.retarget_plan import CONFIG_DIR, plan_from_config, shipped_plans
+
+    stored = shipped_plans()
+    paths = sorted(CONFIG_DIR.glob("*.yaml"))
+    assert sorted(stored) == [path.name for path in paths]
+    for path in paths:
+        digest, joints, plan = stored[path.name]
+        assert digest == hashlib.sha256(path.read_bytes()).hexdigest(), f"{path.name} changed: rewrite plans.json"
+        config = load_retarget_config(path)
+        assert joints == frozenset(shipped_config_joints(config))
+        assert asdict(plan) == asdict(plan_from_config(config))
+        assert all(isinstance(pair, tuple) for pair in plan.bones.values())  # tuples again, as validation gives
+
+
+def test_a_stale_or_missing_stored_plan_is_validated_from_its_yaml(tmp_path, monkeypatch):
+    import json
+    from dataclasses import asdict
+
+    from amateur_drawings.animate import retarget_plan
+
+    motion = load_bvh(builtin_motions()["dab"])
+    expected = asdict(retarget_plan.plan_from_config(config_for_motion(motion)))
+    stale = json.loads(retarget_plan.SHIPPED_PLANS_FILE.read_text())
+    for entry in stale["configs"].values():
+        entry["sha256"] = "0" * 64
+        entry["plan"]["name"] = "stale"
+    for content in (json.dumps(stale), "{not json"):
+        (tmp_path / "plans.json").write_text(content)
+        monkeypatch.setattr(retarget_plan, "SHIPPED_PLANS_FILE", tmp_path / "plans.json")
+        retarget_plan.shipped_plans.cache_clear()
+        try:
+            assert asdict(retarget_plan.default_plan(motion)) == expected
+        finally:
+            retarget_plan.shipped_plans.cache_clear()
+
+
 def test_unmappable_skeleton_names_what_is_missing():
     text = synthetic_bvh("walk", frames=2).replace("LeftShin", "Foo")
     with pytest.raises(AnimationError, match="left lower leg"):
@@ -195,7 +239,8 @@ def test_a_profile_drawing_moves_the_way_it_faces(char1):
 
 
 def test_limb_groups_are_chains_and_a_flat_joint_list_fails_at_load(tmp_path):
-    from amateur_drawings.animate.retarget_plan import CONFIG_DIR, load_retarget_config
+    from amateur_drawings.animate.retarget_config import load_retarget_config
+    from amateur_drawings.animate.retarget_plan import CONFIG_DIR
 
     shipped = load_retarget_config(CONFIG_DIR / "fair1.yaml")
     assert shipped.upper_limbs[0] == ("LeftArm", "LeftForeArm", "LeftHand")  # root (shoulder) first
