@@ -145,6 +145,7 @@ def _child(name: str, stream: Path, work: Path, extra: list[str], root: Path = R
     # CPU and peak resident memory (imports included: a worker pays them too).
     return {"stage": name, "wall_s": result["wall_s"], "cpu_s": result["cpu_s"], "process_wall_s": wall,
             "process_cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_mb": usage.ru_maxrss / 1024,
+            "peak_anon_mb": result.get("peak_anon_mb"), "peak_file_mb": result.get("peak_file_mb"),
             "facts": result["facts"], "load_average": os.getloadavg()[0]}
 
 
@@ -160,6 +161,41 @@ def stream_of(size: int, seed: int) -> tuple[Path, float | None]:
     write_upload_stream(stream, size, seed, SynthConfig.model_validate({"photo": {"image_long_side_px": 192}}),
                         progress=False)
     return stream, time.perf_counter() - start
+
+
+class _MemorySampler:
+    """The peak of the process's private (anonymous) resident memory and of its resident file pages, sampled from
+    ``/proc/self/status`` every 0.1 s in a thread: the resident set (``ru_maxrss``) also counts the pages of the
+    memory-mapped arrays a stage has read, which the kernel drops when memory is short, so it grows with what
+    was read even when what is held does not."""
+
+    def __init__(self, every_s: float = 0.1):
+        import threading
+
+        self.peak = {"RssAnon": 0, "RssFile": 0}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(every_s,), daemon=True)
+        self._thread.start()
+
+    def _sample(self) -> None:
+        try:
+            with open("/proc/self/status", encoding="ascii") as handle:
+                for line in handle:
+                    key = line.split(":", 1)[0]
+                    if key in self.peak:
+                        self.peak[key] = max(self.peak[key], int(line.split()[1]))
+        except OSError:
+            pass
+
+    def _run(self, every_s: float) -> None:
+        while not self._stop.wait(every_s):
+            self._sample()
+
+    def stop(self) -> dict:
+        self._sample()
+        self._stop.set()
+        self._thread.join()
+        return {"peak_anon_mb": self.peak["RssAnon"] / 1024, "peak_file_mb": self.peak["RssFile"] / 1024}
 
 
 PROGRESS_FILE = "bench_stages.json"
@@ -200,8 +236,9 @@ def run_size(size: int, seed: int, extra: list[str], work: Path, resume: bool, r
         done["stages"].append(stage)
         done["started"] = None
         atomic_write_text(progress_path, json.dumps(done, indent=1))
+        anon = f", private {stage['peak_anon_mb']:.0f} MB" if stage.get("peak_anon_mb") else ""
         print(f"  n={size}{label} {name}: {stage['wall_s']:.1f} s wall, {stage['cpu_s']:.1f} s CPU, "
-              f"{stage['peak_rss_mb']:.0f} MB{' (resumed after a cut)' if cut else ''}; load "
+              f"{stage['peak_rss_mb']:.0f} MB{anon}{' (resumed after a cut)' if cut else ''}; load "
               f"{os.getloadavg()[0]:.1f}", flush=True)
     stages = [dict(s) for s in done["stages"]]
     search = next(s for s in stages if s["stage"] == "candidate search")
@@ -382,6 +419,7 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
         sizes = [n for n, _ in cells]
         cpus = [c["cpu_s"] for _, c in cells]
         peaks = [c["peak_rss_mb"] for _, c in cells]
+        private = [c.get("peak_anon_mb") for _, c in cells]
         a, b = fit_power(sizes, cpus)
         if name == "candidate search" and curve:  # the measured IVF curve at larger N
             best = [min((i for i in c["approximate"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"],
@@ -394,11 +432,12 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
         # memory: a straight line through the peaks (what is bounded is the intercept; the slope is what still grows
         # with N, in bytes an upload); none from a single size
         slope, intercept = np.polyfit(sizes, peaks, 1) if len(sizes) > 1 else (np.nan, np.nan)
+        private_slope = np.polyfit(sizes, private, 1)[0] if len(sizes) > 1 and all(private) else np.nan
         rows.append({"stage": name, "exponent": round(b, 3), "cpu_hours": cpu / 3600,
                      "hours_2_cores": cpu / (2 if spread else 1) / 3600,
                      "hours_64_cores": cpu / (cores if spread else 1) / 3600,
                      "peak_gb_projected": (intercept + slope * target) / 1024, "peak_mb_intercept": intercept,
-                     "bytes_per_upload": slope * 2 ** 20})
+                     "bytes_per_upload": slope * 2 ** 20, "private_bytes_per_upload": private_slope * 2 ** 20})
     return rows
 
 
@@ -467,10 +506,11 @@ def main() -> None:
         import filtering.report  # noqa: F401
 
         config = _config(Path(args.stream), Path(args.work), args.set)
+        sampler = _MemorySampler()
         wall, cpu = time.perf_counter(), time.process_time()
         facts = run_stage(args.stage, config)
-        print(json.dumps({"facts": facts, "wall_s": time.perf_counter() - wall, "cpu_s": time.process_time() - cpu},
-                         default=str))
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        print(json.dumps({"facts": facts, "wall_s": wall, "cpu_s": cpu, **sampler.stop()}, default=str))
         return
     print(f"load average {os.getloadavg()[0]:.1f} at the start, {os.cpu_count()} cores, OMP_NUM_THREADS "
           f"{os.environ['OMP_NUM_THREADS']}; config {CONFIG.relative_to(ROOT)} {' '.join(args.set)}", flush=True)
@@ -504,7 +544,7 @@ def main() -> None:
     atomic_write_text(out / "results.json", json.dumps({"runs": runs, "search": curve, "projection": projected}, indent=1))
     plot(runs, curve, out / "scale.png")
     sizes = [r["size"] for r in runs]
-    print("\n| stage | " + " | ".join(f"N={n:,}: CPU s / wall s / images per CPU s / peak MB" for n in sizes)
+    print("\n| stage | " + " | ".join(f"N={n:,}: CPU s / wall s / images per CPU s / peak MB (private)" for n in sizes)
           + " | CPU per image, last / first |\n|---|" + "---|" * (len(sizes) + 1))
     for name in STAGES:
         cells = [_stage(r, name) for r in runs]
@@ -514,6 +554,7 @@ def main() -> None:
         ratio = (known[-1][0]["cpu_s"] / known[-1][1]) / max(known[0][0]["cpu_s"] / known[0][1], 1e-9)
         print(f"| {name} | " + " | ".join("" if c is None else f"{c['cpu_s']:.1f} / {c['wall_s']:.0f} / "
                                          f"{n / max(c['cpu_s'], 1e-9):.0f} / {c['peak_rss_mb']:.0f}"
+                                         + (f" ({c['peak_anon_mb']:.0f})" if c.get("peak_anon_mb") else "")
                                          + (" (resumed)" if c.get("resumed") else "")
                                          for c, n in zip(cells, sizes)) + f" | {ratio:.2f} |")
     per_image = [name for name in STAGES if name != "embedding training"]
@@ -560,7 +601,8 @@ def main() -> None:
     for row in projected:
         print(f"  {row['stage']}: CPU ~ N^{row['exponent']}, {row['cpu_hours']:.1f} CPU h: {row['hours_2_cores']:.1f} h "
               f"on 2 cores, {row['hours_64_cores']:.2f} h on 64; peak memory {row['peak_gb_projected']:.2f} GB "
-              f"({row['peak_mb_intercept']:.0f} MB + {row['bytes_per_upload']:.0f} bytes an upload)")
+              f"({row['peak_mb_intercept']:.0f} MB + {row['bytes_per_upload']:.0f} bytes an upload; private memory "
+              f"{row['private_bytes_per_upload']:.0f} bytes an upload)")
     print(f"  total: {sum(r['hours_2_cores'] for r in projected):.1f} h on 2 cores, "
           f"{sum(r['hours_64_cores'] for r in projected):.1f} h on 64")
     print(f"wrote {out / 'results.json'} and {out / 'scale.png'}; load average {os.getloadavg()[0]:.1f} at the end")
