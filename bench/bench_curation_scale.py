@@ -201,10 +201,16 @@ class _MemorySampler:
 PROGRESS_FILE = "bench_stages.json"
 
 
-def _stages_of(root: Path, names: tuple[str, ...]) -> tuple[str, ...]:
-    """The stages a checkout's bench script knows (a baseline's may lack a newer one, such as the training stage)."""
-    text = (root / "bench" / Path(__file__).name).read_text(encoding="utf-8")
-    return tuple(n for n in names if f'"{n}"' in text)
+def _stages_of(root: Path) -> tuple[str, ...]:
+    """The stages (``STAGES``) of a checkout's bench script (a baseline's may lack a newer one, such as the
+    training stage)."""
+    import ast
+
+    tree = ast.parse((root / "bench" / Path(__file__).name).read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "STAGES" for t in node.targets):
+            return tuple(ast.literal_eval(node.value))
+    raise SystemExit(f"{root}: its bench script names no STAGES")
 
 
 def run_size(size: int, seed: int, extra: list[str], work: Path, resume: bool, root: Path = ROOT) -> dict:
@@ -225,7 +231,7 @@ def run_size(size: int, seed: int, extra: list[str], work: Path, resume: bool, r
         print(f"  a stage's process with its imports alone{label}: {done['imports_only']['process_cpu_s']:.1f} s CPU, "
               f"{done['imports_only']['peak_rss_mb']:.0f} MB", flush=True)
     finished = {s["stage"] for s in done["stages"]}
-    for name in _stages_of(root, STAGES):
+    for name in _stages_of(root):
         if name in finished:
             continue
         cut = done.get("started") == name
