@@ -427,6 +427,8 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
         peaks = [c["peak_rss_mb"] for _, c in cells]
         private = [c.get("peak_anon_mb") for _, c in cells]
         a, b = fit_power(sizes, cpus)
+        if name == "embedding training":  # embed.steps steps whatever N is (the crops capped by max_train_images)
+            a, b = cpus[-1], 0.0
         if name == "candidate search" and curve:  # the measured IVF curve at larger N
             best = [min((i for i in c["approximate"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"],
                         default=None) for c in curve]

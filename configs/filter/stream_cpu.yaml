@@ -28,6 +28,10 @@ embed:
   # (docs/results/curation.md#a-trained-embedding: out-of-domain recall 0.960 -> 0.992 on the seed-0 stream)
   steps: 300
   batch_size: 64
+  # The crops trained on are held in memory (training's private memory grew by 37 KB an upload: 417 MB at 1,000
+  # uploads, 738 MB at 10,000). 300 steps of 64 draw 19,200, so at most 20,000 of them (a fixed random subset) bound
+  # it at any N; below 20,000 uploads nothing changes.
+  max_train_images: 20000
   optimizer: adamw      # SGD at lr 0.1 moved the loss from 4.8 to 3.3 in 400 steps
   learning_rate: 0.002
   temperature: 0.1
