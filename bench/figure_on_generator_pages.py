@@ -2,7 +2,7 @@
 no build trains on (issue 20, hard negatives).
 
     python bench/figure_on_generator_pages.py --detector OUT/detector.onnx --pose OUT/pose.onnx \
-        [--seed 1] [--num 120] [--long-side 768] [--negatives 0.25]
+        [--seed 1] [--num 120] [--long-side 768] [--negatives 0.25] [--score-thresholds 0.5,0.8]
 
 Makes ``--num`` generator photos (seed ``--seed``; ``models build`` trains on seed 0) with the default generator
 plus hard negatives on ``--negatives`` of the pages (a third blank, two thirds scenery only), and runs each through
@@ -17,7 +17,9 @@ box from its mask, pose). Prints, per page kind:
   pages the path refused ("found no figure" on a page that has one);
 
 and beside them, from the same detections, the box before issue 20 (one box round every detection, the whole photo
-when nothing was detected, so a page without a figure always got one). Synthetic pages only: a check of the rule and
+when nothing was detected, so a page without a figure always got one). With ``--score-thresholds``, for each value:
+what a figure threshold on the chosen detection's score would do on these pages (pages without a figure still
+given one; pages with figures whose figure lies on one, kept and lost). Synthetic pages only: a check of the rule and
 the training on the generator's own pages, not a real-photo figure.
 """
 
@@ -54,6 +56,7 @@ def score_page(sample, detector, pose) -> dict:
     except AmateurDrawingsError as error:
         return {**row, "figure_made": False, "error": str(error).splitlines()[0]}
     row["figure_made"] = True
+    row["score"] = next(float(c["score"]) for c in result.candidates if c["chosen"])
     if not truth:
         return row
     ious = [_iou_xywh(result.bbox_xywh, box) for box in truth]
@@ -87,6 +90,19 @@ def summarize(rows: list[dict]) -> dict[str, dict]:
     return out
 
 
+def threshold_rows(rows: list[dict], thresholds) -> list[str]:
+    """What a threshold on the chosen detection's score would do to ``rows``, one line per value."""
+    negatives = [r for r in rows if r["kind"] != "figure"]
+    hits = [r for r in rows if r["kind"] == "figure" and r.get("box_iou", 0.0) >= 0.5]
+    lines = []
+    for value in thresholds:
+        boxed = sum(r["figure_made"] and r["score"] >= value for r in negatives)
+        kept = sum(r["score"] >= value for r in hits)
+        lines.append(f"score >= {value:g}: pages without a figure given one {boxed} of {len(negatives)}; "
+                     f"pages whose figure was found kept {kept} of {len(hits)}")
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--detector", required=True)
@@ -95,6 +111,8 @@ def main() -> int:
     parser.add_argument("--num", type=int, default=120)
     parser.add_argument("--long-side", type=int, default=768, help="photo long side in pixels (default 768)")
     parser.add_argument("--negatives", type=float, default=0.25, help="share of pages without a figure")
+    parser.add_argument("--score-thresholds", type=lambda text: [float(v) for v in text.split(",")], default=[],
+                        help="comma-separated figure thresholds on the chosen detection's score to try")
     args = parser.parse_args()
     from amateur_drawings.animate.pipeline import load_detector, load_pose
     from amateur_drawings.synth import SynthConfig, generate_sample
@@ -110,6 +128,8 @@ def main() -> int:
     for kind, values in summarize(rows).items():
         print(kind + ": " + ", ".join(f"{name} {value:.3f}" if isinstance(value, float) else f"{name} {value}"
                                       for name, value in values.items()))
+    for line in threshold_rows(rows, args.score_thresholds):
+        print(line)
     print(f"CPU {time.process_time() - start:.0f} s; load {os.getloadavg()}")
     return 0
 

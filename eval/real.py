@@ -252,6 +252,7 @@ def score_view(view: View, models, segmentation: str = "image") -> ViewScore:
     mask = _mask_in_image(result, view.mask.shape)
     record.update(box_iou=box_iou(box, truth_box), mask_iou=mask_iou(mask, view.mask),
                   detections=int(result.num_detections), box_source=result.box_source,
+                  detector_score=next(float(c["score"]) for c in result.candidates if c["chosen"]),
                   box_xywh=[round(float(v), 1) for v in result.bbox_xywh])
     record.update(keypoint_scores(result.keypoints[:, :2], view.keypoints, truth_box))
     if result.detected_box_xywh is not None:

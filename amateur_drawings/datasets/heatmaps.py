@@ -89,15 +89,48 @@ def crop_to_image(coords: np.ndarray, affine: np.ndarray) -> np.ndarray:
 
 
 def warp_crop(
-    image: np.ndarray, affine: np.ndarray, output_size_wh: tuple[int, int], pad_value: int | tuple = 0
+    image: np.ndarray, affine: np.ndarray, output_size_wh: tuple[int, int], pad_value: int | tuple = 0,
+    antialias: bool = False,
 ) -> np.ndarray:
-    """The crop ``(out_h, out_w, C)`` of ``image`` under ``affine`` (bilinear; outside the image: ``pad_value``)."""
+    """The crop ``(out_h, out_w, C)`` of ``image`` under ``affine`` (bilinear; outside the image: ``pad_value``).
+
+    ``antialias``: where the affine shrinks the image (zoom below 1), the window it reads is first shrunk by that
+    zoom with area averaging (``cv2.INTER_AREA``), then warped at about 1:1, so a thin stroke is averaged into the
+    crop rather than sampled once every ``1 / zoom`` pixels (a 12 MP photo's figure shrinks 10-20 times into a pose
+    crop: bilinear sampling alone dropped most of a pencil line). Where the zoom is 1 or more it does nothing.
+    """
     if np.isscalar(pad_value):
         pad_value = (pad_value,) * (image.shape[2] if image.ndim == 3 else 1)
-    return cv2.warpAffine(
-        image, np.asarray(affine, dtype=np.float64), tuple(int(v) for v in output_size_wh),
-        flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=pad_value,
-    )
+    affine = np.asarray(affine, dtype=np.float64)
+    size = tuple(int(v) for v in output_size_wh)
+    zoom = float(np.sqrt(abs(np.linalg.det(affine[:2, :2]))))
+    if antialias and 0 < zoom < 1:
+        image, affine = _shrunk_window(image, affine, size, zoom)
+    return cv2.warpAffine(image, affine, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                          borderValue=pad_value)
+
+
+def _shrunk_window(image: np.ndarray, affine: np.ndarray, size: tuple[int, int], zoom: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The part of ``image`` that the crop reads (a margin of two output pixels round it), shrunk by ``zoom`` with
+    area averaging, and the affine from it to the crop."""
+    width, height = size
+    corners = np.array([[-2, -2], [width + 1, -2], [-2, height + 1], [width + 1, height + 1]], np.float64)
+    inside = apply_affine(corners, cv2.invertAffineTransform(affine))
+    x0, y0 = (max(0, int(np.floor(v))) for v in inside.min(axis=0))
+    x1 = min(image.shape[1], int(np.ceil(inside[:, 0].max())) + 1)
+    y1 = min(image.shape[0], int(np.ceil(inside[:, 1].max())) + 1)
+    if x1 - x0 < 2 or y1 - y0 < 2:  # the crop lies (almost) off the image: nothing to average
+        return image, affine
+    window = image[y0:y1, x0:x1]
+    small_w, small_h = max(1, round((x1 - x0) * zoom)), max(1, round((y1 - y0) * zoom))
+    small = cv2.resize(window, (small_w, small_h), interpolation=cv2.INTER_AREA)
+    if small.ndim < image.ndim:
+        small = small[..., None]
+    sx, sy = small_w / (x1 - x0), small_h / (y1 - y0)
+    # Pixel centres: small pixel i covers window pixels [i / s, (i + 1) / s), centred on (i + 0.5) / s - 0.5.
+    small_to_image = np.array([[1 / sx, 0.0, 0.5 / sx - 0.5 + x0], [0.0, 1 / sy, 0.5 / sy - 0.5 + y0]])
+    return small, compose_affines(affine, small_to_image)
 
 
 def normalize_image(crop_rgb: np.ndarray) -> np.ndarray:

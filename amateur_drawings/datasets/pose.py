@@ -155,7 +155,7 @@ class DrawingsPoseDataset(torch.utils.data.Dataset):
         else:
             affine = crop_affine(center, scale, self.input_size, rotation_deg)
 
-        crop = warp_crop(image, affine, self.input_size, self.pad_value)
+        crop = warp_crop(image, affine, self.input_size, self.pad_value, antialias=True)
         if self.train and self.photo_prob > 0 and draws[2].item() < self.photo_prob:
             crop = photo_augment(crop, np.random.default_rng(int(torch.randint(0, 2 ** 62, ()).item())))
         keypoints = apply_affine(keypoints, affine)

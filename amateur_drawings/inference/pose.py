@@ -51,7 +51,7 @@ def pose_crop(image_rgb: np.ndarray, box_xywh: np.ndarray, input_size_wh: tuple[
     and the ``(2, 3)`` image-to-crop affine."""
     center, scale = box_to_center_scale(np.asarray(box_xywh, np.float64), aspect_ratio_wh, bbox_padding)
     affine = crop_affine(center, scale, input_size_wh)
-    pixels = warp_crop(image_rgb, affine, input_size_wh)
+    pixels = warp_crop(image_rgb, affine, input_size_wh, antialias=True)
     mean = np.asarray(mean_rgb, np.float32) * 255.0
     inverse_std = 1.0 / (np.asarray(std_rgb, np.float32) * 255.0)
     return np.ascontiguousarray(((pixels.astype(np.float32) - mean) * inverse_std).transpose(2, 0, 1)), affine

@@ -28,9 +28,11 @@ from amateur_drawings.datasets.heatmaps import (
     IMAGENET_MEAN_RGB,
     IMAGENET_STD_RGB,
     box_to_center_scale,
+    crop_affine,
     crop_to_image,
     heatmaps_to_keypoints,
     keypoints_to_heatmaps,
+    warp_crop,
 )
 from amateur_drawings.datasets.pose import photo_augment
 from amateur_drawings.errors import ImageLoadError
@@ -400,3 +402,42 @@ def test_photo_augment_draws_each_condition():
     edge = [np.abs(np.diff(out[32, 20:28].astype(int), axis=0)).max() for out in outputs]
     assert min(edge) < 0.6 * max(edge)  # some crops blurred
     assert sum(np.array_equal(out, crop) for out in outputs) >= 1  # and some left alone
+
+
+def _ink(crop: np.ndarray) -> float:
+    return float((255.0 - crop.astype(np.float64)).sum())
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.3, 0.5, 0.8])
+def test_an_antialiased_crop_keeps_a_thin_line_that_sampling_drops(offset):
+    # A 12 MP photo's pencil line: 1 px wide, shrunk 12 times into the crop. Every column offset keeps its ink.
+    image = np.full((1200, 1200, 3), 255, np.uint8)
+    image[:, 600] = 0
+    zoom = 1 / 12
+    affine = np.array([[zoom, 0.0, -offset], [0.0, zoom, 0.0]])
+    expected = _ink(image) * zoom ** 2
+    antialiased = warp_crop(image, affine, (100, 100), pad_value=255, antialias=True)
+    assert abs(_ink(antialiased) - expected) < 0.1 * expected
+    assert (antialiased[:, :, 0].min(axis=1) <= 255 - 5).all()  # a line in every row, not dots
+    sampled = [_ink(warp_crop(image, np.array([[zoom, 0.0, -o], [0.0, zoom, 0.0]]), (100, 100), pad_value=255))
+               for o in np.linspace(0, 1, 12, endpoint=False)]
+    assert min(sampled) < 0.5 * expected  # bilinear alone loses the line at some offsets
+
+
+def test_antialiasing_moves_nothing_and_leaves_enlargements_alone():
+    image = np.full((900, 700, 3), 255, np.uint8)
+    cv2.circle(image, (420, 300), 60, (0, 0, 0), -1)
+    centre, scale = box_to_center_scale(np.array([300.0, 150.0, 260.0, 330.0]))
+    for rotation in (0.0, 25.0):
+        affine = crop_affine(centre, scale, (96, 128), rotation)
+        crops = [warp_crop(image, affine, (96, 128), pad_value=255, antialias=a)[..., 0] for a in (False, True)]
+        centroids = [np.argwhere(c < 128).mean(axis=0) for c in crops]
+        np.testing.assert_allclose(centroids[0], centroids[1], atol=0.3)
+        assert abs((crops[0] < 128).sum() - (crops[1] < 128).sum()) < 0.05 * (crops[0] < 128).sum()
+    # Partly off the image: the outside is pad_value with or without.
+    off = crop_affine(np.array([20.0, 20.0]), np.array([600.0, 800.0]), (96, 128))
+    crops = [warp_crop(image, off, (96, 128), pad_value=0, antialias=a) for a in (False, True)]
+    assert (crops[1][:40, :40] == 0).all() and (crops[0][:40, :40] == 0).all()
+    grown = crop_affine(centre, scale / 4, (96, 128))  # zoom above 1: the same bilinear crop
+    np.testing.assert_array_equal(warp_crop(image, grown, (96, 128), antialias=True),
+                                  warp_crop(image, grown, (96, 128)))
