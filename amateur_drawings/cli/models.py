@@ -19,11 +19,12 @@ from amateur_drawings.cli.common import add_overrides_argument
 MODELS_ENV = "AMATEUR_DRAWINGS_MODELS"
 DETECTOR_FILE, POSE_FILE = "detector.onnx", "pose.onnx"
 BUILD_COMMAND = "amateur-drawings models build"
-#: The measured duration of a build (configs/models_build/default.yaml and short.yaml say the same, with the data).
-BUILD_DURATION = ("How long: the default recipe took 23 min 47 s (19.7 CPU minutes) on a shared 2-core machine at "
-                  "a load average of 5-7; --config configs/models_build/short.yaml took 11-15 minutes there "
-                  "(measured in a fresh clone with `/usr/bin/time -v amateur-drawings models build OUT`). A second "
-                  "run with nothing changed only checks what is done.")
+#: The measured duration of a build (configs/models_build/default.yaml says the same, with the data).
+BUILD_DURATION = ("How long: the default recipe's build took 115 min 53 s on the shared 2-core machine at a load "
+                  "average of 12-24 and 1,301 CPU seconds, projected from them at 12.2 minutes on 2 idle cores "
+                  "(`python bench/bench_models_build.py` measures it); --config configs/models_build/long.yaml "
+                  "(1,200 photos, 1,800 + 1,600 iterations) about 26. A second run with nothing changed only checks "
+                  "what is done.")
 
 
 def default_models_dir() -> Path:

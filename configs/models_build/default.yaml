@@ -1,20 +1,23 @@
 # `amateur-drawings models build OUT_DIR`: the default detector and pose models (training/models_build.py).
-# The recipe, chosen for transfer to real drawings and measured with `amateur-drawings eval real` on the shipped
-# characters (docs/results/models.md; char3 held out while choosing): 23 min 47 s on the shared 2-core machine at
-# a load average of 5-7 (19.7 CPU minutes), well inside 45 minutes on an idle one.
-# - data: the synthetic generator's default, calibrated to real drawings (amateur_drawings/synth/config.py), 1,200
-#   photos at a 384 px long side (the sweeps use 128 px: thin real strokes and a small figure on a whole sheet need
-#   the pixels); the domain randomisation is the generator's own (paper, medium, table, perspective, light, colour
-#   cast, shadow, blur, noise, JPEG), plus the trainers' flips (both models) and scale/rotation (pose);
-# - detector: the CPU sweep's narrow Mask R-CNN (ResNet-18 at quarter width) at 224-288 px instead of 96-128;
-#   1,800 iterations of batch 4, lr step at 1,500. Shorter schedules drew boxes far too large on photos of a whole
-#   sheet: box IoU 0.40 on the real drawings' synthetic photos at 300 iterations, 0.66 at 600 (short.yaml), 0.89 here;
-# - pose: the CPU sweep's SimpleBaseline (ResNet-18 at half width) on 96x128 crops instead of 64x96; 1,600
-#   iterations of batch 16, lr step at 1,350;
+# The recipe (issue 20; was configs/models_build/fast.yaml): 800 photos, the detector 800 iterations, the pose model
+# 1,200. Its build, measured with `python bench/bench_models_build.py --config <this recipe> --keep OUT`: 115 min 53 s
+# of wall time on the shared 2-core machine at a load average of 12-24, 1,301 CPU seconds (the build 697, the pose
+# trainer 538, the data workers 66): projected from them, 12.2 minutes on 2 idle cores. The recipe it replaced
+# (long.yaml: 1,200 photos, 1,800 + 1,600 iterations, the same models) costs, from the same per-iteration CPU, about
+# 26 minutes there: more than the issue's 15. Its models: docs/results/models.md (char1-6, generator pages).
+# - data: the synthetic generator's default, calibrated to real drawings (amateur_drawings/synth/config.py), at a
+#   384 px long side (the sweeps use 128 px: thin real strokes and a small figure on a whole sheet need the pixels);
+#   the domain randomisation is the generator's own (paper, medium, table, perspective, light, colour cast, shadow,
+#   blur, noise, JPEG), plus the trainers' flips (both models) and scale/rotation (pose);
+# - detector: the CPU sweep's narrow Mask R-CNN (ResNet-18 at quarter width) at 224-288 px, 800 iterations of
+#   batch 4, lr step at 650. It only has to find the figure: the photo path boxes the figure from its mask
+#   (amateur_drawings/inference/figure.py), so the long schedule that tightened the detector's own boxes is not needed;
+# - pose: the CPU sweep's SimpleBaseline (ResNet-18 at half width) on 96x128 crops, 1,200 iterations of batch 16,
+#   lr step at 1,000;
 # - both trained at once (two single-threaded processes), early stopping on the synthetic validation set.
 data:
-  num_images: 1200
-  val_images: 60
+  num_images: 800
+  val_images: 40
   seed: 0
   workers: 2
   synth:
@@ -28,14 +31,14 @@ data:
 detector:
   config: configs/train/maskrcnn_r18w16_sweep_cpu.yaml
   overrides: ["task.model.min_size=224", "task.model.max_size=288", "task.train_on_empty_images=true",
-              "schedule.max_iterations=1800", "schedule.warmup_iterations=100", "schedule.step_iterations=[1500]",
-              "evaluation.interval_iterations=300", "checkpoint.interval_iterations=100", "early_stopping.patience=3",
+              "schedule.max_iterations=800", "schedule.warmup_iterations=60", "schedule.step_iterations=[650]",
+              "evaluation.interval_iterations=200", "checkpoint.interval_iterations=50", "early_stopping.patience=3",
               "data.val_batch_size=4"]
 pose:
   config: configs/train/pose_r18w32_sweep_cpu.yaml
-  overrides: ["task.model.input_size_wh=[96,128]", "schedule.max_iterations=1600", "schedule.warmup_iterations=100",
-              "schedule.step_iterations=[1350]", "evaluation.interval_iterations=200",
-              "checkpoint.interval_iterations=100", "early_stopping.patience=3"]
+  overrides: ["task.model.input_size_wh=[96,128]", "schedule.max_iterations=1200", "schedule.warmup_iterations=60",
+              "schedule.step_iterations=[1000]", "evaluation.interval_iterations=200",
+              "checkpoint.interval_iterations=50", "early_stopping.patience=3"]
 device: auto
 parallel_training: true
 evaluate_sample_characters: true
