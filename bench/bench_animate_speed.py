@@ -369,16 +369,20 @@ for f in range(len(vertices)):
     b = time.process_time()
     native.gif_frame(out, canvas.width, canvas.height, palette.lookup, palette.near)
     render, encode = render + b - a, encode + time.process_time() - b
+both = max(encode, (render + encode) / 2)
 print(f"imports {t1 - t0:.3f}, character + rig {t2 - t1:.3f}, retarget + ARAP {t3 - t2:.3f}, palette frames + "
       f"palette {t4 - t3:.3f} ({len(palette.colours)} colours), render {render:.3f} and GIF encoding {encode:.3f} "
-      f"({len(vertices)} frames); serial {t4 - t0:.3f} + max(render, encoding) {max(render, encode):.3f} = "
-      f"{t4 - t0 + max(render, encode):.3f}")
+      f"({len(vertices)} frames); serial {t4 - t0:.3f} + on two cores max(encoding, (render + encoding) / 2) "
+      f"{both:.3f} = {t4 - t0 + both:.3f}")
 """
 
 
 def bench_job_stages(runs: int) -> None:
-    """The job's stages, CPU seconds in one thread (today's code): a floor for its wall clock on two idle cores, where
-    encoding runs beside rendering (serial stages + the longer of the two, without process start and file writes)."""
+    """The job's stages, CPU seconds (today's code): a floor for its wall clock on two idle cores. The stages before
+    the first frame is encoded are summed (their CPU includes the second thread ARAP and the palette's trial
+    encodings use, so the sum is an upper bound of their wall time); the frames, drawn by two threads beside the one
+    encoding thread, take at least the encoding and at least half of drawing and encoding together. Without process
+    start, the interpreter's own start-up and the file write."""
     with tempfile.TemporaryDirectory() as folder:
         environment = installed_environment(Path(folder), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
         for run in range(runs + 1):  # the first writes the byte code

@@ -235,8 +235,10 @@ def animate(
 #: Threads drawing a streamed clip's frames (the C renderer releases the GIL): with the encoding thread beside them,
 #: two cores share rendering and encoding instead of one core rendering while the other encodes part of the time.
 RENDER_THREADS = 2
-#: Frames drawn ahead of the one handed to the writers at most (each holds a buffer of a streamed clip's pool).
-RENDER_AHEAD = 4
+#: Frames drawn ahead of the one handed to the writers at most (each holds a buffer of a streamed clip's pool): the
+#: second core draws this many while the palette is chosen, before the encoder can start (16 frames of 512 x 448:
+#: 15 MB more than drawing one ahead).
+RENDER_AHEAD = 16
 
 
 class _FramePool:
