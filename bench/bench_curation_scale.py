@@ -428,7 +428,12 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
         private = [c.get("peak_anon_mb") for _, c in cells]
         a, b = fit_power(sizes, cpus)
         if name == "embedding training":  # embed.steps steps whatever N is (the crops capped by max_train_images)
-            a, b = cpus[-1], 0.0
+            # its data loader's CPU too (a stage's CPU counts it from this change on; before, the process's CPU less
+            # what the imports alone cost)
+            last, stage = runs[-1], _stage(runs[-1], name)
+            process = stage["process_cpu_s"] - last["imports_only"]["process_cpu_s"] \
+                if stage is not None and "imports_only" in last else 0.0
+            a, b = max(cpus[-1], process), 0.0
         if name == "candidate search" and curve:  # the measured IVF curve at larger N
             best = [min((i for i in c["approximate"] if i["recall_of_exact"] >= 0.99), key=lambda i: i["cpu_s"],
                         default=None) for c in curve]
@@ -514,10 +519,16 @@ def main() -> None:
         import filtering.report  # noqa: F401
 
         config = _config(Path(args.stream), Path(args.work), args.set)
+        import resource
+
+        def children_cpu() -> float:  # worker processes the stage started and reaped (the training's data loader)
+            usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+            return usage.ru_utime + usage.ru_stime
+
         sampler = _MemorySampler()
-        wall, cpu = time.perf_counter(), time.process_time()
+        wall, cpu, workers = time.perf_counter(), time.process_time(), children_cpu()
         facts = run_stage(args.stage, config)
-        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu + children_cpu() - workers
         print(json.dumps({"facts": facts, "wall_s": wall, "cpu_s": cpu, **sampler.stop()}, default=str))
         return
     print(f"load average {os.getloadavg()[0]:.1f} at the start, {os.cpu_count()} cores, OMP_NUM_THREADS "
