@@ -220,6 +220,8 @@ def test_eval_real_on_the_shipped_characters_with_exported_models(sample_data_di
         for name in ("box_iou", "mask_iou", "pck_0.05", "pck_0.1"):
             assert 0.0 <= record[name] <= 1.0
         assert record["pck_0.05"] <= record["pck_0.1"]
+        if "error" not in record:  # the chosen detection's own score, one of the candidates'
+            assert 0.0 < record["detector_score"] <= 1.0
     assert set(summary["means"]) == {DRAWING, SYNTHETIC_PHOTO}
     assert summary["means"][DRAWING]["characters"] == 3
     table = (out / "summary.md").read_text()
