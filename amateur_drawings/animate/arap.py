@@ -206,22 +206,26 @@ class ArapDeformer:
         values2 = np.concatenate([np.ones(2 * len(edges)), -np.ones(2 * len(edges)), h_values])
         order = reverse_cuthill_mckee(num_vertices, a, b)
         self._matrices = ((2 * num_vertices, rows1, cols1, values1), (num_vertices, rows2, cols2, values2))
-        self._step1 = SpdSystem(2 * num_vertices, rows1, cols1, values1,
-                                np.stack([2 * order, 2 * order + 1], axis=1).ravel())
-        self._step2 = SpdSystem(num_vertices, rows2, cols2, values2, order)
-        # Step 1's right-hand side is linear in the handles alone, so its solution is too: solve for the 2H
-        # handle columns once here and a frame's step 1 becomes one small dense product.
-        self._handle_matrix2_t = handle_matrix2_t
-        step1_response = self._step1.solve(handle_matrix2_t)  # (2V, 2H)
-        rest = self.vertices[self.triangles]  # (T, 3, 2)
-        self._rest_centered = rest - rest.mean(axis=1, keepdims=True)
-        # Step 2a's fit reads the step-1 shape through two sums per triangle, linear in the step-1 positions
-        # (the rest triangle is centred, so the current centroid cancels): cos ~ sum_k rest_k . p_k and
-        # sin ~ sum_k rest_k x p_k. Composed with step 1's response they become (T, 2H) dense maps of the handles.
-        self._fit_response = _fit(self._rest_centered, self.triangles, step1_response)  # (2T, 2H)
-        # Step 2b's edge targets are the rest edges rotated by each triangle's (cos, sin), so E^T @ targets is
-        # linear in (cos, sin) too: one (2V, 2T) sparse matrix gives the x and y right-hand sides.
-        self._rotation_rhs = _rotation_rhs_matrix(self.triangles, self._rest_centered, num_vertices)
+        # Step 2's factorisation (it releases the GIL) runs on a second thread beside step 1's and the maps below.
+        with ThreadPoolExecutor(1) as pool:
+            step2 = pool.submit(SpdSystem, num_vertices, rows2, cols2, values2, order)
+            self._step1 = SpdSystem(2 * num_vertices, rows1, cols1, values1,
+                                    np.stack([2 * order, 2 * order + 1], axis=1).ravel())
+            # Step 1's right-hand side is linear in the handles alone, so its solution is too: solve for the 2H
+            # handle columns once here and a frame's step 1 becomes one small dense product.
+            self._handle_matrix2_t = handle_matrix2_t
+            step1_response = self._step1.solve(handle_matrix2_t)  # (2V, 2H)
+            rest = self.vertices[self.triangles]  # (T, 3, 2)
+            self._rest_centered = rest - rest.mean(axis=1, keepdims=True)
+            # Step 2a's fit reads the step-1 shape through two sums per triangle, linear in the step-1 positions
+            # (the rest triangle is centred, so the current centroid cancels): cos ~ sum_k rest_k . p_k and
+            # sin ~ sum_k rest_k x p_k. Composed with step 1's response they become (T, 2H) dense maps of the
+            # handles.
+            self._fit_response = _fit(self._rest_centered, self.triangles, step1_response)  # (2T, 2H)
+            # Step 2b's edge targets are the rest edges rotated by each triangle's (cos, sin), so E^T @ targets is
+            # linear in (cos, sin) too: one (2V, 2T) sparse matrix gives the x and y right-hand sides.
+            self._rotation_rhs = _rotation_rhs_matrix(self.triangles, self._rest_centered, num_vertices)
+            self._step2 = step2.result()
         self._follow = None
         if follow is not None and len(follow[0]):
             followers, first, second = np.asarray(follow[0], dtype=np.int64), int(follow[1]), int(follow[2])
