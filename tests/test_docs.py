@@ -250,3 +250,9 @@ def test_a_scripts_options_are_checked_against_the_parser_it_builds():
     assert "--no-such" in command_problems("python bench/bench_curation.py --no-such 1")[0]
     assert "invalid int" in command_problems("python bench/bench_curation.py --num many")[0]
     assert "takes no arguments" in command_problems("python docs/skirt_figure.py --seed 1")[0]
+
+
+def test_the_benchmarks_page_names_every_bench_script():
+    text = (REPO / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    scripts = [f"bench/{path.name}" for path in sorted((REPO / "bench").glob("*.py")) if not path.name.startswith("_")]
+    assert [script for script in scripts if f"`{script}`" not in text] == []
