@@ -59,7 +59,8 @@ from amateur_drawings.datasets.heatmaps import heatmaps_to_keypoints
 from amateur_drawings.errors import AmateurDrawingsError
 from amateur_drawings.util.fileio import atomic_path, atomic_write_bytes, atomic_write_json
 from amateur_drawings.inference import OnnxBackend
-from amateur_drawings.inference.metadata import MASK_THRESHOLD
+from amateur_drawings.inference.detector import check_fixed_hw, letterbox
+from amateur_drawings.inference.metadata import MASK_THRESHOLD, detector_metadata
 from training.models import model_from_checkpoint, read_model_checkpoint
 from training.inference import TorchBackend, model_metadata
 from training.models.detector import DetectorConfig
@@ -75,6 +76,8 @@ from training.quantize import (
 logger = logging.getLogger(__name__)
 
 OPSET = 17
+#: The opsets the export is checked at (the opset study, docs/models.md); OPSET is the contract's.
+OPSETS = tuple(range(12, 22))
 BOX_TOLERANCE_PX = 1.0
 MASK_IOU_MIN = 0.99
 #: Mask pixels whose torch probability lies within this of the 0.5 threshold are left out of the parity IoU: there a
@@ -129,14 +132,23 @@ class _SingleImageDetector(nn.Module):
         return out["boxes"], out["labels"], out["scores"], out["masks"]
 
 
-def _torchscript_export(module: nn.Module, args: tuple, path: Path, **options) -> None:
+def _checked_opset(opset: int | None) -> int:
+    """``opset`` (default :data:`OPSET`) when the exporter writes it with parity (:data:`OPSETS`); else ValueError."""
+    opset = OPSET if opset is None else int(opset)
+    if opset not in OPSETS:
+        raise ValueError(f"opset {opset}: the export is checked at opsets {OPSETS[0]}-{OPSETS[-1]} (the contract's is "
+                         f"{OPSET})")
+    return opset
+
+
+def _torchscript_export(module: nn.Module, args: tuple, path: Path, opset: int | None = None, **options) -> None:
     with warnings.catch_warnings():
         # The TorchScript exporter warns about every traced Python branch and its own deprecation; the parity
         # check below is what tells whether the trace is right.
         warnings.simplefilter("ignore")
         exported = io.BytesIO()
-        torch.onnx.export(module, args, exported, dynamo=False, opset_version=OPSET, do_constant_folding=True,
-                          **options)
+        torch.onnx.export(module, args, exported, dynamo=False, opset_version=_checked_opset(opset),
+                          do_constant_folding=True, **options)
     atomic_write_bytes(path, exported.getvalue())
 
 
@@ -180,15 +192,16 @@ def _finish_onnx(path: Path, metadata: dict[str, str]) -> None:
     atomic_write_bytes(path, serialized.getvalue())
 
 
-def _write_with_parity(out_path: Path, write, check) -> dict:
-    """``write(tmp)`` the model, ``check(tmp) -> report``; the model lands at ``out_path`` only if parity passes."""
+def _write_with_parity(out_path: Path, write, check, require: bool = True) -> dict:
+    """``write(tmp)`` the model, ``check(tmp) -> report``; the model lands at ``out_path`` only if parity passes
+    (``require=False``: whatever the report says, for a bench timing a random model whose parity is ill-posed)."""
     out_path = Path(out_path)
     with atomic_path(out_path) as tmp:
         write(tmp)
         report = check(tmp)
         report["model"] = str(out_path)
         atomic_write_json(parity_path(out_path), report, indent=2)
-        if not report["passed"]:
+        if require and not report["passed"]:
             raise ExportError(f"{out_path}: onnxruntime disagrees with torch: {report['failures'][:5]} "
                               f"(details in {parity_path(out_path)})")
     return report
@@ -306,35 +319,45 @@ def _check_detector(model: nn.Module, path: Path, sample_images: Sequence[Tensor
 
 
 def export_detector(
-    model: nn.Module, out_path: str | Path, sample_images: Sequence[Tensor], config_sha256: str, opset: int = OPSET,
+    model: nn.Module, out_path: str | Path, sample_images: Sequence[Tensor], config_sha256: str,
+    opset: int = OPSET, fixed_hw: tuple[int, int] | None = None, require_parity: bool = True,
 ) -> dict:
     """Export a torchvision Mask R-CNN to ``out_path`` (contract: module docstring); returns the parity report.
 
     ``sample_images`` are float32 ``(3, H, W)`` RGB tensors in [0, 1]; the first is traced, all are checked (give
     at least two sizes to exercise the dynamic height and width). A CPU model is left in eval mode; one on another
-    device is copied to the CPU first.
+    device is copied to the CPU first. ``fixed_hw``: a fixed-size export instead (input ``(3, H, W)`` only, both
+    multiples of 32; metadata ``input_hw``): the samples are fitted into it as the predictor fits a photo
+    (:func:`amateur_drawings.inference.detector.letterbox`). ``opset``: one of :data:`OPSETS`.
+    ``require_parity=False`` keeps a model that fails parity (the report says so; ``bench/bench_onnx.py`` only, for
+    the paper-size random detector whose proposals are decided by float rounding).
     """
-    if opset != OPSET:
-        raise ValueError(f"the contract is opset {OPSET}, got {opset}")
+    opset = _checked_opset(opset)
     if not sample_images:
         raise ValueError("export_detector needs at least one sample image for tracing and parity")
     model = _on_cpu_for_export(model)
     sample_images = [image.detach().cpu().float() for image in sample_images]
-    metadata = model_metadata("detector", model, config_sha256)
+    if fixed_hw is not None:
+        fixed_hw = check_fixed_hw(fixed_hw, "export --fixed-size")
+        sample_images = [torch.from_numpy(letterbox(image.numpy().transpose(1, 2, 0), fixed_hw)[0])
+                         for image in sample_images]
+    metadata = detector_metadata(config_sha256, float(model.roi_heads.score_thresh), fixed_hw)
     detections_axes = {0: "detections"}
+    size_axes = {} if fixed_hw else {2: "height", 3: "width"}
 
     def write(tmp: Path) -> None:
         with detector_rewrites():
             _torchscript_export(
-                _SingleImageDetector(model).eval(), (sample_images[0],), tmp,
+                _SingleImageDetector(model).eval(), (sample_images[0],), tmp, opset,
                 input_names=["image"], output_names=["boxes", "labels", "scores", "masks"],
-                dynamic_axes={"image": {1: "height", 2: "width"}, "boxes": detections_axes,
-                              "labels": detections_axes, "scores": detections_axes,
-                              "masks": {0: "detections", 2: "height", 3: "width"}},
+                dynamic_axes={**({} if fixed_hw else {"image": {1: "height", 2: "width"}}),
+                              "boxes": detections_axes, "labels": detections_axes, "scores": detections_axes,
+                              "masks": {0: "detections", **size_axes}},
             )
         _finish_onnx(tmp, metadata)
 
-    return _write_with_parity(Path(out_path), write, lambda tmp: _check_detector(model, tmp, sample_images, metadata))
+    return _write_with_parity(Path(out_path), write, lambda tmp: _check_detector(model, tmp, sample_images, metadata),
+                              require_parity)
 
 
 # --- Pose --------------------------------------------------------------------------------------------------------
@@ -368,19 +391,21 @@ def _heatmap_agreement(reference: np.ndarray, candidate: np.ndarray, stride: flo
             "keypoints_moved_fraction": float((distance > 0).mean())}
 
 
-def export_pose(model: nn.Module, out_path: str | Path, sample_images: Tensor, config_sha256: str) -> dict:
+def export_pose(model: nn.Module, out_path: str | Path, sample_images: Tensor, config_sha256: str,
+                opset: int = OPSET) -> dict:
     """Export a pose model to ``out_path`` (contract: module docstring); returns the parity report.
 
     ``sample_images`` is a float32 ``(B, 3, h, w)`` batch of ImageNet-normalised crops (``B >= 2`` checks that the
-    batch axis is dynamic: the trace uses one crop).
+    batch axis is dynamic: the trace uses one crop). ``opset``: one of :data:`OPSETS`.
     """
+    opset = _checked_opset(opset)
     model = _on_cpu_for_export(model)
     sample_images = sample_images.detach().cpu().float()
     height, width = sample_images.shape[-2:]
     metadata = model_metadata("pose", model, config_sha256, (int(width), int(height)))
 
     def write(tmp: Path) -> None:
-        _torchscript_export(with_phase_deconvolutions(model), (sample_images[:1],), tmp, input_names=["image"],
+        _torchscript_export(with_phase_deconvolutions(model), (sample_images[:1],), tmp, opset, input_names=["image"],
                             output_names=["heatmaps"], dynamic_axes={"image": {0: "batch"}, "heatmaps": {0: "batch"}})
         _finish_onnx(tmp, metadata)
 
@@ -413,9 +438,15 @@ def quantize_int8(onnx_path: str | Path, task: str, sample_inputs: Sequence[Tens
         if calibration_inputs is None:
             calibration_inputs = _calibration_inputs(task, sample_inputs)
         report["calibration"] = {"inputs": len(calibration_inputs), "data": "generator images, seed 1"}
+        float_model = OnnxBackend(onnx_path, task)
+        fixed_hw = float_model.metadata.get("input_hw") if task == "detector" else None
+        if fixed_hw is not None:  # a fixed-size detector: every input fitted into it, as the predictor does
+            calibration_inputs = [letterbox(np.asarray(x).transpose(1, 2, 0), fixed_hw)[0] for x in calibration_inputs]
+            sample_inputs = [torch.from_numpy(letterbox(image.numpy().transpose(1, 2, 0), fixed_hw)[0])
+                             for image in sample_inputs]
         with atomic_path(out) as tmp:
             quantize_static_int8(onnx_path, tmp, task, calibration_inputs, groups)
-            float_model, int8_model = OnnxBackend(onnx_path, task), OnnxBackend(tmp, task)
+            int8_model = OnnxBackend(tmp, task)
             if task == "pose":
                 crops = sample_inputs.numpy()
                 reference = float_model.run(crops)["heatmaps"]
@@ -500,8 +531,10 @@ def synthetic_pose_crops(count: int = 2, input_size_wh: tuple[int, int] = (192, 
 
 def export_checkpoint(checkpoint_path: str | Path, out_path: str | Path, *, quantize: bool = False,
                       num_samples: int = 2, seed: int = 0, int8_max_loss_points: float = INT8_MAX_LOSS_POINTS,
-                      int8_validation_images: int = 12) -> dict:
-    """Export a model checkpoint (``training.models`` format) to ONNX with parity on synthetic drawings.
+                      int8_validation_images: int = 12, fixed_hw: tuple[int, int] | None = None,
+                      opset: int = OPSET) -> dict:
+    """Export a model checkpoint (``training.models`` format) to ONNX with parity on synthetic drawings
+    (``fixed_hw``: a fixed-size detector, :func:`export_detector`; ``opset``: one of :data:`OPSETS`).
 
     Returns the parity report (also in ``MODEL.onnx.parity.json``), with an ``int8`` section when ``quantize``:
     the calibrated INT8 copy, judged on ``int8_validation_images`` synthetic validation photos (seed 2) and refused
@@ -512,10 +545,13 @@ def export_checkpoint(checkpoint_path: str | Path, out_path: str | Path, *, quan
     )
     if isinstance(config, DetectorConfig):
         samples: Any = synthetic_detector_images(num_samples, long_side_px=min(config.min_size, 512), seed=seed)
-        report = export_detector(model, out_path, samples, payload_sha)
+        report = export_detector(model, out_path, samples, payload_sha, opset, fixed_hw)
     else:
+        if fixed_hw is not None:
+            raise ExportError(f"{checkpoint_path}: a pose model's input is fixed already "
+                              f"({config.input_size_wh[0]}x{config.input_size_wh[1]}, width x height): no --fixed-size")
         samples = synthetic_pose_crops(num_samples, config.input_size_wh, seed=seed)
-        report = export_pose(model, out_path, samples, payload_sha)
+        report = export_pose(model, out_path, samples, payload_sha, opset)
     report["checkpoint"] = str(checkpoint_path)
     if quantize:
         long_side = max(config.max_size, 256) if isinstance(config, DetectorConfig) else 2 * max(config.input_size_wh)

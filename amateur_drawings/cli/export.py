@@ -1,4 +1,5 @@
-"""``amateur-drawings export CHECKPOINT --out MODEL.onnx [--quantize-int8]``: a checkpoint to a parity-checked ONNX;
+"""``amateur-drawings export CHECKPOINT --out MODEL.onnx [--quantize-int8] [--fixed-size HxW] [--opset N]``: a
+checkpoint to a parity-checked ONNX;
 ``amateur-drawings export --from-sweep SWEEP_DIR --out-dir DIR``: the best detector and pose model of a sweep."""
 
 from __future__ import annotations
@@ -37,6 +38,11 @@ def register(subparsers) -> None:
     parser.add_argument("--parity-samples", type=int, default=2, metavar="N",
                         help="synthetic images (detector) or crops (pose) for the parity check (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic parity inputs")
+    parser.add_argument("--fixed-size", metavar="HxW",
+                        help="detector: a fixed-size export (input H x W, multiples of 32; the photo's detection copy "
+                             "is fitted into it, padded with the ImageNet mean) instead of any height and width")
+    parser.add_argument("--opset", type=int, default=17,
+                        help="ONNX opset (default 17, the contract's; 12-21 export with parity, docs/models.md)")
     parser.set_defaults(handler=run)
 
 
@@ -69,13 +75,25 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace, checkpoint: str, out: str, extra: dict) -> None:
-    from training.export import export_checkpoint
+    from training.export import OPSETS, export_checkpoint
 
     from amateur_drawings.errors import AmateurDrawingsError
 
+    fixed_hw = None
+    if args.fixed_size:
+        from amateur_drawings.inference.detector import check_fixed_hw
+
+        height, _, width = args.fixed_size.lower().partition("x")
+        if not (height.strip().isdigit() and width.strip().isdigit()):
+            raise AmateurDrawingsError(f"export --fixed-size: expected HxW (e.g. 800x1312), got {args.fixed_size!r}")
+        fixed_hw = check_fixed_hw((height, width), "export --fixed-size")
+    if args.opset not in OPSETS:
+        raise AmateurDrawingsError(f"export --opset {args.opset}: the export is checked at opsets {OPSETS[0]}-"
+                                   f"{OPSETS[-1]}")
     report = export_checkpoint(checkpoint, out, quantize=args.quantize_int8, num_samples=args.parity_samples,
                                seed=args.seed, int8_max_loss_points=args.int8_max_loss,
-                               int8_validation_images=args.int8_validation_images)
+                               int8_validation_images=args.int8_validation_images, fixed_hw=fixed_hw,
+                               opset=args.opset)
     summary = {"model": out, "task": report["task"], **extra, "parity": "passed" if report["passed"] else "failed",
                "parity_report": f"{out}.parity.json"}
     if "int8" in report:

@@ -7,6 +7,11 @@ side is at most ``detection_long_side_px``; boxes are scaled back by the photo's
 box in the copy maps back exactly, and a mask is resampled into the photo only inside its box
 (:meth:`Detections.mask`). Segmentation and pose crop the full-resolution photo. Memory stays bounded: the network
 never sees more than the copy, and no full-size probability map of every detection is ever made.
+
+A fixed-size export (metadata ``input_hw``, ``amateur-drawings export --fixed-size HxW``) takes one input size: the
+copy is fitted into it by :func:`letterbox` (scaled to fit, top left, the rest padded with the ImageNet mean, which
+the graph's normalisation turns into torchvision's zero padding); masks are cut back to the fitted copy and boxes
+scaled back from it.
 """
 
 from __future__ import annotations
@@ -21,12 +26,16 @@ import numpy as np
 from amateur_drawings.coco.schema import CATEGORY_NAME
 from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.inference.sessions import ModelError, OnnxBackend, check_task
+from amateur_drawings.datasets.heatmaps import IMAGENET_MEAN_RGB
 from amateur_drawings.inference.metadata import DETECTOR_INPUT_FORMAT
 
 #: The reference implementation's long side for detection (AnimatedDrawings resizes photos to 1,000 px).
 DEFAULT_DETECTION_LONG_SIDE_PX = 1000
 #: Below this many pixels a side, a photo holds no drawing the models can read.
 MIN_PHOTO_SIDE_PX = 32
+#: A fixed-size export's height and width are multiples of this (what torchvision pads its resized image to) and at
+#: most FIXED_SIZE_MAX_PX (the paper's 1,333-px long side fits).
+FIXED_SIZE_MULTIPLE, FIXED_SIZE_MAX_PX = 32, 2048
 
 
 class Backend(Protocol):
@@ -121,6 +130,38 @@ def resized_for_detection(image: np.ndarray, long_side_px: int | None) -> tuple[
     return copy, (width / size_wh[0], height / size_wh[1])
 
 
+def check_fixed_hw(input_hw, source: str = "fixed input size") -> tuple[int, int]:
+    """``(H, W)`` as ints when both are multiples of :data:`FIXED_SIZE_MULTIPLE` from that to
+    :data:`FIXED_SIZE_MAX_PX`; else a one-line :class:`ConfigError` naming ``source``."""
+    try:
+        height, width = (int(v) for v in input_hw)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{source}: expected [height, width], got {str(input_hw)[:80]!r}") from None
+    for side in (height, width):
+        if side % FIXED_SIZE_MULTIPLE or not FIXED_SIZE_MULTIPLE <= side <= FIXED_SIZE_MAX_PX:
+            raise ConfigError(f"{source}: {height}x{width}: each side a multiple of {FIXED_SIZE_MULTIPLE} from "
+                              f"{FIXED_SIZE_MULTIPLE} to {FIXED_SIZE_MAX_PX}")
+    return height, width
+
+
+def letterbox(image_hwc: np.ndarray, input_hw: tuple[int, int]) -> tuple[np.ndarray, tuple[int, int]]:
+    """``image_hwc`` (RGB, uint8 or float in [0, 1]) fitted into a fixed ``(H, W)`` input: float32 ``(3, H, W)`` in
+    [0, 1], the image scaled by ``min(H / h, W / w)`` (area averaging down, bilinear up) at the top left and the rest
+    the ImageNet mean; and the fitted image's ``(h, w)``."""
+    height, width = input_hw
+    h, w = image_hwc.shape[:2]
+    factor = min(height / h, width / w)
+    fitted_wh = (min(width, max(1, round(w * factor))), min(height, max(1, round(h * factor))))
+    pixels = np.asarray(image_hwc)
+    if (fitted_wh[0], fitted_wh[1]) != (w, h):
+        pixels = cv2.resize(pixels, fitted_wh, interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR)
+    pixels = pixels.astype(np.float32) / np.float32(255.0) if pixels.dtype == np.uint8 else pixels.astype(np.float32)
+    canvas = np.empty((3, height, width), np.float32)
+    canvas[:] = np.asarray(IMAGENET_MEAN_RGB, np.float32)[:, None, None]
+    canvas[:, :fitted_wh[1], :fitted_wh[0]] = pixels.transpose(2, 0, 1)
+    return canvas, (fitted_wh[1], fitted_wh[0])
+
+
 def _unit(metadata: dict, key: str, source: str) -> float:
     try:
         value = float(metadata[key])
@@ -156,22 +197,33 @@ class DetectorPredictor:
         if CATEGORY_NAME not in names:
             raise ModelError(f"{self.source}: class_names {names} lack {CATEGORY_NAME!r}")
         self.figure_label = names.index(CATEGORY_NAME)
+        fixed = metadata.get("input_hw")
+        self.input_hw = None if fixed is None else check_fixed_hw(fixed, f"{self.source}: detector metadata input_hw")
 
     @classmethod
     def from_onnx(cls, path, threads: int | None = None, providers=None,
                   detection_long_side_px: int | None = DEFAULT_DETECTION_LONG_SIDE_PX) -> "DetectorPredictor":
         return cls(OnnxBackend(path, "detector", threads, providers), detection_long_side_px)
 
-    def preprocess(self, image_rgb: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
-        """float32 ``(3, h, w)`` RGB in [0, 1] of the detection copy, and ``(sx, sy)``."""
+    def preprocess(self, image_rgb: np.ndarray) -> tuple[np.ndarray, tuple[float, float], tuple[int, int]]:
+        """float32 ``(3, h, w)`` RGB in [0, 1] of the detection copy (of a fixed-size model: the copy fitted into its
+        input, :func:`letterbox`), ``(sx, sy)`` photo pixels per pixel of the copy the model sees, and that copy's
+        ``(h, w)``."""
         image_rgb = np.asarray(image_rgb)
         if image_rgb.ndim != 3 or image_rgb.shape[2] != 3 or min(image_rgb.shape[:2]) < 1:
             raise ModelError(f"{self.source}: the detector takes an (H, W, 3) RGB image, got {image_rgb.shape}")
         copy, scale = resized_for_detection(image_rgb, self.detection_long_side_px)
-        return np.ascontiguousarray(copy.transpose(2, 0, 1), dtype=np.float32) / np.float32(255.0), scale
+        if self.input_hw is None:
+            tensor = np.ascontiguousarray(copy.transpose(2, 0, 1), dtype=np.float32) / np.float32(255.0)
+            return tensor, scale, tuple(copy.shape[:2])
+        tensor, fitted_hw = letterbox(copy, self.input_hw)
+        photo_h, photo_w = image_rgb.shape[:2]
+        return tensor, (photo_w / fitted_hw[1], photo_h / fitted_hw[0]), fitted_hw
 
     def postprocess(self, outputs: dict[str, np.ndarray], copy_hw: tuple[int, int], photo_hw: tuple[int, int],
-                    scale_xy: tuple[float, float]) -> Detections:
+                    scale_xy: tuple[float, float], input_hw: tuple[int, int] | None = None) -> Detections:
+        """``outputs`` of the model on a copy of ``copy_hw`` (inside an input of ``input_hw``, top left, for a
+        fixed-size model) to detections in the photo."""
         for name in ("boxes", "labels", "scores", "masks"):
             if name not in outputs:
                 raise ModelError(f"{self.source}: detector has no output {name!r}")
@@ -179,16 +231,21 @@ class DetectorPredictor:
         boxes = np.asarray(outputs["boxes"], dtype=np.float64).reshape(-1, 4)
         labels = np.asarray(outputs["labels"]).reshape(-1)
         masks = np.asarray(outputs["masks"], dtype=np.float32)
-        if masks.size != len(scores) * copy_hw[0] * copy_hw[1] or not len(boxes) == len(scores) == len(labels):
+        model_hw = copy_hw if input_hw is None else input_hw
+        if masks.size != len(scores) * model_hw[0] * model_hw[1] or not len(boxes) == len(scores) == len(labels):
             raise ModelError(f"{self.source}: detector outputs disagree: {len(scores)} scores, boxes "
-                             f"{boxes.shape}, masks {masks.shape} for a {copy_hw[1]}x{copy_hw[0]} input")
+                             f"{boxes.shape}, masks {masks.shape} for a {model_hw[1]}x{model_hw[0]} input")
+        masks = masks.reshape(len(scores), *model_hw)
+        if input_hw is not None:  # the padding holds no photo
+            masks = masks[:, :copy_hw[0], :copy_hw[1]]
+            boxes = np.clip(boxes, 0.0, np.array([copy_hw[1], copy_hw[0], copy_hw[1], copy_hw[0]], np.float64))
         keep = (labels == self.figure_label) & (scores >= self.score_threshold)
         sx, sy = scale_xy
         return Detections(boxes_xyxy=boxes[keep] * np.array([sx, sy, sx, sy]), scores=scores[keep],
-                          mask_probabilities=masks.reshape(len(scores), *copy_hw)[keep],
+                          mask_probabilities=np.ascontiguousarray(masks[keep]),
                           mask_threshold=self.mask_threshold, photo_hw=tuple(photo_hw), scale_xy=(sx, sy))
 
     def __call__(self, image_rgb: np.ndarray) -> Detections:
-        tensor, scale = self.preprocess(image_rgb)
+        tensor, scale, copy_hw = self.preprocess(image_rgb)
         outputs = self.backend.run(tensor)
-        return self.postprocess(outputs, tensor.shape[1:], np.asarray(image_rgb).shape[:2], scale)
+        return self.postprocess(outputs, copy_hw, np.asarray(image_rgb).shape[:2], scale, self.input_hw)

@@ -21,6 +21,9 @@ toolkit's training code. All values are strings; those in :data:`JSON_KEYS` are 
 ``aspect_ratio_wh``        ``0.75``: ... after its short side is grown to this width / height (pose: the input's)
 ``score_threshold``        detector: the box score below which detections were dropped inside the graph
 ``mask_threshold``         detector: ``0.5``; a mask pixel belongs to the figure when its probability exceeds it
+``input_hw``               detector, optional: ``[H, W]`` of a fixed-size export (multiples of 32); absent, the
+                           input takes any height and width. :func:`amateur_drawings.inference.detector.letterbox`
+                           fits the image into it (top left) and pads with ``normalization_mean``
 ``config_sha256``          the hash of the training run's resolved config
 ``toolkit_version``        ``amateur_drawings.__version__`` of the exporting toolkit
 =========================  =========================================================================================
@@ -53,7 +56,7 @@ MASK_THRESHOLD = 0.5
 JSON_KEYS = frozenset({
     "class_names", "keypoint_names", "skeleton", "flip_index", "normalization_mean", "normalization_std",
     "input_size_wh", "heatmap_stride", "flip_test", "bbox_padding", "aspect_ratio_wh", "score_threshold",
-    "mask_threshold",
+    "mask_threshold", "input_hw",
 })
 COMMON_KEYS = (
     TASK_KEY, "metadata_version", "class_names", "keypoint_names", "skeleton", "flip_index", "input_format",
@@ -78,10 +81,13 @@ def _common(task: str, input_format: str, config_sha256: str) -> dict[str, Any]:
     }
 
 
-def detector_metadata(config_sha256: str, score_threshold: float) -> dict[str, str]:
-    """The string metadata of an exported detector."""
+def detector_metadata(config_sha256: str, score_threshold: float,
+                      input_hw: tuple[int, int] | None = None) -> dict[str, str]:
+    """The string metadata of an exported detector (``input_hw``: a fixed-size export's input)."""
     values = {**_common("detector", DETECTOR_INPUT_FORMAT, config_sha256),
               "score_threshold": float(score_threshold), "mask_threshold": MASK_THRESHOLD}
+    if input_hw is not None:
+        values["input_hw"] = [int(v) for v in input_hw]
     return encode_metadata(values)
 
 

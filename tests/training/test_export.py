@@ -116,6 +116,68 @@ def test_detector_export_contract_and_parity(tmp_path):
     assert metadata["input_format"] == "RGB float32 CHW in [0,1]"
 
 
+def test_fixed_size_detector_export_and_its_predictor(tmp_path):
+    """``export_detector(fixed_hw=...)``: a static (3, H, W) input, metadata input_hw, parity on the samples fitted
+    into it; the predictor fits any photo into it and maps boxes and masks back to the photo."""
+    import cv2
+
+    from amateur_drawings.errors import ConfigError
+    from amateur_drawings.inference import DetectorPredictor, OnnxBackend
+    from amateur_drawings.inference.detector import check_fixed_hw, letterbox
+
+    config = DetectorConfig(backbone="resnet18", freeze_trunk=False, min_size=128, max_size=160,
+                            box_score_threshold=0.0, box_detections_per_img=10)
+    torch.manual_seed(0)
+    model = build_detector(config)
+    images = synthetic_detector_images(2, long_side_px=128)
+    fixed, dynamic = tmp_path / "fixed.onnx", tmp_path / "dynamic.onnx"
+    report = export_detector(model, fixed, images, config_sha256="feed", fixed_hw=(128, 160))
+    assert report["passed"] and report["total_detections"] == 20
+    assert all(image["image_hw"] == [128, 160] for image in report["images"])  # the samples, fitted
+    export_detector(model, dynamic, images, config_sha256="feed")
+    session = _session(fixed)
+    assert session.get_inputs()[0].shape == [3, 128, 160] and session.get_outputs()[3].shape[1:] == [1, 128, 160]
+    assert read_metadata(fixed)["input_hw"] == [128, 160] and "input_hw" not in read_metadata(dynamic)
+
+    photo = (images[0].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+    exact = cv2.resize(photo, (160, 128), interpolation=cv2.INTER_AREA)  # fills the input: no padding
+    predictors = [DetectorPredictor(OnnxBackend(path, "detector"), detection_long_side_px=None)
+                  for path in (fixed, dynamic)]
+    on_fixed, on_dynamic = (predictor(exact) for predictor in predictors)
+    assert len(on_fixed) == len(on_dynamic) == 10
+    np.testing.assert_allclose(on_fixed.boxes_xyxy, on_dynamic.boxes_xyxy, atol=0.05)
+    np.testing.assert_allclose(on_fixed.mask_probabilities, on_dynamic.mask_probabilities, atol=1e-3)
+    # Another aspect (100 x 70): fitted at 128 / 100 = 1.28 into 128 x 90 of the input, the rest padding.
+    narrow = cv2.resize(photo, (70, 100), interpolation=cv2.INTER_AREA)
+    canvas, fitted_hw = letterbox(narrow, (128, 160))
+    assert fitted_hw == (128, 90) and canvas.shape == (3, 128, 160)
+    np.testing.assert_allclose(canvas[:, :, 90:], np.broadcast_to(np.array([0.485, 0.456, 0.406], np.float32)[
+        :, None, None], (3, 128, 70)))
+    detections = predictors[0](narrow)
+    assert detections.mask_probabilities.shape[1:] == (128, 90) and detections.photo_hw == (100, 70)
+    assert np.all(detections.boxes_xyxy >= 0) and np.all(detections.boxes_xyxy[:, [0, 2]] <= 70 + 1e-6)
+    assert np.all(detections.boxes_xyxy[:, [1, 3]] <= 100 + 1e-6)
+    assert detections.mask(0).shape == (100, 70)
+    with pytest.raises(ConfigError, match=r"^export --fixed-size: 100x160: each side a multiple of 32"):
+        check_fixed_hw((100, 160), "export --fixed-size")
+    with pytest.raises(ConfigError, match="multiple of 32 from 32 to 2048"):
+        export_detector(model, tmp_path / "big.onnx", images, config_sha256="feed", fixed_hw=(4096, 160))
+
+
+def test_opsets_other_than_the_contract_s_export_with_parity(tmp_path, pose_crops, capsys):
+    model = build_pose_model(POSE)
+    report = export_pose(model, tmp_path / "pose13.onnx", pose_crops, config_sha256="x", opset=13)
+    assert report["passed"] and onnx.load(str(tmp_path / "pose13.onnx")).opset_import[0].version == 13
+    with pytest.raises(ValueError, match="opset 8: the export is checked at opsets"):
+        export_pose(model, tmp_path / "pose8.onnx", pose_crops, config_sha256="x", opset=8)
+    checkpoint = save_model_checkpoint(tmp_path / "pose.pt", model, "pose", POSE, "beef")
+    assert main(["export", str(checkpoint), "--out", str(tmp_path / "p.onnx"), "--opset", "30"]) == 1
+    assert "export --opset 30: the export is checked at opsets" in capsys.readouterr().err
+    assert main(["export", str(checkpoint), "--out", str(tmp_path / "p.onnx"), "--fixed-size", "128x96"]) == 1
+    assert "a pose model's input is fixed already" in capsys.readouterr().err
+    assert not (tmp_path / "p.onnx").exists()
+
+
 def _detections(masks: np.ndarray, shift_px: int = 0) -> dict:
     masks = np.roll(masks, shift_px, axis=-1)
     count = len(masks)

@@ -58,17 +58,15 @@ def _trunk_statistics_weights(images_dir: Path, out: Path) -> str:
     from PIL import Image
 
     from training.models import DetectorConfig, build_detector
+    from training.models.trunks import measure_batch_norm_statistics
     from training.weights import file_sha256
 
     torch.manual_seed(0)
     model = build_detector(DetectorConfig(backbone="resnet50", freeze_trunk=False, min_size=800, max_size=1333))
-    for module in model.backbone.body.modules():
-        if isinstance(module, torch.nn.BatchNorm2d):
-            module.momentum = None  # a cumulative average over the calls below
     photo = np.array(Image.open(sorted(images_dir.iterdir())[0]).convert("RGB"))
-    model.backbone.body.train()
     with torch.no_grad():  # one photo at the model's input size
-        model.backbone.body(model.transform([torch.from_numpy(photo).permute(2, 0, 1).float() / 255])[0].tensors)
+        resized = model.transform([torch.from_numpy(photo).permute(2, 0, 1).float() / 255])[0].tensors
+    measure_batch_norm_statistics(model.backbone.body, [resized])
     torch.save(model.state_dict(), out)
     del model
     gc.collect()

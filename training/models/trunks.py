@@ -50,3 +50,27 @@ def resnet_trunk(name: str, width: int = DEFAULT_WIDTH, norm_layer: Callable[...
             nn.init.constant_(module.weight, 1)
             nn.init.constant_(module.bias, 0)
     return model
+
+
+def measure_batch_norm_statistics(trunk: nn.Module, inputs) -> nn.Module:
+    """Set the running mean and variance of every ``BatchNorm2d`` in ``trunk`` to their average over ``trunk``
+    called on each of ``inputs`` (train mode, no gradients); returns ``trunk`` in eval mode.
+
+    A random trunk's statistics are the identity (mean 0, variance 1), so a deep one's activations grow stage by stage
+    in eval mode: the paper's ResNet-50 detector from random weights gives scores all within 1e-5 of each other, and
+    float rounding alone then picks its detections. Measured on real inputs, they stay normalised (what a random
+    model stands in for in tests and benches)."""
+    import torch
+
+    norms = [module for module in trunk.modules() if isinstance(module, nn.BatchNorm2d)]
+    momenta = [module.momentum for module in norms]
+    for module in norms:
+        module.reset_running_stats()
+        module.momentum = None  # a cumulative average over the calls below
+    trunk.train()
+    with torch.no_grad():
+        for batch in inputs:
+            trunk(batch)
+    for module, momentum in zip(norms, momenta):
+        module.momentum = momentum
+    return trunk.eval()
