@@ -445,12 +445,14 @@ def projection(runs: list[dict], curve: list[dict], target: int = PAPER_UPLOADS,
         # memory: a straight line through the peaks (what is bounded is the intercept; the slope is what still grows
         # with N, in bytes an upload); none from a single size
         slope, intercept = np.polyfit(sizes, peaks, 1) if len(sizes) > 1 else (np.nan, np.nan)
-        private_slope = np.polyfit(sizes, private, 1)[0] if len(sizes) > 1 and all(private) else np.nan
+        private_slope, private_intercept = np.polyfit(sizes, private, 1) if len(sizes) > 1 and all(private) \
+            else (np.nan, np.nan)
         rows.append({"stage": name, "exponent": round(b, 3), "cpu_hours": cpu / 3600,
                      "hours_2_cores": cpu / (2 if spread else 1) / 3600,
                      "hours_64_cores": cpu / (cores if spread else 1) / 3600,
                      "peak_gb_projected": (intercept + slope * target) / 1024, "peak_mb_intercept": intercept,
-                     "bytes_per_upload": slope * 2 ** 20, "private_bytes_per_upload": private_slope * 2 ** 20})
+                     "bytes_per_upload": slope * 2 ** 20, "private_bytes_per_upload": private_slope * 2 ** 20,
+                     "private_gb_projected": (private_intercept + private_slope * target) / 1024})
     return rows
 
 
@@ -463,14 +465,18 @@ def plot(runs: list[dict], curve: list[dict], path: Path) -> None:
     width, height, left, top, right, bottom = 900, 560, 70, 40, 250, 50
     image = np.full((height, width, 3), 255, np.uint8)
     sizes = [r["size"] for r in runs] + [c["size"] for c in curve]
-    values = [s["cpu_s"] for r in runs for s in r["stages"]] + \
+    values = [s["cpu_s"] for r in runs for s in r["stages"]] + [sum(s["cpu_s"] for s in r["stages"]) for r in runs] + \
         [c["exact"]["cpu_s"] for c in curve] + [i["cpu_s"] for c in curve for i in c["approximate"]]
     to_px = draw_log_size_axes(image, (left, top, width - right, height - bottom), sizes, max(values),
                                y_log_min=max(min(values), 1e-2))
     colours = [tuple(int(c) for c in cv2.applyColorMap(np.uint8([[i * 255 // max(1, len(STAGES) + 1)]]),
                                                        cv2.COLORMAP_TURBO)[0, 0][::-1]) for i in range(len(STAGES) + 2)]
-    series = [(name, [(r["size"], _stage(r, name)["cpu_s"]) for r in runs if _stage(r, name) is not None])
-              for name in STAGES]
+    # Training is left out: embed.steps steps whatever N is (and the sizes may have been run with other steps).
+    per_image = [name for name in STAGES if name != "embedding training"]
+    series = [("total but training", [(r["size"], sum(s["cpu_s"] for s in r["stages"] if s["stage"] in per_image))
+                                      for r in runs])]
+    series += [(name, [(r["size"], _stage(r, name)["cpu_s"]) for r in runs if _stage(r, name) is not None])
+               for name in per_image]
     series.append(("search, exact (stored)", [(c["size"], c["exact"]["cpu_s"]) for c in curve]))
     series.append(("search, ANN >= 0.99", [(c["size"], min((i["cpu_s"] for i in c["approximate"]
                                                              if i["recall_of_exact"] >= 0.99), default=np.nan))
@@ -619,9 +625,10 @@ def main() -> None:
           "search over the IVF curve; hours = CPU time / cores for the per-shard and threaded stages, not the pages):")
     for row in projected:
         print(f"  {row['stage']}: CPU ~ N^{row['exponent']}, {row['cpu_hours']:.1f} CPU h: {row['hours_2_cores']:.1f} h "
-              f"on 2 cores, {row['hours_64_cores']:.2f} h on 64; peak memory {row['peak_gb_projected']:.2f} GB "
-              f"({row['peak_mb_intercept']:.0f} MB + {row['bytes_per_upload']:.0f} bytes an upload; private memory "
-              f"{row['private_bytes_per_upload']:.0f} bytes an upload)")
+              f"on 2 cores, {row['hours_64_cores']:.2f} h on 64; peak private memory {row['private_gb_projected']:.1f} GB "
+              f"({row['private_bytes_per_upload']:.0f} bytes an upload; resident {row['peak_gb_projected']:.1f} GB, "
+              f"{row['bytes_per_upload']:.0f} bytes an upload), were it to grow on as from the first size to the "
+              f"last (no cap that starts later counted)")
     print(f"  total: {sum(r['hours_2_cores'] for r in projected):.1f} h on 2 cores, "
           f"{sum(r['hours_64_cores'] for r in projected):.1f} h on 64")
     print(f"wrote {out / 'results.json'} and {out / 'scale.png'}; load average {os.getloadavg()[0]:.1f} at the end")
