@@ -335,10 +335,11 @@ def _search(data: dict, plan: dict, query_rows: np.ndarray, timed_rows: np.ndarr
                 return data[base][rows]
             return np.concatenate([data[base][rows][:, None], data[variants][rows]], axis=1).reshape(-1, 8)
 
+        rerank = plan.get("rerank", 0) if plan.get("pca_dims") and not binary else 0
         cpu = time.process_time()
-        duplicates.search_index(index, queries(timed_rows), 3, binary)
+        duplicates.search_index(index, queries(timed_rows), 3, binary, base=data[base], rerank=rerank)
         timed += time.process_time() - cpu
-        _, ids = duplicates.search_index(index, queries(query_rows), 3, binary)
+        _, ids = duplicates.search_index(index, queries(query_rows), 3, binary, base=data[base], rerank=rerank)
         per_row = ids.size // max(1, len(query_rows))
         owner = np.repeat(query_rows, per_row)
         found.append(np.stack([owner, ids.reshape(-1)], 1)[ids.reshape(-1) >= 0])
@@ -389,6 +390,8 @@ def search_curve(stored: dict, sizes: list[int], plans: list[dict], seed: int, e
 def describe(plan: dict) -> str:
     """A plan in a few words: ``ivf 1265 lists, 64 probes, PCA 128`` or ``hnsw m 32, ef 128, no PCA``."""
     pca = f"PCA {plan['pca_dims']}" if plan.get("pca_dims") else "no PCA"
+    if plan.get("pca_dims") and plan.get("rerank"):
+        pca += f", re-ranked from {plan['rerank']}x"
     if plan["method"] == "ivf":
         return f"ivf {plan['lists']} lists, {plan['probes']} probes, {pca}"
     if plan["method"] == "hnsw":

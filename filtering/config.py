@@ -200,6 +200,12 @@ class CandidateSearchConfig(StrictModel):
     #: of the exact search's true pairs at 10,000 rows (256 lists: 32 probes 0.989, 64 probes 0.994, at 36 and 38 CPU s;
     #: docs/results/curation.md, "At scale"). Not measured at 100,000 rows.
     probes: int = Field(default=64, ge=1)
+    #: An embedding query takes ``rerank`` times its neighbours from the index (searched in 128 PCA dimensions) and keeps
+    #: the nearest of them by the full vectors; 0: the index's order. At 30,000 rows (7,498 of a 10,000-upload run's
+    #: rows and distractors, 64 probes) IVF found 0.975 of the exact search's true pairs without it (0.977 at 256
+    #: probes: the PCA, not the probes, lost them), 0.994 re-ranked from 4 times, 0.996 from 8 times (35, 35 and
+    #: 38 CPU s; exact 114).
+    rerank: int = Field(default=8, ge=0)
     seed: int = 0
 
 

@@ -314,7 +314,7 @@ PAIR_FEATURES = ("same_file", "phash", "ink_phash", "matches", "embedding", "who
 def candidate_search_plan(num_rows: int, method: str, from_rows: int,
                           lists: int | None = None, probes: int = 64, seed: int = 0, pca_dims: int = 128,
                           train_per_list: int = 64, iterations: int = 10, auto: str = "ivf", m: int = 32,
-                          ef_search: int = 128, ef_construction: int = 64) -> dict:
+                          ef_search: int = 128, ef_construction: int = 64, rerank: int = 8) -> dict:
     """The index parameters :func:`candidate_pairs` uses for ``num_rows`` rows (recorded in the run), by
     :class:`filtering.config.CandidateSearchConfig`: ``{"method": "exact"}`` (``method`` exact, or auto below
     ``from_rows``); ``ivf`` with its ``lists`` (default ``4 * sqrt(N)``, at most ``N / 39``), ``probes``, ``seed``,
@@ -322,7 +322,9 @@ def candidate_search_plan(num_rows: int, method: str, from_rows: int,
     quantizer's training (``train_per_list`` points a list, ``iterations`` of k-means): see :func:`ivf_index`; or
     ``hnsw`` (faiss's HNSW graph, ``m`` links a node, ``ef_search`` / ``ef_construction`` candidates a search / an
     insertion, the embeddings in the same PCA): see :func:`hnsw_index`. ``method`` auto past ``from_rows`` is
-    ``auto``."""
+    ``auto``. ``rerank`` (with a PCA): an embedding query takes ``rerank`` times as many nearest by the index and keeps
+    the nearest of them by the full vectors (:func:`search_index`): the PCA alone found 0.71 and 0.78 of the exact
+    search's true pairs by box-crop and whole-image embedding at 30,000 rows, whatever the probes."""
     if method == "exact" or (method == "auto" and num_rows < from_rows):
         return {"method": "exact", "rows": int(num_rows), "ivf_from_rows": int(from_rows)}
     if method == "auto":
@@ -330,7 +332,7 @@ def candidate_search_plan(num_rows: int, method: str, from_rows: int,
     if method == "hnsw":
         return {"method": "hnsw", "rows": int(num_rows), "ivf_from_rows": int(from_rows), "m": int(m),
                 "ef_search": int(ef_search), "ef_construction": int(ef_construction), "pca_dims": int(pca_dims),
-                "seed": int(seed), "pca_train_points": PCA_TRAIN_POINTS}
+                "seed": int(seed), "pca_train_points": PCA_TRAIN_POINTS, "rerank": int(rerank)}
     if method != "ivf":
         raise ValueError(f"unknown candidate search {method!r}")
     # 4 sqrt(N) lists, at least 39 points each (fewer and faiss's k-means warns)
@@ -338,7 +340,7 @@ def candidate_search_plan(num_rows: int, method: str, from_rows: int,
     return {"method": "ivf", "rows": int(num_rows), "ivf_from_rows": int(from_rows), "lists": int(lists),
             "probes": int(min(probes, lists)), "seed": int(seed), "pca_dims": int(pca_dims),
             "train_per_list": int(train_per_list), "train_points_max": int(train_per_list * lists),
-            "kmeans_iterations": int(iterations)}
+            "kmeans_iterations": int(iterations), "rerank": int(rerank)}
 
 
 #: The rows a PCA in front of an HNSW graph is trained on (drawn with the plan's seed).
@@ -395,16 +397,38 @@ def _cast(array: np.ndarray, binary: bool) -> np.ndarray:
     return np.ascontiguousarray(array) if binary else np.ascontiguousarray(array, dtype=np.float32)
 
 
-def search_index(index, queries: np.ndarray, k: int, binary: bool,
-                 batch_size: int = 16384) -> tuple[np.ndarray, np.ndarray]:
+def search_index(index, queries: np.ndarray, k: int, binary: bool, batch_size: int = 16384,
+                 base: np.ndarray | None = None, rerank: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """``(Q, k)`` distances and int64 ids of each query's ``k`` nearest in ``index`` (-1 where fewer), the queries
-    read ``batch_size`` at a time."""
-    found = [index.search(_cast(queries[start:start + batch_size], binary), k)
-             for start in range(0, len(queries), batch_size)]
+    read ``batch_size`` at a time. With ``base`` (the vectors the index was built on, full size; may be memory-mapped
+    or a :class:`RowsView`) and ``rerank`` > 1: each query's ``rerank * k`` nearest by the index (which may search a
+    PCA of them) are re-ranked by their squared L2 distance to ``base``'s rows, and the ``k`` nearest kept, 1,024
+    queries at a time (their candidates' rows read then: 8 KB a 2048-d row)."""
+    if base is not None and rerank > 1 and not binary:
+        found = [_reranked(index, base, _cast(queries[start:start + 1024], False), k, rerank)
+                 for start in range(0, len(queries), 1024)]
+    else:
+        found = [index.search(_cast(queries[start:start + batch_size], binary), k)
+                 for start in range(0, len(queries), batch_size)]
     if not found:
         return np.zeros((0, k), np.float32), np.zeros((0, k), np.int64)
     return (np.concatenate([d for d, _ in found]).astype(np.float32),
             np.concatenate([i for _, i in found]).astype(np.int64))
+
+
+def _reranked(index, base: np.ndarray, queries: np.ndarray, k: int, rerank: int) -> tuple[np.ndarray, np.ndarray]:
+    _, ids = index.search(queries, k * rerank)
+    wanted = np.unique(ids[ids >= 0])
+    vectors = np.asarray(base[wanted], np.float32) if len(wanted) else np.zeros((0, queries.shape[1]), np.float32)
+    where = np.searchsorted(wanted, np.maximum(ids, 0))
+    distances = np.empty(ids.shape, np.float32)
+    for column in range(ids.shape[1]):
+        distances[:, column] = ((vectors[where[:, column]] - queries) ** 2).sum(axis=1) if len(wanted) else np.inf
+    distances[ids < 0] = np.inf
+    order = np.lexsort((ids, distances), axis=1)[:, :k]  # nearest first, the lower id on a tie
+    ids, distances = np.take_along_axis(ids, order, 1), np.take_along_axis(distances, order, 1)
+    ids[~np.isfinite(distances)] = -1
+    return distances, ids
 
 
 def nearest(base: np.ndarray, queries: np.ndarray, k: int, plan: dict, binary: bool,
@@ -412,7 +436,8 @@ def nearest(base: np.ndarray, queries: np.ndarray, k: int, plan: dict, binary: b
     """``(Q, k)`` distances (Hamming, or squared L2 as faiss gives them) and int64 positions in ``base`` of each
     query's ``k`` nearest (-1 where fewer), by Hamming distance (``binary``: uint8 codes) or L2; flat or IVF by
     ``plan``. Base and queries are read ``batch_size`` rows at a time (they may be memory-mapped)."""
-    return search_index(build_index(base, plan, binary, batch_size), queries, k, binary, batch_size)
+    return search_index(build_index(base, plan, binary, batch_size), queries, k, binary, batch_size, base,
+                        plan.get("rerank", 0) if plan.get("pca_dims") else 0)
 
 
 class RowsView:
@@ -491,7 +516,8 @@ def candidate_pairs(signals: dict[str, np.ndarray], sha256: list[str | None], ro
             ids = embedding_ids[number][:, :k]
         else:
             points = rows_of(space, rows)
-            _, ids = search_index(build_index(points, plan, binary=False), points, k, binary=False)
+            _, ids = search_index(build_index(points, plan, binary=False), points, k, binary=False, base=points,
+                                  rerank=plan.get("rerank", 0) if plan.get("pca_dims") else 0)
         found = ids >= 0
         keep(np.broadcast_to(rows[:, None], ids.shape)[found], rows[ids[found]])
     keys = np.unique(np.concatenate([merged, *pending]))

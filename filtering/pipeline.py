@@ -118,7 +118,7 @@ def dedup_candidates(config: FilterRunConfig, embeddings: np.ndarray, manifest: 
     whole = whole_image_embeddings(config, embeddings, manifest)
     search = config.dedup.candidate_search
     plan = duplicates.candidate_search_plan(len(rows), search.method, search.ivf_from_rows, search.lists,
-                                            search.probes, search.seed)
+                                            search.probes, search.seed, rerank=search.rerank)
     spaces = {"embedding": embeddings, "whole_embedding": whole}
     k = min(config.dedup.candidate_neighbours + 1, len(rows))
     searched = {name: embedding_search(space, rows, k, plan) if space is not None and len(rows) > 2 else None

@@ -121,3 +121,29 @@ def test_ivf_candidate_search_finds_the_exact_search_pairs_and_says_how():
     assert planted <= found["exact"]
     assert len(planted & found["ivf"]) >= 0.99 * len(planted)
     assert len(planted & found["hnsw"]) >= 0.99 * len(planted)
+
+
+def test_a_pca_index_re_ranked_by_the_full_vectors_finds_the_exact_neighbours():
+    """Each query's candidates from an index searched in a PCA are re-ranked by their full vectors: with every list
+    probed and every row a candidate the result is the exact search's, distances included; with a few candidates
+    it orders them by the full vectors' distances, which the PCA's own order does not."""
+    from filtering.dedup import build_index, candidate_search_plan, nearest, search_index
+
+    rng = np.random.default_rng(7)
+    count, dim = 1200, 256
+    # the large-variance dimensions (the PCA keeps them) carry no neighbours; the small ones (it drops) do
+    points = np.concatenate([rng.normal(0, 1.0, (count, 32)), rng.normal(0, 0.3, (count, dim - 32))], 1)
+    points[600:] = points[:600] + np.concatenate([rng.normal(0, 0.5, (600, 32)), rng.normal(0, 0.01, (600, dim - 32))], 1)
+    points = points.astype(np.float32)
+    exact_d, exact_i = nearest(points, points, 3, {"method": "exact"}, binary=False)
+    plan = candidate_search_plan(count, "ivf", 1, lists=8, probes=8, pca_dims=32, rerank=count // 3)
+    d, i = nearest(points, points, 3, plan, binary=False)
+    assert np.array_equal(i, exact_i) and np.allclose(d, exact_d, rtol=1e-4, atol=1e-3)
+    index = build_index(points, plan, binary=False)
+    plain_d, plain = search_index(index, points, 3, binary=False)
+    re_d, re_ranked = search_index(index, points, 3, binary=False, base=points, rerank=4)
+    full = ((points[re_ranked] - points[:, None]) ** 2).sum(-1)
+    assert np.allclose(re_d, full, rtol=1e-4, atol=1e-3)  # the full vectors' distances, nearest first
+    assert (np.diff(re_d, axis=1) >= 0).all()
+    assert not np.allclose(plain_d, ((points[plain] - points[:, None]) ** 2).sum(-1), rtol=1e-2)  # the PCA's own
+    assert (re_ranked == exact_i).mean() > (plain == exact_i).mean()
