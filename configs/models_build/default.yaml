@@ -13,7 +13,9 @@
 #   batch 4, lr step at 650. It only has to find the figure: the photo path boxes the figure from its mask
 #   (amateur_drawings/inference/figure.py), so the long schedule that tightened the detector's own boxes is not needed;
 # - pose: the CPU sweep's SimpleBaseline (ResNet-18 at half width) on 96x128 crops, 1,200 iterations of batch 16,
-#   lr step at 1,000;
+#   lr step at 1,000; fresh photo conditions on half the crops (task.photo_prob 0.5: 2.0 -> 2.6 ms of CPU a sample,
+#   about 2% of an iteration; with the anti-aliased crops it did better than without on the real drawings' crops
+#   and synthetic photos and on the real photos, within two seeds' spread: docs/results/models.md);
 # - both trained at once (two single-threaded processes), early stopping on the synthetic validation set.
 data:
   num_images: 800
@@ -38,7 +40,7 @@ pose:
   config: configs/train/pose_r18w32_sweep_cpu.yaml
   overrides: ["task.model.input_size_wh=[96,128]", "schedule.max_iterations=1200", "schedule.warmup_iterations=60",
               "schedule.step_iterations=[1000]", "evaluation.interval_iterations=200",
-              "checkpoint.interval_iterations=50", "early_stopping.patience=3"]
+              "checkpoint.interval_iterations=50", "early_stopping.patience=3", "task.photo_prob=0.5"]
 device: auto
 parallel_training: true
 evaluate_sample_characters: true

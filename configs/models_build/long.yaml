@@ -18,4 +18,4 @@ pose:
   config: configs/train/pose_r18w32_sweep_cpu.yaml
   overrides: ["task.model.input_size_wh=[96,128]", "schedule.max_iterations=1600", "schedule.warmup_iterations=100",
               "schedule.step_iterations=[1350]", "evaluation.interval_iterations=200",
-              "checkpoint.interval_iterations=100", "early_stopping.patience=3"]
+              "checkpoint.interval_iterations=100", "early_stopping.patience=3", "task.photo_prob=0.5"]

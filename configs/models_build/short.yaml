@@ -16,4 +16,4 @@ pose:
   config: configs/train/pose_r18w32_sweep_cpu.yaml
   overrides: ["task.model.input_size_wh=[96,128]", "schedule.max_iterations=800", "schedule.warmup_iterations=60",
               "schedule.step_iterations=[650]", "evaluation.interval_iterations=200", "checkpoint.interval_iterations=50",
-              "early_stopping.patience=3"]
+              "early_stopping.patience=3", "task.photo_prob=0.5"]
