@@ -357,7 +357,8 @@ def target_onnx_metadata(data: st.DataObject) -> None:
     from amateur_drawings.inference.pose import PosePredictor
 
     pose = data.draw(st.booleans(), label="pose")
-    props = pose_metadata("fuzz", (192, 256), 4) if pose else detector_metadata("fuzz", 0.5)
+    fixed = data.draw(st.sampled_from([None, (64, 96)]), label="fixed size")
+    props = pose_metadata("fuzz", (192, 256), 4) if pose else detector_metadata("fuzz", 0.5, input_hw=fixed)
     for _ in range(data.draw(st.integers(1, 3), label="mutations")):
         key = data.draw(st.sampled_from(sorted(props)), label="key")
         if data.draw(st.booleans(), label="delete"):

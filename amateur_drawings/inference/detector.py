@@ -28,14 +28,15 @@ from amateur_drawings.errors import ConfigError, ImageLoadError
 from amateur_drawings.inference.sessions import ModelError, OnnxBackend, check_task
 from amateur_drawings.datasets.heatmaps import IMAGENET_MEAN_RGB
 from amateur_drawings.inference.metadata import DETECTOR_INPUT_FORMAT
+from amateur_drawings.safety.limits import FIXED_INPUT_MULTIPLE_PX, MAX_FIXED_INPUT_SIDE_PX
 
 #: The reference implementation's long side for detection (AnimatedDrawings resizes photos to 1,000 px).
 DEFAULT_DETECTION_LONG_SIDE_PX = 1000
 #: Below this many pixels a side, a photo holds no drawing the models can read.
 MIN_PHOTO_SIDE_PX = 32
-#: A fixed-size export's height and width are multiples of this (what torchvision pads its resized image to) and at
-#: most FIXED_SIZE_MAX_PX (the paper's 1,333-px long side fits).
-FIXED_SIZE_MULTIPLE, FIXED_SIZE_MAX_PX = 32, 2048
+#: A fixed-size export's height and width are multiples of this and at most FIXED_SIZE_MAX_PX
+#: (:mod:`amateur_drawings.safety.limits`).
+FIXED_SIZE_MULTIPLE, FIXED_SIZE_MAX_PX = FIXED_INPUT_MULTIPLE_PX, MAX_FIXED_INPUT_SIDE_PX
 
 
 class Backend(Protocol):

@@ -60,6 +60,10 @@ MAX_YAML_DEPTH = 100
 MAX_JSON_FILE_BYTES = 2 ** 28
 #: A model's input tensor (ONNX metadata ``input_size_wh``): each side and the pixels of one input.
 MAX_MODEL_INPUT_PIXELS = 2 ** 26
+#: A fixed-size detector's input (ONNX metadata ``input_hw``, ``export --fixed-size``): each side a multiple of 32
+#: (what torchvision pads its resized image to) up to 2,048 px (the paper's 1,333-px long side fits); 2048 x 2048 is
+#: 50 MB of float32 input.
+FIXED_INPUT_MULTIPLE_PX, MAX_FIXED_INPUT_SIDE_PX = 32, 2048
 
 
 class LimitError(AmateurDrawingsError):

@@ -109,6 +109,23 @@ def test_pose_metadata_values(tmp_path, changes, fragment):
     assert "pose.onnx" in str(caught.value)
 
 
+@pytest.mark.parametrize("value", ['[100000, 32]', '[33, 32]', '[0, 0]', '"800x1312"', '[64]'],
+                         ids=["huge", "not-32", "zero", "text", "one-side"])
+def test_fixed_size_detector_metadata_values(tmp_path, value):
+    """A fixed-size detector's ``input_hw`` (``export --fixed-size``) is checked against its limit before an input
+    is allocated from it: one line naming the model and the field."""
+    from amateur_drawings.inference.detector import DetectorPredictor
+    from amateur_drawings.inference.metadata import detector_metadata
+
+    metadata = {**detector_metadata("stand-in", 0.5, input_hw=(64, 96)), "input_hw": value}
+    path = constant_model(tmp_path / "detector.onnx", {
+        "boxes": np.zeros((0, 4), np.float32), "labels": np.zeros(0, np.int64), "scores": np.zeros(0, np.float32),
+        "masks": np.zeros((0, 1, 64, 96), np.float32)}, [3, 64, 96], metadata)
+    with pytest.raises(AmateurDrawingsError, match=r"detector\.onnx.*input_hw") as caught:
+        DetectorPredictor.from_onnx(path)
+    assert "\n" not in str(caught.value)
+
+
 def test_an_onnx_input_not_named_as_the_metadata_says(tmp_path):
     from amateur_drawings.inference.pose import PosePredictor
 
