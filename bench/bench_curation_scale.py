@@ -387,6 +387,19 @@ def search_curve(stored: dict, sizes: list[int], plans: list[dict], seed: int, e
     return out
 
 
+def merge_curves(earlier: list[dict], later: list[dict]) -> list[dict]:
+    """The search curve of an earlier call with a later call's sizes added; at a size both measured, the later exact
+    search and the plans of both (a plan measured twice: the later)."""
+    rows = {row["size"]: row for row in earlier}
+    for row in later:
+        if row["size"] in rows:
+            kept = [plan for plan in rows[row["size"]]["approximate"]
+                    if describe(plan) not in {describe(p) for p in row["approximate"]}]
+            row = {**row, "approximate": kept + row["approximate"]}
+        rows[row["size"]] = row
+    return [rows[size] for size in sorted(rows)]
+
+
 def describe(plan: dict) -> str:
     """A plan in a few words: ``ivf 1265 lists, 64 probes, PCA 128`` or ``hnsw m 32, ef 128, no PCA``."""
     pca = f"PCA {plan['pca_dims']}" if plan.get("pca_dims") else "no PCA"
@@ -511,7 +524,8 @@ def main() -> None:
     parser.add_argument("--search-only", action="store_true",
                         help="reuse the end-to-end runs of the last call (bench/_data/scale/end_to_end.json)")
     parser.add_argument("--keep-runs", action="store_true",
-                        help="keep the last call's end-to-end runs of other sizes beside the sizes run now")
+                        help="keep the last call's end-to-end runs of other sizes beside the sizes run now (and its "
+                        "search curve: other sizes, and at a size measured again its other plans)")
     parser.add_argument("--stored-from", help="the work folder whose stored arrays part 2 uses (default: the last run)")
     parser.add_argument("--stored-stream", help="its stream folder")
     parser.add_argument("--resume", action="store_true",
@@ -563,6 +577,8 @@ def main() -> None:
         print(f"candidate search on {len(stored['groups'])} stored in-domain rows of {work} plus distractors",
               flush=True)
         curve = search_curve(stored, search_sizes, parse_plans(args.plans), args.seed, args.exact_queries)
+        if args.keep_runs and (out / "search.json").exists():
+            curve = merge_curves(json.loads((out / "search.json").read_text()), curve)
         atomic_write_text(out / "search.json", json.dumps(curve, indent=1))
     else:
         curve = json.loads((out / "search.json").read_text()) if (out / "search.json").exists() else []

@@ -70,3 +70,15 @@ def test_a_baseline_checkout_runs_the_stages_its_script_knows(tmp_path, fake_sta
     (base / "bench" / Path(bench.__file__).name).write_text(script)
     run = bench.run_size(100, 11, [], tmp_path / "work_base", resume=False, root=base)
     assert "embedding training" not in ran and [s["stage"] for s in run["stages"]] == list(bench.STAGES[1:])
+
+
+def test_search_curves_of_two_calls_merge_by_size_and_plan():
+    ivf = {"method": "ivf", "lists": 10, "probes": 64, "pca_dims": 128, "rerank": 8}
+    earlier = [{"size": 30000, "exact": {"cpu_s": 1}, "approximate": [{**ivf, "recall_of_exact": 0.99}]},
+               {"size": 100000, "exact": {"cpu_s": 2}, "approximate": [{**ivf, "recall_of_exact": 0.98}]}]
+    later = [{"size": 100000, "exact": {"cpu_s": 3}, "approximate": [{**ivf, "probes": 128, "recall_of_exact": 0.995},
+                                                                     {**ivf, "recall_of_exact": 0.985}]}]
+    merged = bench.merge_curves(earlier, later)
+    assert [row["size"] for row in merged] == [30000, 100000] and merged[0] == earlier[0]
+    assert merged[1]["exact"] == {"cpu_s": 3}
+    assert sorted((p["probes"], p["recall_of_exact"]) for p in merged[1]["approximate"]) == [(64, 0.985), (128, 0.995)]
