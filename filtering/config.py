@@ -196,10 +196,11 @@ class CandidateSearchConfig(StrictModel):
     ivf_from_rows: int = Field(default=20_000, ge=1)
     #: None: ``4 * sqrt(rows)``.
     lists: int | None = Field(default=None, ge=1)
-    #: Chosen on the recall-against-exact curve of ``bench/bench_curation_scale.py``: the fewest probes finding >= 0.99
-    #: of the exact search's true pairs at 10,000 rows (256 lists: 32 probes 0.989, 64 probes 0.994, at 36 and 38 CPU s;
-    #: docs/results/curation.md, "At scale"). Not measured at 100,000 rows.
-    probes: int = Field(default=64, ge=1)
+    #: Chosen on the recall-against-exact curve of ``bench/bench_curation_scale.py`` (docs/results/curation.md, "Candidate
+    #: search past the switch"): the fewest probes finding >= 0.99 of the exact search's true pairs at 100,000 rows
+    #: (1,265 lists, re-ranked from 8x: 64 probes 0.9886, 128 0.9898, 256 0.9904, at 192, 259 and 464 CPU s; exact
+    #: 1,126); at 30,000 rows 64 probes found 0.9958.
+    probes: int = Field(default=256, ge=1)
     #: An embedding query takes ``rerank`` times its neighbours from the index (searched in 128 PCA dimensions) and keeps
     #: the nearest of them by the full vectors; 0: the index's order. At 30,000 rows (7,498 of a 10,000-upload run's
     #: rows and distractors, 64 probes) IVF found 0.975 of the exact search's true pairs without it (0.977 at 256

@@ -312,7 +312,7 @@ PAIR_FEATURES = ("same_file", "phash", "ink_phash", "matches", "embedding", "who
 
 
 def candidate_search_plan(num_rows: int, method: str, from_rows: int,
-                          lists: int | None = None, probes: int = 64, seed: int = 0, pca_dims: int = 128,
+                          lists: int | None = None, probes: int = 256, seed: int = 0, pca_dims: int = 128,
                           train_per_list: int = 64, iterations: int = 10, auto: str = "ivf", m: int = 32,
                           ef_search: int = 128, ef_construction: int = 64, rerank: int = 8) -> dict:
     """The index parameters :func:`candidate_pairs` uses for ``num_rows`` rows (recorded in the run), by
