@@ -87,9 +87,15 @@ def ensure_stream(args: argparse.Namespace) -> Path:
 
 def stream_run_config(args: argparse.Namespace, stream: Path, work: Path, extra: list[str] = ()):
     """The curation config (``--config`` with ``--set``) run on ``stream`` in ``work``."""
+    return stream_config(args.config, stream, work, [*extra, *args.set])
+
+
+def stream_config(config: Path, stream: Path, work: Path, overrides: list[str]):
+    """The curation config file ``config`` run on the upload stream ``stream`` (its images, annotations and truth) in
+    ``work``, with ``overrides`` last."""
     from amateur_drawings.config import load_config
     from filtering.config import FilterRunConfig
 
     overrides = [f"input.images_dir={stream}", f"input.coco_file={stream / 'annotations.json'}",
-                 f"input.truth_file={stream / 'truth.json'}", f"work_dir={work}", *extra, *args.set]
-    return load_config(args.config, FilterRunConfig, overrides=overrides).model
+                 f"input.truth_file={stream / 'truth.json'}", f"work_dir={work}", *overrides]
+    return load_config(config, FilterRunConfig, overrides=overrides).model

@@ -52,6 +52,7 @@ import numpy as np
 
 from amateur_drawings.util.fileio import atomic_write_text
 # part 2, the candidate search against exact on stored arrays, is bench/_curation_search_curve.py
+from _filter_common import stream_config  # noqa: E402
 from _curation_search_curve import _stored, describe, merge_curves, parse_plans, search_curve  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,12 +66,7 @@ PARALLEL = ("clustering", "candidate search", "cluster decisions + image page") 
 
 
 def _config(stream: Path, work: Path, extra: list[str]):
-    from amateur_drawings.config import load_config
-    from filtering.config import FilterRunConfig
-
-    overrides = [f"input.images_dir={stream}", f"input.coco_file={stream / 'annotations.json'}",
-                 f"input.truth_file={stream / 'truth.json'}", f"work_dir={work}", *extra]
-    return load_config(CONFIG, FilterRunConfig, overrides).model
+    return stream_config(CONFIG, stream, work, extra)
 
 
 def run_stage(name: str, config) -> dict:
